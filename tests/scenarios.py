@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from models import Catheter, Section, Tendon, presets
+from models import Catheter, PointLoad, Section, StaticsSolver, Tendon, presets
 from observer import ShapeMeasurement
 from tests.references import cosserat_rod
 
@@ -111,46 +111,71 @@ def lateral(force: np.ndarray, tangent: np.ndarray) -> np.ndarray:
     return force - (force @ tangent) * tangent
 
 
+def fine_solver(catheter: Catheter) -> StaticsSolver:
+    """A 64-link PRB statics solver (finer chains are slow to allocate in Pinocchio)."""
+    return StaticsSolver(catheter.discretize(64))
+
+
+def tip_force(
+    solver: StaticsSolver, tensions: list[float], direction_in_tip: np.ndarray, magnitude: float
+) -> np.ndarray:
+    """The base-frame tip force that is ``direction_in_tip`` in the *loaded* tip frame.
+
+    Forces fixed relative to the unloaded shape would not do: a soft tip turns by a radian
+    under load, and a force that entered through the wall before loading can end up mostly
+    axial, outside every friction cone. The fixed point (a follower load) is found on the PRB
+    chain of ``solver`` (:func:`fine_solver`); the data are then made by the rod, whose tip
+    turns by at most about 1e-4 rad more, so the force stays inside the cone.
+    """
+    length = solver.chain.catheter.length
+    tip = np.array([length])
+    direction = np.asarray(direction_in_tip, dtype=float)
+    direction = magnitude * direction / np.linalg.norm(direction)
+    rotation = solver.solve(tensions).rotations(tip)[0]
+    for _ in range(50):
+        force = rotation @ direction
+        loaded = solver.solve(tensions, [PointLoad(length, force)]).rotations(tip)[0]
+        change, rotation = np.linalg.norm(loaded - rotation), loaded
+        if change < 1e-10:
+            return rotation @ direction
+    raise RuntimeError("tip_force: no follower-load equilibrium found; lower the magnitude")
+
+
 def yaftian_tip_frames(n_frames: int, rng: np.random.Generator, **sensors) -> list[Frame]:
-    """Planar tip contact on Yaftian's catheter: 0.02-0.5 N, tension 0.2-1.2 N."""
+    """Planar tip contact on Yaftian's catheter: 0.02-0.5 N, tension 0.2-1.2 N.
+
+    In the loaded tip frame, the force pushes against the bend with a slight push back along
+    the tangent (axial part -0.14 of the lateral, inside a friction cone of 0.3).
+    """
     catheter = presets.yaftian()
+    solver = fine_solver(catheter)
     frames = []
     for i in range(n_frames):
         phase = i / max(n_frames - 1, 1)
         magnitude = 0.02 + 0.48 * phase
-        tension = 0.2 + 1.0 * (0.5 - 0.5 * np.cos(2 * np.pi * phase))
-        force = magnitude * np.array([-0.99, 0.0, -0.14])  # against the bend, slight push
-        frames.append(
-            simulate(catheter, [tension, 0.0], [(catheter.length, force)], rng, **sensors)
-        )
+        tensions = [0.2 + 1.0 * (0.5 - 0.5 * np.cos(2 * np.pi * phase)), 0.0]
+        force = tip_force(solver, tensions, np.array([-1.0, 0.0, -0.14]), magnitude)
+        frames.append(simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors))
     return frames
 
 
 def back_tip_frames(n_frames: int, rng: np.random.Generator, **sensors) -> list[Frame]:
-    """3D tip contact on Back et al.'s four-tendon catheter, force direction turning.
+    """3D tip contact on Back et al.'s four-tendon catheter, 10-30 mN, direction turning.
 
-    The force enters through the catheter wall: its direction is chosen in the plane normal to
-    the tip tangent of the unloaded shape, with an axial part of 10 % (inside a friction cone of
-    0.3 even after the load turns the tip a little).
+    The force enters through the catheter wall: in the loaded tip frame its lateral direction
+    turns, and its axial part is -10 % of the lateral (inside a friction cone of 0.3). The
+    magnitudes are what this soft tip (EI = 6.4e-5 N*m^2) takes: 30 mN already turns it by
+    80 deg, and above about 50 mN a follower load at the tip has no unique equilibrium.
     """
     catheter = frictionless(presets.back2016())
+    solver = fine_solver(catheter)
     frames = []
     for i in range(n_frames):
         phase = 2 * np.pi * i / n_frames
         tensions = [0.3 + 0.2 * np.cos(phase), 0.0, 0.2 + 0.15 * np.sin(phase), 0.0]
-        unloaded = cosserat_rod(
-            catheter.length,
-            [(s.length, s.bending_stiffness, s.torsional_stiffness) for s in catheter.sections],
-            tendons=[(t.offset, t.angle, t.anchor, T) for t, T in zip(catheter.tendons, tensions)],
-            eval_arc_lengths=np.array([catheter.length]),
-        )
-        tangent = unloaded["tip_rotation"][:, 2]
-        u = np.cross(tangent, [0.0, 0.0, 1.0])
-        u /= np.linalg.norm(u)
-        v = np.cross(tangent, u)
-        magnitude = 0.03 + 0.03 * (1 + np.sin(0.5 * phase))
-        direction = np.cos(0.7 * phase) * u + np.sin(0.7 * phase) * v - 0.1 * tangent
-        force = magnitude * direction / np.linalg.norm(direction)
+        magnitude = 0.01 * (2 + np.sin(0.5 * phase))
+        direction = np.array([np.cos(0.7 * phase), np.sin(0.7 * phase), -0.1])
+        force = tip_force(solver, tensions, direction, magnitude)
         frames.append(simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors))
     return frames
 

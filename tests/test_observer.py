@@ -15,7 +15,14 @@ from observer import (
     ShapeMeasurement,
     Surface,
 )
-from tests.scenarios import lateral, long_catheter, multi_contact_frames, yaftian_tip_frames
+from tests.scenarios import (
+    back_tip_frames,
+    frictionless,
+    lateral,
+    long_catheter,
+    multi_contact_frames,
+    yaftian_tip_frames,
+)
 
 SOLVERS = [s for s in ("daqp", "quadprog", "proxqp", "osqp") if s in qpsolvers.available_solvers]
 
@@ -81,6 +88,34 @@ def test_tip_contact_on_independent_noisy_data():
     # figure); from positions alone the axial force of a tip contact is nearly unobservable
     # and, coupled to the in-plane lateral force, leaves about 5-6 mN today.
     assert rmse <= 8e-3, f"lateral RMSE {rmse * 1e3:.2f} mN exceeds 8 mN"
+
+
+def test_back_3d_tip_contact_meets_the_goal():
+    # Four tendons, the force direction turning in 3D; Cosserat data with 0.1 mm noise.
+    rng = np.random.default_rng(3)
+    frames = back_tip_frames(6, rng)
+    catheter = frictionless(presets.back2016())
+    observer = ContactObserver(catheter, max_contacts=1, contact_locations=[catheter.length])
+    errors = []
+    for frame in frames:
+        estimate = observer.estimate(frame.tensions, frame.shape)
+        assert estimate.status is EstimateStatus.OK, estimate.message
+        (_, force), tangent = frame.contacts[0], frame.tangents[0]
+        errors.append(np.linalg.norm(lateral(estimate.contacts[0].force - force, tangent)))
+    rmse = float(np.sqrt(np.mean(np.square(errors))))
+    # The goal; measured about 0.6 mN (the covariance predicts about 1 mN).
+    assert rmse <= 3e-3, f"lateral RMSE {rmse * 1e3:.2f} mN exceeds 3 mN"
+
+
+@pytest.mark.parametrize("make", [yaftian_tip_frames, back_tip_frames, multi_contact_frames])
+def test_scenario_forces_enter_through_the_wall(make):
+    # Test data must be physically possible: with the true (loaded) tangent, every contact
+    # force lies in the friction cone |f.t| <= mu |f_perp| (mu = 0.3) that the observer assumes.
+    frames = make(4, np.random.default_rng(0))
+    for frame in frames:
+        for (s, force), tangent in zip(frame.contacts, frame.tangents, strict=True):
+            axial = abs(force @ tangent)
+            assert axial <= 0.3 * np.linalg.norm(lateral(force, tangent)), (make.__name__, s)
 
 
 def test_free_space_reports_no_contact():
