@@ -86,6 +86,7 @@ class PRBChain:
         self.joint_stiffness = np.column_stack([ei, ei, gj]) / self.segment_lengths[:, None]
         self.link_masses = self._link_masses()
         self._route_tendons()
+        self._weight_cache: dict[bytes, np.ndarray] = {}
         for array in (
             self.segment_bounds,
             self.segment_lengths,
@@ -183,6 +184,18 @@ class PRBChain:
         stretch's ends; constant in a stretch with a single joint.
         """
         s = np.asarray(arc_lengths, dtype=float)
+        # Measurements ask for the same arc lengths frame after frame: keep the last few.
+        key = s.tobytes()
+        if key in self._weight_cache:
+            return self._weight_cache[key]
+        weights = self._curvature_weights(s)
+        weights.setflags(write=False)
+        if len(self._weight_cache) >= 8:
+            self._weight_cache.pop(next(iter(self._weight_cache)))
+        self._weight_cache[key] = weights
+        return weights
+
+    def _curvature_weights(self, s: np.ndarray) -> np.ndarray:
         nodes = self.joint_arc_lengths
         stretch = np.searchsorted(self._breakpoints, nodes, side="right") - 1
         s_stretch = np.clip(np.searchsorted(self._breakpoints, s, side="right") - 1, 0, None)

@@ -89,10 +89,10 @@ def point_jacobians(
         points: World positions of the points, (N, 3) [m].
         link: Link carrying each point, (N,) (-1: fixed base stub, zero Jacobian).
     """
-    moment, axis = J[:3].T, J[3:].T  # (nv, 3)
-    columns = np.cross(axis[None, :, :], points[:, None, :]) + moment[None]
-    columns *= proximal_mask(chain, link)[..., None]
-    return np.swapaxes(columns, 1, 2)
+    # Column j is a_j x p + m_j = m_j - hat(p) a_j: one batched product for all points.
+    columns = J[:3][None] - hat(points) @ J[3:]  # (N, 3, nv)
+    columns *= proximal_mask(chain, link)[:, None, :]
+    return columns
 
 
 def hat(v: np.ndarray) -> np.ndarray:

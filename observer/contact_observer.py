@@ -65,11 +65,19 @@ from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
 from .qp import QPSolver
 
-#: Gauss-Newton stops when the step changes chi^2 by less than this [-] (statistically
-#: irrelevant: one unit of chi^2 is one standard deviation of one observation) ...
+#: Gauss-Newton stops when the next step would change chi^2 by less than this fraction of it
+#: [-] (statistically irrelevant: one unit of chi^2 is one standard deviation of one
+#: observation) ...
 _DECREMENT_TOL = 1e-6
-#: ... and the linearized equilibrium correction is below this [rad].
-_EQUILIBRIUM_TOL = 1e-8
+#: ... plus this floor [-] (for noise-free data, where chi^2 itself goes to zero: 1e-16 is a
+#: step of 1e-8 standard deviations) ...
+_DECREMENT_FLOOR = 1e-16
+#: ... and the linearized equilibrium correction is below this [rad] (a safety net: its effect
+#: on the predictions is already inside the chi^2 change).
+_EQUILIBRIUM_TOL = 1e-6
+#: Gauss-Newton iterations for the previous frame's contacts before the contact set is
+#: questioned [-]: a streaming frame needs one or two; more means the contacts changed.
+_WARM_ITERATIONS = 6
 
 __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "Surface"]
 
@@ -190,6 +198,7 @@ class _Fit:
     converged: bool
     iterations: int
     failed: bool = False
+    search_incomplete: bool = False
     # For contact proposals: linearization at the solution.
     factor: tuple | None = None
     jacobian: np.ndarray | None = None  # measurement Jacobian C (m, nv)
@@ -285,10 +294,12 @@ class ContactObserver:
             self.fixed_locations = True
         self._trust_arc_length = float(np.max(self.chain.link_lengths))  # [m] per iteration
         self._state: _State | None = None
+        self._geometry_cache: tuple | None = None
 
     def reset(self) -> None:
         """Forget the streaming state (previous contacts and shape)."""
         self._state = None
+        self._geometry_cache = None
 
     # ------------------------------------------------------------------ public entry point
     def estimate(
@@ -325,15 +336,33 @@ class ContactObserver:
             )
         state = self._state or _State(self.chain.neutral(), tension.copy())
         context = _Context(model, tension, sigma_t)
-        fit = self._refine(context, state.q, state.tensions, state.arc_lengths, state.forces)
+        fit = self._refine(
+            context,
+            state.q,
+            state.tensions,
+            state.arc_lengths,
+            state.forces,
+            max_iterations=min(_WARM_ITERATIONS, self.max_iterations),
+        )
         iterations = fit.iterations
-        if (fit.failed or not fit.converged) and state.arc_lengths:
-            # The previous contacts do not fit this frame: start over from no contact.
+        restart = fit.failed
+        if not fit.failed and not fit.converged:
+            # Slow convergence of an adequate fit is the sign of a contact that was released
+            # (its location wanders with a vanishing force): start over from no contact.
+            # An inadequate one means a contact was made: converging the old contacts would
+            # only drag them toward it, so the selection proposes one from this fit at once.
+            restart = fit.chi_square <= self._threshold(self._dof(context, len(fit.arc_lengths)))
+        if restart and state.arc_lengths:
             fit = self._refine(context, state.q, tension, [], [])
             iterations += fit.iterations
-        if not fit.failed and fit.converged:
+        if not fit.failed:
             fit, extra = self._select_contacts(context, fit)
             iterations += extra
+        if not fit.failed and not fit.converged:
+            incomplete = fit.search_incomplete
+            fit = self._refine(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+            fit.search_incomplete = incomplete
+            iterations += fit.iterations
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
         if not fit.failed and fit.converged:
             self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
@@ -365,25 +394,28 @@ class ContactObserver:
         return tension, sigma
 
     # ------------------------------------------------------------------ Gauss-Newton fit
-    def _refine(self, context, q, tensions, arc_lengths, forces) -> _Fit:  # noqa: ANN001
+    def _refine(  # noqa: ANN001
+        self, context, q, tensions, arc_lengths, forces, max_iterations: int | None = None
+    ) -> _Fit:
+        max_iterations = self.max_iterations if max_iterations is None else max_iterations
         q = np.array(q, dtype=float)
         tensions = np.array(tensions, dtype=float)
         arc_lengths = [float(s) for s in arc_lengths]
         forces = [np.array(f, dtype=float) for f in forces]
         n_c, n_t = len(arc_lengths), self.catheter.n_tendons
         length = self.catheter.length
-        converged = False
-        fit = None
-        for iteration in range(1, self.max_iterations + 1):
+        lin = None
+        for iteration in range(1, max_iterations + 1):
             lin = self._linearize(context, q, tensions, arc_lengths, forces)
             if lin is None:
                 return _Fit(
                     q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, iteration, True
                 )
-            S, e0, Zr, ZG, tangents = lin["S"], lin["e0"], lin["Zr"], lin["ZG"], lin["tangents"]
-            P = lin["N"]
+            S, e0, Zr, ZG, P = lin["S"], lin["e0"], lin["Zr"], lin["ZG"], lin["N"]
             g = S.T @ e0
-            G_rows, h_rows = self._cone_constraints(forces, tangents, lin["points"], 4 * n_c + n_t)
+            G_rows, h_rows = self._cone_constraints(
+                forces, lin["tangents"], lin["points"], 4 * n_c + n_t
+            )
             lb = np.full(4 * n_c + n_t, -np.inf)
             ub = np.full(4 * n_c + n_t, np.inf)
             for c in range(n_c):
@@ -402,41 +434,61 @@ class ContactObserver:
             # Backends meet bounds to their own tolerance: clip, so that q and theta move
             # consistently (a bound violated by 1e-9 would otherwise cycle).
             step = np.clip(result.x, lb, ub)
+            # Converged when the full step (parameters and the equilibrium correction) would
+            # change chi^2 by a statistically irrelevant amount: the current point is then the
+            # solution and its linearization, already at hand, gives the covariance.
+            predicted = e0 + S @ step
+            tolerance = _DECREMENT_TOL * lin["chi2"] + _DECREMENT_FLOOR
+            if (
+                abs(lin["chi2"] - predicted @ predicted) <= tolerance
+                and step @ P @ step <= tolerance
+                and np.max(np.abs(Zr), initial=0.0) <= _EQUILIBRIUM_TOL
+            ):
+                return self._fit_from(lin, q, tensions, arc_lengths, forces, True, iteration)
             q = q - Zr - ZG @ step
             for c in range(n_c):
                 forces[c] = forces[c] + step[4 * c : 4 * c + 3]
                 arc_lengths[c] = float(np.clip(arc_lengths[c] + step[4 * c + 3], 0.0, length))
             tensions = tensions + step[4 * n_c :]
-            decrement = float(step @ P @ step)
-            equilibrium = float(np.max(np.abs(Zr), initial=0.0))
-            fit = lin
-            if decrement < _DECREMENT_TOL and equilibrium < _EQUILIBRIUM_TOL:
-                converged = True
-                break
         final = self._linearize(context, q, tensions, arc_lengths, forces)
         if final is None:
-            return _Fit(q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, iteration, True)
-        del fit
+            return _Fit(
+                q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, max_iterations, True
+            )
+        return self._fit_from(final, q, tensions, arc_lengths, forces, False, max_iterations)
+
+    @staticmethod
+    def _fit_from(lin, q, tensions, arc_lengths, forces, converged, iterations) -> _Fit:  # noqa: ANN001
         return _Fit(
             q,
             tensions,
             arc_lengths,
             forces,
-            final["chi2"],
-            final["N"],
+            lin["chi2"],
+            lin["N"],
             converged,
-            iteration,
-            factor=final["factor"],
-            jacobian=final["C"],
-            residual=final["e"],
-            sensitivity=final["S"],
-            augmented_residual=final["e0"],
-            configuration=final["configuration"],
+            iterations,
+            factor=lin["factor"],
+            jacobian=lin["C"],
+            residual=lin["e"],
+            sensitivity=lin["S"],
+            augmented_residual=lin["e0"],
+            configuration=lin["configuration"],
         )
 
-    def _linearize(self, context, q, tensions, arc_lengths, forces) -> dict | None:  # noqa: ANN001
+    def _geometry(self, q, tensions, arc_lengths, forces, model) -> dict | None:  # noqa: ANN001
+        """What depends on the point only: equilibrium, its sensitivities, predictions.
+
+        The last one is cached: a streaming frame starts where the previous one ended, so its
+        first linearization costs only the new data's residual.
+        """
+        key = (q.tobytes(), tensions.tobytes(), np.array(arc_lengths).tobytes())
+        key += (np.array(forces).tobytes(), model.layout)
+        cached = self._geometry_cache
+        if cached is not None and cached[0] == key:
+            return cached[1]
         chain = self.chain
-        n_c, n_t = len(arc_lengths), self.catheter.n_tendons
+        n_c = len(arc_lengths)
         loads = [PointLoad(s, f) for s, f in zip(arc_lengths, forces, strict=True)]
         try:
             problem = self._statics.problem(tensions, loads, gravity=self.gravity)
@@ -447,8 +499,8 @@ class ContactObserver:
         if info != 0 or not np.all(np.isfinite(r)):
             return None
         configuration = Configuration(chain, q)
-        e, C = context.model.evaluate(configuration)
-        G = np.zeros((chain.nv, 4 * n_c + n_t))
+        h, C = model.predict(configuration)
+        G = np.empty((chain.nv, 4 * n_c + self.catheter.n_tendons))
         tangents, points = [], []
         if n_c:
             s = np.array(arc_lengths)
@@ -460,17 +512,36 @@ class ContactObserver:
                 G[:, 4 * c : 4 * c + 3] = -jac[c].T
                 G[:, 4 * c + 3] = -rate[c].T @ forces[c]
         G[:, 4 * n_c :] = tension_jacobian(chain, q)
-        rhs = np.column_stack([r, G])
-        Z, info = scipy.linalg.lapack.dgetrs(lu, piv, rhs)
+        Z, info = scipy.linalg.lapack.dgetrs(lu, piv, np.column_stack([r, G]))
         if info != 0 or not np.all(np.isfinite(Z)):
             return None
-        Zr, ZG = Z[:, 0], Z[:, 1:]
+        geometry = {
+            "h": h,
+            "C": C,
+            "Zr": Z[:, 0],
+            "ZG": Z[:, 1:],
+            "factor": (lu, piv),
+            "tangents": tangents,
+            "points": points,
+            "configuration": configuration,
+        }
+        self._geometry_cache = (key, geometry)
+        return geometry
+
+    def _linearize(self, context, q, tensions, arc_lengths, forces) -> dict | None:  # noqa: ANN001
+        geometry = self._geometry(q, tensions, arc_lengths, forces, context.model)
+        if geometry is None:
+            return None
+        n_c, n_t = len(arc_lengths), self.catheter.n_tendons
+        model = context.model
+        e = model.weights * (geometry["h"] - model.targets)
+        C = model.weights[:, None] * geometry["C"]
+        Zr, ZG = geometry["Zr"], geometry["ZG"]
         prior = (tensions - context.tensions) / context.tension_std
-        S = np.zeros((context.model.size + n_t, 4 * n_c + n_t))
-        S[: context.model.size] = -C @ ZG
-        S[context.model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
+        S = np.zeros((model.size + n_t, 4 * n_c + n_t))
+        S[: model.size] = -C @ ZG
+        S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([e - C @ Zr, prior])
-        chi_square = float(e @ e + prior @ prior)
         N = S.T @ S
         if self.fixed_locations:
             # Known locations are not parameters: no sensitivity, unit placeholder curvature.
@@ -480,18 +551,13 @@ class ContactObserver:
                 N[k, :] = N[:, k] = 0.0
                 N[k, k] = 1.0
         return {
+            **geometry,
             "N": N,
             "S": S,
             "e0": e0,
             "e": e,
             "C": C,
-            "Zr": Zr,
-            "ZG": ZG,
-            "chi2": chi_square,
-            "factor": (lu, piv),
-            "tangents": tangents,
-            "points": points,
-            "configuration": configuration,
+            "chi2": float(e @ e + prior @ prior),
         }
 
     def _cone_constraints(self, forces, tangents, points, n_params):  # noqa: ANN001, ANN202
@@ -550,8 +616,9 @@ class ContactObserver:
 
     def _select_contacts(self, context, fit: _Fit) -> tuple[_Fit, int]:  # noqa: ANN001
         extra = 0
-        fit, merged_iterations = self._merge_and_drop(context, fit)
-        extra += merged_iterations
+        if fit.converged:  # the tests that drop contacts need a converged fit
+            fit, merged_iterations = self._merge_and_drop(context, fit)
+            extra += merged_iterations
         # Each round proposes one contact; a round that ends with no more contacts than it
         # started with (the new one was merged or dropped) ends the search.
         for _ in range(self.max_contacts):
@@ -575,7 +642,12 @@ class ContactObserver:
             extra += trial.iterations
             gain = fit.chi_square - trial.chi_square
             required = float(chi2.ppf(self.confidence, self._per_contact))
-            if trial.failed or not trial.converged or gain < required:
+            if trial.failed or not trial.converged:
+                # chi^2 asks for another contact but its fit did not converge: the search is
+                # unfinished, and the estimate must say so even if the current fit converges.
+                fit.search_incomplete = True
+                break
+            if gain < required:
                 break
             fit, merged_iterations = self._merge_and_drop(context, trial)
             extra += merged_iterations
@@ -691,6 +763,12 @@ class ContactObserver:
         elif not fit.converged:
             status = EstimateStatus.NOT_CONVERGED
             message = f"Gauss-Newton did not converge in {self.max_iterations} iterations"
+        elif fit.search_incomplete:
+            status = EstimateStatus.NOT_CONVERGED
+            message = (
+                "the residual asks for another contact, but its fit did not converge in "
+                f"{self.max_iterations} iterations"
+            )
         else:
             condition = np.linalg.cond(fit.normal_matrix)
             if not np.isfinite(condition) or condition > self.max_condition:

@@ -212,8 +212,29 @@ class MeasurementModel:
         self.targets = np.concatenate(targets)[self._keep]
         self.size = int(self._keep.sum())
 
+    @property
+    def layout(self) -> bytes:
+        """What the predictions depend on (arc lengths, observed components), as a key."""
+        m = self.measurement
+        parts = [
+            np.asarray(x, dtype=float).tobytes() if x is not None else b"-"
+            for x in (m.arc_lengths, m.curvature_arc_lengths)
+        ]
+        parts += [b"t" if m.tip_position is not None else b"-"]
+        parts += [m.tip_rotation.tobytes() if m.tip_rotation is not None else b"-"]
+        return b"|".join([*parts, self._keep.tobytes()])
+
     def evaluate(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Weighted residual (size,) [-] and its Jacobian (size, nv) [1/rad] at a configuration."""
+        h, C = self.predict(configuration)
+        return self.weights * (h - self.targets), self.weights[:, None] * C
+
+    def predict(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted observed components (size,) and their Jacobian (size, nv), unweighted.
+
+        The tip-orientation components are the rotation vector of the measured rotation's
+        error, so they depend on the measurement too (see :attr:`layout`).
+        """
         m = self.measurement
         values, jacobians = [], []
         if m.arc_lengths is not None:
@@ -232,6 +253,4 @@ class MeasurementModel:
         if m.tip_rotation is not None:
             values.append(_rotation_log(configuration.tip_rotation @ m.tip_rotation.T))
             jacobians.append(configuration.rotation_jacobians(length)[0])
-        h = np.concatenate(values)[self._keep]
-        C = np.concatenate(jacobians)[self._keep]
-        return self.weights * (h - self.targets), self.weights[:, None] * C
+        return np.concatenate(values)[self._keep], np.concatenate(jacobians)[self._keep]
