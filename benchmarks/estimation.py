@@ -5,6 +5,12 @@ the observer's PRB chain) read through simulated sensors (``tests/scenarios.py``
 0.1 mm at 32 points, FBG curvature 0.05 1/m at 32 gratings, tip pose 0.1 mm / 0.5 deg, tensions
 1 % relative. Lateral = perpendicular to the true backbone tangent; errors are vector norms,
 RMS over contacts and frames. NEES = normalized squared force error per degree of freedom.
+"lat sd" = the lateral standard deviation the estimate claims (RMS of its covariance across
+the tangent): where it exceeds the goal, the data cannot do better.
+
+Streaming speed is measured on long smooth sequences (the accuracy frames jump far between
+frames, and the contact count changes every frame in the multi-contact scenario): their data
+come from a 64-link PRB chain, finer than the observer's, with the same noise.
 
 Run: ``python benchmarks/estimation.py [--frames N]`` (data generation dominates the run time).
 """
@@ -32,6 +38,7 @@ from tests import scenarios  # noqa: E402
 def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
     """Run the observer over a frame sequence; return the error statistics."""
     lateral, total, nees, location, right, times, statuses = [], [], [], [], 0, [], []
+    predicted = []  # lateral variance the estimate claims [N^2]
     for frame in frames:
         start = time.perf_counter()
         estimate = observer.estimate(frame.tensions, frame.shape)
@@ -43,6 +50,8 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
                 nearest = min(estimate.contacts, key=lambda c: abs(c.arc_length - s))
                 error = nearest.force - force
                 location.append(abs(nearest.arc_length - s))
+                across = np.eye(3) - np.outer(tangent, tangent)
+                predicted.append(float(np.trace(across @ nearest.force_covariance @ across)))
                 try:
                     nees.append(float(error @ np.linalg.solve(nearest.force_covariance, error)) / 3)
                 except np.linalg.LinAlgError:
@@ -55,6 +64,7 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
     rms = lambda x: float(np.sqrt(np.mean(np.square(x)))) if x else float("nan")  # noqa: E731
     return {
         "lateral_mN": 1e3 * rms(lateral),
+        "claimed_mN": 1e3 * float(np.sqrt(np.mean(predicted))) if predicted else float("nan"),
         "total_mN": 1e3 * rms(total),
         "nees": float(np.mean(nees)) if nees else float("nan"),
         "location_mm": 1e3 * float(np.nanmedian(location)) if location else float("nan"),
@@ -66,7 +76,8 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
 
 def row(name: str, target: str, result: dict) -> None:
     print(
-        f"{name:<44} {result['lateral_mN']:8.2f} {result['total_mN']:8.2f} {result['nees']:6.2f} "
+        f"{name:<44} {result['lateral_mN']:8.2f} {result['claimed_mN']:8.2f} "
+        f"{result['total_mN']:8.2f} {result['nees']:6.2f} "
         f"{result['location_mm']:7.2f} {100 * result['count_right']:6.0f} {result['ms']:8.2f}"
         f" {100 * result['ok']:5.0f}  {target}"
     )
@@ -76,7 +87,7 @@ def accuracy(n_frames: int) -> None:
     rng = np.random.default_rng(2026)
     print("Accuracy on Cosserat-rod data (observer: 50-link PRB)")
     print(
-        f"{'scenario':<44} {'lat[mN]':>8} {'tot[mN]':>8} {'NEES':>6} {'loc[mm]':>7} "
+        f"{'scenario':<44} {'lat[mN]':>8} {'lat sd':>8} {'tot[mN]':>8} {'NEES':>6} {'loc[mm]':>7} "
         f"{'n ok%':>6} {'ms':>8} {'st ok%':>5}  target"
     )
     yaftian = presets.yaftian()
@@ -148,6 +159,62 @@ def exactness() -> None:
         )
 
 
+def _prb_stream(catheter, tensions, contacts, rng, curvatures=False):  # noqa: ANN001, ANN202
+    """Frames of a smooth stream from a 64-link PRB chain, with sensor noise."""
+    solver = scenarios.fine_solver(catheter)
+    length = catheter.length
+    s_pos = np.linspace(length / 32, length, 32)
+    s_fbg = np.linspace(length / 64, length - length / 64, 32)
+    frames = []
+    for tension, loads in zip(tensions, contacts, strict=True):
+        eq = solver.solve(tension, [PointLoad(s, f) for s, f in loads])
+        kwargs = dict(
+            arc_lengths=s_pos,
+            positions=eq.positions(s_pos) + rng.normal(scale=1e-4, size=(32, 3)),
+            position_std=1e-4,
+        )
+        if curvatures:
+            u = eq.curvatures(s_fbg)[:, :2] + rng.normal(scale=0.05, size=(32, 2))
+            kwargs.update(curvature_arc_lengths=s_fbg, curvatures=u, curvature_std=0.05)
+        measured = np.asarray(tension) * (1 + rng.normal(scale=0.01, size=len(tension)))
+        frames.append((np.maximum(measured, 0.0), ShapeMeasurement(**kwargs)))
+    return frames
+
+
+def streaming(n_frames: int = 200) -> None:
+    """Median time per estimate over smooth streams (1 ms apart at a 0.5 N/s force rate)."""
+    rng = np.random.default_rng(7)
+    print(f"\nStreaming speed, {n_frames} smooth frames, 1 core (data: 64-link PRB + noise)")
+    print(f"  {'stream':<52} {'median ms':>9} {'p90 ms':>7} {'per s':>6} {'iter':>5}  target")
+    yaftian = presets.yaftian()
+    t = np.arange(n_frames) * 1e-3  # [s]
+    tip_force = [[(yaftian.length, np.array([-0.2 - 0.5 * x, 0.0, -0.02]))] for x in t]
+    tensions = [[0.6 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    frames = _prb_stream(yaftian, tensions, tip_force, rng)
+    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=[yaftian.length])
+    _time_stream("Yaftian tip contact, 32 positions", obs, frames, ">= 2000/s")
+    catheter = scenarios.long_catheter()
+    loads = [[(s, (1 + 0.5 * x) * f) for s, f in scenarios.MULTI_CONTACTS] for x in t]
+    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    frames = _prb_stream(catheter, tensions, loads, rng, curvatures=True)
+    obs = ContactObserver(catheter, max_contacts=3)
+    _time_stream("3 unknown contacts, 120 mm, FBG + positions", obs, frames, ">= 1000/s")
+
+
+def _time_stream(name, obs, frames, target) -> None:  # noqa: ANN001
+    times, iterations, statuses = [], [], set()
+    for tensions, shape in frames:
+        estimate = obs.estimate(tensions, shape)
+        times.append(estimate.solve_time)
+        iterations.append(estimate.iterations)
+        statuses.add(estimate.status.value)
+    ms = 1e3 * np.median(times[5:])  # the first frames find the contacts from scratch
+    print(
+        f"  {name:<52} {ms:9.2f} {1e3 * np.percentile(times[5:], 90):7.2f} {1e3 / ms:6.0f} "
+        f"{np.mean(iterations[5:]):5.1f}  {target}  (statuses: {', '.join(sorted(statuses))})"
+    )
+
+
 def floor() -> None:
     """Time of the pieces that every frame needs: kinematics, tangent, one QP."""
     catheter = presets.yaftian()
@@ -190,6 +257,7 @@ def main() -> None:
     args = parser.parse_args()
     accuracy(args.frames)
     exactness()
+    streaming()
     floor()
 
 

@@ -16,6 +16,7 @@ from .kinematics import LinkFrames
 from .loads import PointLoad
 from .statics import Equilibrium, StaticsSolver, tension_jacobian
 from .strain import joint_strain
+from .symbolic import SymbolicChain
 from .tendons import tendon_lengths
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "PointLoad",
     "Section",
     "StaticsSolver",
+    "SymbolicChain",
     "Tendon",
     "joint_strain",
     "presets",

@@ -14,9 +14,11 @@ length of joint 0), and turns by :math:`R_x(q_{k,1}) R_y(q_{k,2}) R_z(q_{k,3})`:
     o_k = o_{k-1} + \lambda_{k-1} R_{k-1} e_3, \qquad
     R_k = R_{k-1} R_x(q_{k,1}) R_y(q_{k,2}) R_z(q_{k,3}),
 
-with :math:`o_{-1} = 0`, :math:`R_{-1} = I`. A backbone point at arc length :math:`s` on link
-:math:`k` (joint at :math:`s_k`) is :math:`p = o_k + (s - s_k) R_k e_3`; on the fixed base stub
-(:math:`s < s_0`, link ``-1``) it is :math:`s e_3` (:meth:`models.LinkFrames.points`).
+with :math:`o_{-1} = 0`, :math:`R_{-1} = I`, and the offsets :math:`\lambda` rounded as the URDF
+writes them (12 significant digits), so that the expressions equal Pinocchio's model of the
+chain. A backbone point at arc length :math:`s` on link :math:`k` (joint at :math:`s_k`) is
+:math:`p = o_k + (s - s_k) R_k e_3`; on the fixed base stub (:math:`s < s_0`, link ``-1``) it is
+:math:`s e_3` (:meth:`models.LinkFrames.points`).
 
 Statics (:mod:`models.statics`). With the strains :math:`\psi_k = 2 \mathrm{vec}(Q_x Q_y Q_z)`
 (:mod:`models.strain`), tendon segment lengths :math:`\ell_{jk}` and capstan tensions
@@ -74,6 +76,7 @@ from .chain import PRBChain
 from .exceptions import ParameterError
 from .loads import PointLoad
 from .tendons import _WRAP_EPS
+from .urdf import _fmt
 
 __all__ = ["SymbolicChain"]
 
@@ -116,9 +119,8 @@ class SymbolicChain:
         self._q = q
         self._tensions = tensions = ca.SX.sym("tensions", n_t)
         self._origins, self._rotations, self._axes = _forward_kinematics(chain, q)
-        self._psi = _joint_strains(chain, q)  # list of n SX (3,)
-        psi = ca.horzcat(*self._psi)
-        segment_tensions = _segment_tensions(chain, self._psi, tensions)
+        self._psi = psi = _joint_strains(chain, q)  # (3, n_links)
+        segment_tensions = _segment_tensions(chain, psi, tensions)
 
         self.frames = ca.Function(
             "link_frames",
@@ -139,7 +141,7 @@ class SymbolicChain:
         # put the configuration-dependent (friction) tensions back: the residual of the numeric
         # code is A^T (K psi + sum_j T_j dl_j/dpsi), not the gradient of a potential.
         frozen = ca.SX.sym("frozen_tensions", n_t, n)
-        work = _elastic_energy(chain, self._psi) + _tendon_work(chain, self._psi, frozen)
+        work = _elastic_energy(chain, psi) + _tendon_work(chain, psi, frozen)
         virtual_work = ca.Function("virtual_work", [q, frozen], [ca.gradient(work, q)])
         self._joint_torques = ca.densify(virtual_work(q, segment_tensions))
         self.joint_torques = ca.Function(
@@ -270,8 +272,8 @@ class SymbolicChain:
         """
         s = self.chain.check_arc_lengths(arc_lengths)
         weights = self.chain.curvature_weights(s)  # (N, n_links)
-        lengths = self.chain.segment_lengths
-        per_segment = ca.horzcat(*[psi / h for psi, h in zip(self._psi, lengths, strict=True)])
+        lengths = ca.repmat(ca.DM(self.chain.segment_lengths).T, 3, 1)
+        per_segment = self._psi / lengths  # the curvature at each joint
         return ca.Function(
             "curvatures", [self._q], [per_segment @ ca.DM(weights.T)], ["q"], ["curvatures"]
         )
@@ -500,8 +502,12 @@ def _forward_kinematics(chain: PRBChain, q: ca.SX) -> tuple[list[ca.SX], list[ca
     origin = ca.SX.zeros(3)
     origins, rotations, axes = [], [], []
     for k in range(chain.n_links):
-        # Joint k sits where link k-1 ends (the first one on the base, at the first midpoint).
-        offset = chain.joint_arc_lengths[0] if k == 0 else chain.link_lengths[k - 1]
+        # Joint k sits where link k-1 ends (the first one on the base, at the first midpoint),
+        # at the offset as the URDF writes it: that is the model Pinocchio and the numeric code
+        # use (12 significant digits; the rounding, < 5e-12 relative, adds up to 3e-13 m along
+        # the 0.34 m khan preset, which the tests would see).
+        exact = chain.joint_arc_lengths[0] if k == 0 else chain.link_lengths[k - 1]
+        offset = float(_fmt(exact))
         origin = origin + offset * columns[2]
         for a in range(d):
             angle = q[k * d + a]
@@ -519,7 +525,7 @@ def _forward_kinematics(chain: PRBChain, q: ca.SX) -> tuple[list[ca.SX], list[ca
 
 
 def _quaternion_product(p: tuple, r: tuple) -> tuple:
-    """Hamilton product of quaternions given as (w, x, y, z)."""
+    """Hamilton product of quaternions given as (w, x, y, z); components may be rows of many."""
     pw, px, py, pz = p
     rw, rx, ry, rz = r
     return (
@@ -530,67 +536,72 @@ def _quaternion_product(p: tuple, r: tuple) -> tuple:
     )
 
 
-def _joint_strains(chain: PRBChain, q: ca.SX) -> list[ca.SX]:
-    """Strain psi = 2 vec(Q_x Q_y Q_z) of every joint (:mod:`models.strain`), each (3,)."""
-    d = chain.dof_per_joint
-    strains = []
-    for k in range(chain.n_links):
-        quaternion = (1.0, 0.0, 0.0, 0.0)
-        for a in range(d):
-            half = 0.5 * q[k * d + a]
-            factor = [ca.cos(half), 0.0, 0.0, 0.0]
-            factor[1 + a] = ca.sin(half)
-            quaternion = _quaternion_product(quaternion, tuple(factor))
-        strains.append(2.0 * ca.vertcat(*quaternion[1:]))
-    return strains
+def _joint_strains(chain: PRBChain, q: ca.SX) -> ca.SX:
+    """Strain psi = 2 vec(Q_x Q_y Q_z) of every joint (:mod:`models.strain`), (3, n_links).
+
+    Vectorized over the joints: each quaternion component is a column of all joints.
+    """
+    n, d = chain.n_links, chain.dof_per_joint
+    half = 0.5 * ca.reshape(q, d, n)  # column k: the angles of joint k
+    zero = ca.SX.zeros(1, n)
+    quaternion = (ca.SX.ones(1, n), zero, zero, zero)
+    for a in range(d):
+        factor = [ca.cos(half[a, :]), zero, zero, zero]
+        factor[1 + a] = ca.sin(half[a, :])
+        quaternion = _quaternion_product(quaternion, tuple(factor))
+    return 2.0 * ca.vertcat(*quaternion[1:])
 
 
-def _elastic_energy(chain: PRBChain, psi: list[ca.SX]) -> ca.SX:
-    """Stored energy 1/2 sum_k psi_k^T K_k psi_k [J]."""
-    energy = ca.SX(0.0)
-    for k, strain in enumerate(psi):
-        energy += 0.5 * ca.dot(ca.DM(chain.joint_stiffness[k]), strain * strain)
-    return energy
+def _elastic_energy(chain: PRBChain, psi: ca.SX) -> ca.SX:
+    """Stored energy 1/2 sum_k psi_k^T K_k psi_k [J] (K diagonal)."""
+    return 0.5 * ca.sum1(ca.sum2(ca.DM(chain.joint_stiffness.T) * psi * psi))
 
 
-def _tendon_segment_length(chain: PRBChain, j: int, k: int, psi: ca.SX) -> ca.SX:
-    """Path length of tendon j over segment k, |h e3 + psi x r + h omega e3 x r| [m]."""
-    h = chain.segment_lengths[k]
-    offset = ca.DM(chain.tendon_offsets[j, k])
-    e3 = ca.DM([0.0, 0.0, 1.0])
-    helix = h * chain.tendon_angle_rates[j, k] * ca.cross(e3, offset)
-    return ca.norm_2(h * e3 + ca.cross(psi, ca.SX(offset)) + helix)
+def _tendon_segment_lengths(chain: PRBChain, j: int, psi: ca.SX) -> ca.SX:
+    """Path lengths of tendon j over the segments it runs through, (1, m) [m].
+
+    Per segment, |h e3 + psi x r + h omega e3 x r| with r the channel offset in the joint frame.
+    """
+    crossed = np.nonzero(chain.tendon_crosses[j])[0]
+    h = chain.segment_lengths[crossed][:, None]
+    offsets = chain.tendon_offsets[j, crossed]  # (m, 3)
+    e3 = np.array([0.0, 0.0, 1.0])
+    # The part that does not depend on q: the straight segment and the helix's own advance.
+    constant = h * e3 + h * chain.tendon_angle_rates[j, crossed][:, None] * np.cross(e3, offsets)
+    vectors = ca.DM(constant.T) + ca.cross(psi[:, crossed.tolist()], ca.DM(offsets.T))
+    return ca.sqrt(ca.sum1(vectors * vectors))
 
 
-def _tendon_work(chain: PRBChain, psi: list[ca.SX], tensions: ca.SX) -> ca.SX:
+def _tendon_work(chain: PRBChain, psi: ca.SX, tensions: ca.SX) -> ca.SX:
     """Sum over tendons and the segments they run through of T_jk l_jk [J]."""
     work = ca.SX(0.0)
-    for j, k in zip(*np.nonzero(chain.tendon_crosses), strict=True):
-        work += tensions[j, k] * _tendon_segment_length(chain, j, k, psi[k])
+    for j in range(chain.catheter.n_tendons):
+        crossed = np.nonzero(chain.tendon_crosses[j])[0].tolist()
+        work += ca.dot(tensions[j, crossed], _tendon_segment_lengths(chain, j, psi))
     return work
 
 
-def _segment_tensions(chain: PRBChain, psi: list[ca.SX], proximal: ca.SX) -> ca.SX:
+def _segment_tensions(chain: PRBChain, psi: ca.SX, proximal: ca.SX) -> ca.SX:
     """Capstan tensions at the segment midpoints, (n_tendons, n_links) [N].
 
     T_jk = T_j0 exp(-mu_j (sum_{i<k} w_ji + w_jk / 2)) with the smoothed wrap angle of
     :func:`models.tendons.tendon_state` (same smoothing constant, so the same numbers).
     """
-    n_t, n = chain.catheter.n_tendons, chain.n_links
-    out = ca.SX.zeros(n_t, n)
-    h, rates = chain.segment_lengths, chain.tendon_angle_rates
-    for j in range(n_t):
-        mu = chain.tendon_friction[j]
-        accumulated = ca.SX(0.0)
-        for k in np.nonzero(chain.tendon_crosses[j])[0]:
-            if mu > 0.0:
-                helix_bend = h[k] * np.sqrt(chain.tendon_offset_squares[j, k]) * rates[j, k] ** 2
-                norm = ca.sqrt(psi[k][0] ** 2 + psi[k][1] ** 2 + helix_bend**2 + _WRAP_EPS**2)
-                wrap = norm - _WRAP_EPS
-                out[j, k] = proximal[j] * ca.exp(-mu * (accumulated + 0.5 * wrap))
-                accumulated = accumulated + wrap
-            else:
-                out[j, k] = proximal[j]
+    out = ca.SX.zeros(chain.catheter.n_tendons, chain.n_links)
+    for j, mu in enumerate(chain.tendon_friction):
+        crossed = np.nonzero(chain.tendon_crosses[j])[0]
+        if mu == 0.0:
+            out[j, crossed.tolist()] = ca.repmat(proximal[j], 1, len(crossed))
+            continue
+        # The helix's own turning per segment: h |r| omega^2 (curvature of a helix times h).
+        helix_bend = (
+            chain.segment_lengths[crossed]
+            * np.sqrt(chain.tendon_offset_squares[j, crossed])
+            * chain.tendon_angle_rates[j, crossed] ** 2
+        )
+        bend = psi[0, crossed.tolist()] ** 2 + psi[1, crossed.tolist()] ** 2
+        wrap = ca.sqrt(bend + ca.DM(helix_bend**2 + _WRAP_EPS**2).T) - _WRAP_EPS
+        out[j, crossed.tolist()] = proximal[j] * ca.exp(-mu * (ca.cumsum(wrap) - 0.5 * wrap))
     return out
 
 

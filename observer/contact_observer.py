@@ -68,7 +68,7 @@ from .qp import QPSolver
 #: Gauss-Newton stops when the next step would change chi^2 by less than this fraction of it
 #: [-] (statistically irrelevant: one unit of chi^2 is one standard deviation of one
 #: observation) ...
-_DECREMENT_TOL = 1e-6
+_DECREMENT_TOL = 1e-4
 #: ... plus this floor [-] (for noise-free data, where chi^2 itself goes to zero: 1e-16 is a
 #: step of 1e-8 standard deviations) ...
 _DECREMENT_FLOOR = 1e-16
@@ -405,6 +405,11 @@ class ContactObserver:
         n_c, n_t = len(arc_lengths), self.catheter.n_tendons
         length = self.catheter.length
         lin = None
+        # Arc-length trust radius per contact [m]: a contact's position has a kink at every
+        # joint of the chain (the tangent turns there), so a contact whose optimum sits near a
+        # joint would hop across it forever; each reversal of its step halves its radius.
+        trust = np.full(n_c, self._trust_arc_length)
+        last_ds = np.zeros(n_c)
         for iteration in range(1, max_iterations + 1):
             lin = self._linearize(context, q, tensions, arc_lengths, forces)
             if lin is None:
@@ -423,8 +428,8 @@ class ContactObserver:
                 if self.fixed_locations:
                     lb[k] = ub[k] = 0.0
                 else:
-                    lb[k] = max(-arc_lengths[c], -self._trust_arc_length)
-                    ub[k] = min(length - arc_lengths[c], self._trust_arc_length)
+                    lb[k] = max(-arc_lengths[c], -trust[c])
+                    ub[k] = min(length - arc_lengths[c], trust[c])
             lb[4 * n_c :] = -tensions
             result = self.qp.solve(P, g, G_rows, h_rows, lb, ub)
             if not result.ok:
@@ -446,6 +451,9 @@ class ContactObserver:
             ):
                 return self._fit_from(lin, q, tensions, arc_lengths, forces, True, iteration)
             q = q - Zr - ZG @ step
+            ds = step[3 : 4 * n_c : 4]
+            trust[ds * last_ds < 0.0] *= 0.5
+            last_ds = ds
             for c in range(n_c):
                 forces[c] = forces[c] + step[4 * c : 4 * c + 3]
                 arc_lengths[c] = float(np.clip(arc_lengths[c] + step[4 * c + 3], 0.0, length))

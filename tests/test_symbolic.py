@@ -20,13 +20,14 @@ from models.strain import joint_strain
 from models.symbolic import SymbolicChain
 from models.tendons import tendon_state
 
-#: Positions [m]. Both sides multiply n_links rotations in double precision (rounding about
-#: 1e-16 m on chains of 0.06-0.34 m), and Pinocchio reads link offsets from a URDF written with
-#: 12 significant digits, which moves a point by at most 5e-13 * L < 2e-13 m. A wrong axis,
-#: offset or link assignment shows up at >= 1e-6 m at 0.05 rad per joint.
-POSITION_ATOL = 1e-12
-#: Rotation entries [-]: the same rounding, without the length factor.
-ROTATION_ATOL = 1e-12
+#: Positions [m]. Both sides multiply n_links rotations in double precision from the same link
+#: offsets (those of the URDF, 12 significant digits): rounding is at most about n * eps * L =
+#: 4e-15 m for 50 links on 0.34 m (measured: 0, the same operations in the same order). Tight
+#: enough to see offsets that are not rounded as the URDF rounds them (3e-13 m on khan) and any
+#: wrong axis, offset or link assignment (>= 1e-6 m at 0.05 rad per joint).
+POSITION_ATOL = 1e-13
+#: Rotation entries [-]: rounding n * eps ~ 1e-14 for 50 links, with the same margin.
+ROTATION_ATOL = 1e-13
 #: Relative to the largest entry, for strains, curvatures, tensions, residuals and tangents: the
 #: two sides evaluate the same closed-form expressions in a different order (CasADi's automatic
 #: derivatives against hand-written ones), so they agree to rounding, about 1e-15; 1e-12 leaves
