@@ -58,11 +58,13 @@ from models import (
     PointLoad,
     PRBChain,
     StaticsSolver,
+    SymbolicChain,
     tension_jacobian,
 )
 
 from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
+from .nlp import ExactConeRefinement
 from .qp import QPSolver
 
 #: Gauss-Newton stops when the next step would change chi^2 by less than this fraction of it
@@ -199,6 +201,7 @@ class _Fit:
     iterations: int
     failed: bool = False
     search_incomplete: bool = False
+    refinement_failure: str = ""
     # For contact proposals: linearization at the solution.
     factor: tuple | None = None
     jacobian: np.ndarray | None = None  # measurement Jacobian C (m, nv)
@@ -229,6 +232,10 @@ class ContactObserver:
         max_condition: Largest condition number of the normal matrix for status ``ok``.
         contact_locations: Arc lengths where contacts may act, if known (e.g. ``[L]`` for a
             tip contact) [m]; their locations are then not estimated. ``None``: anywhere.
+        refinement: ``"qp"``: Gauss-Newton with linearized cones (fast); ``"nlp"``: then
+            refine the selected contacts with the exact cones in a CasADi/IPOPT NLP
+            (:mod:`observer.nlp`; milliseconds more per frame, plus a build per contact
+            structure).
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -249,6 +256,7 @@ class ContactObserver:
         max_iterations: int = 30,
         max_condition: float = 1e12,
         contact_locations: np.ndarray | list[float] | None = None,
+        refinement: str = "qp",
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -292,6 +300,12 @@ class ContactObserver:
             except ModelError as error:
                 raise InputError(str(error)) from error
             self.fixed_locations = True
+        if refinement not in ("qp", "nlp"):
+            raise InputError(f'refinement: expected "qp" or "nlp", got {refinement!r}')
+        self.refinement = refinement
+        self._exact = (
+            ExactConeRefinement(SymbolicChain(self.chain), gravity) if refinement == "nlp" else None
+        )
         self._trust_arc_length = float(np.max(self.chain.link_lengths))  # [m] per iteration
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
@@ -363,6 +377,8 @@ class ContactObserver:
             fit = self._refine(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
             fit.search_incomplete = incomplete
             iterations += fit.iterations
+        if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
+            fit = self._refine_exact(context, fit)
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
         if not fit.failed and fit.converged:
             self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
@@ -568,6 +584,39 @@ class ContactObserver:
             "chi2": float(e @ e + prior @ prior),
         }
 
+    def _refine_exact(self, context, fit: _Fit) -> _Fit:  # noqa: ANN001
+        """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
+        positions = fit.configuration.positions(np.array(fit.arc_lengths))
+        cones = []
+        for point in positions:
+            surface = self._surface_of(point)
+            if surface is None:
+                cones.append((None, self.friction_coefficient))
+            else:
+                mu = self.surfaces[surface].friction_coefficient
+                mu = self.friction_coefficient if mu is None else mu
+                cones.append((self.surfaces[surface].normal, mu))
+        result = self._exact.solve(
+            context.model,
+            context.tensions,
+            context.tension_std,
+            (fit.q, fit.tensions, np.array(fit.forces), np.array(fit.arc_lengths)),
+            cones,
+            self.fixed_locations,
+        )
+        if not result.success:
+            fit.refinement_failure = f"NLP refinement failed: IPOPT {result.message}"
+            return fit
+        arc_lengths = [float(x) for x in result.arc_lengths]
+        forces = list(result.forces)
+        lin = self._linearize(context, result.q, result.tensions, arc_lengths, forces)
+        if lin is None:
+            fit.refinement_failure = "NLP refinement: the linearization at its solution failed"
+            return fit
+        return self._fit_from(
+            lin, result.q, result.tensions, arc_lengths, forces, True, fit.iterations
+        )
+
     def _cone_constraints(self, forces, tangents, points, n_params):  # noqa: ANN001, ANN202
         """Linearized friction cones as rows of ``G dtheta <= h``."""
         rows, bounds = [], []
@@ -771,6 +820,8 @@ class ContactObserver:
         elif not fit.converged:
             status = EstimateStatus.NOT_CONVERGED
             message = f"Gauss-Newton did not converge in {self.max_iterations} iterations"
+        elif fit.refinement_failure:
+            status, message = EstimateStatus.SOLVER_FAILED, fit.refinement_failure
         elif fit.search_incomplete:
             status = EstimateStatus.NOT_CONVERGED
             message = (

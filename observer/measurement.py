@@ -213,6 +213,11 @@ class MeasurementModel:
         self.size = int(self._keep.sum())
 
     @property
+    def keep(self) -> np.ndarray:
+        """Which components of the full measurement vector are observed (finite std), bool."""
+        return self._keep
+
+    @property
     def layout(self) -> bytes:
         """What the predictions depend on (arc lengths, observed components), as a key."""
         m = self.measurement

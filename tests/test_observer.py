@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from models import PointLoad, presets
+from models import Configuration, PointLoad, presets
 from observer import (
     ContactObserver,
     EstimateStatus,
@@ -265,3 +265,44 @@ def test_qp_backend_not_installed():
 def test_unknown_qp_backend():
     with pytest.raises(InputError, match="unknown backend"):
         ContactObserver(presets.yaftian(), qp_solver="nonsense")
+
+
+def test_invalid_refinement():
+    with pytest.raises(InputError, match="refinement"):
+        ContactObserver(presets.yaftian(), refinement="sqp")
+
+
+def test_nlp_refinement_is_exact_on_noise_free_data():
+    catheter = presets.yaftian()
+    force = np.array([-0.2, 0.0, -0.02])
+    shape = own_model_measurement(catheter, [0.6, 0.0], [(catheter.length, force)])
+    observer = ContactObserver(
+        catheter, max_contacts=1, contact_locations=[catheter.length], refinement="nlp"
+    )
+    estimate = observer.estimate([0.6, 0.0], shape)
+    assert estimate.status is EstimateStatus.OK, estimate.message
+    # IPOPT's tolerance 1e-10 on the scaled KKT conditions: forces to a few 1e-9 N.
+    np.testing.assert_allclose(estimate.contacts[0].force, force, atol=1e-7)
+
+
+def test_nlp_refinement_meets_the_exact_wall_cone():
+    # The data's tip force has an axial part of 0.6 of its lateral part, outside the friction
+    # cone mu = 0.3: the estimate must lie on the exact cone, |f.t| = mu |f_perp| (the QP's
+    # linearized cone reaches it only at the lateral direction it was linearized about).
+    catheter = presets.yaftian()
+    chain = catheter.discretize(50)
+    tangent = chain.solve_statics([0.6, 0.0]).tangents([catheter.length])[0]
+    normal = np.cross([0.0, 1.0, 0.0], tangent)
+    shape = own_model_measurement(
+        catheter, [0.6, 0.0], [(catheter.length, 0.2 * normal + 0.12 * tangent)]
+    )
+    observer = ContactObserver(
+        catheter, max_contacts=1, contact_locations=[catheter.length], refinement="nlp"
+    )
+    estimate = observer.estimate([0.6, 0.0], shape)
+    assert estimate.status is EstimateStatus.OK, estimate.message
+    force = estimate.contacts[0].force
+    t = Configuration(chain, estimate.q).tangents([catheter.length])[0]
+    ratio = abs(force @ t) / np.linalg.norm(lateral(force, t))
+    # IPOPT meets its constraints to about 1e-10 of their scale.
+    assert abs(ratio - 0.3) < 1e-6, f"axial/lateral {ratio:.8f}, expected the cone's 0.3"

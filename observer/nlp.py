@@ -1,0 +1,252 @@
+r"""Exact-cone refinement of a contact fit: a CasADi NLP solved by IPOPT.
+
+The Gauss-Newton fit of :mod:`observer.contact_observer` linearizes the friction cones; this
+refinement solves the same estimation problem with the exact ones, starting from that fit and
+keeping its contacts on the links where it found them:
+
+.. math::
+
+    \min_{q, T, f_c, s_c} \|W (h(q) - y)\|^2 + \|(T - T_{meas}) / \sigma_T\|^2
+    \quad \text{s.t.} \quad r(q; T, \{s_c, f_c\}) = 0, \quad f_c \in \mathcal{K}_c,
+
+with :math:`h` and :math:`r` from :class:`models.SymbolicChain` (CasADi expressions that equal
+Pinocchio's kinematics and the numeric statics). Cones:
+
+- unknown environment (the force enters through the wall):
+  :math:`(f \cdot t)^2 \le \mu^2 (|f|^2 - (f \cdot t)^2)`, :math:`t` the contact's tangent;
+- known surface with normal :math:`n`: :math:`f \cdot n \ge 0` and
+  :math:`|f|^2 - (f \cdot n)^2 \le \mu^2 (f \cdot n)^2`.
+
+The tip-orientation residual uses :math:`\mathrm{vee}(E - E^T)/2` with
+:math:`E = R(q) R_{meas}^T` in place of the rotation vector of :math:`E` (they differ by
+third-order terms of the residual angle, about 1e-6 of it at the 0.5 deg of a tracker).
+
+One NLP is built per contact structure (links, surfaces, measurement layout) and kept for the
+frames that share it: building costs tens of milliseconds to seconds, solving a few
+milliseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from models import SymbolicChain
+
+from .measurement import MeasurementModel
+
+__all__ = ["ExactConeRefinement", "RefinementResult"]
+
+#: IPOPT tolerance [-] on the scaled KKT conditions: the Gauss-Newton start is already close,
+#: and 1e-10 keeps the exactness on noise-free data at the level of the Gauss-Newton fit.
+_IPOPT_TOLERANCE = 1e-10
+#: IPOPT iterations allowed [-]: from a converged Gauss-Newton start, 5-20 are typical.
+_IPOPT_ITERATIONS = 100
+#: Structures kept built [-] (each holds a compiled NLP).
+_CACHE_SIZE = 8
+
+
+@dataclass
+class RefinementResult:
+    """Outcome of one NLP refinement.
+
+    Attributes:
+        success: Whether IPOPT reported an optimal (or acceptable) point.
+        message: IPOPT's return status.
+        q: Joint angles [rad].
+        tensions: Proximal tensions [N].
+        forces: Contact forces, base frame, (C, 3) [N].
+        arc_lengths: Contact arc lengths (C,) [m].
+        iterations: IPOPT iterations.
+    """
+
+    success: bool
+    message: str
+    q: np.ndarray
+    tensions: np.ndarray
+    forces: np.ndarray
+    arc_lengths: np.ndarray
+    iterations: int
+
+
+class ExactConeRefinement:
+    """Builds and solves the exact-cone NLP for a chain.
+
+    Args:
+        symbolic: CasADi expressions of the observer's chain.
+        gravity: Gravity in the base frame [m/s^2], or ``None``.
+    """
+
+    def __init__(self, symbolic: SymbolicChain, gravity: np.ndarray | None = None) -> None:
+        self.symbolic = symbolic
+        self.gravity = gravity
+        self._solvers: dict = {}
+
+    def solve(
+        self,
+        model: MeasurementModel,
+        tensions_measured: np.ndarray,
+        tension_std: np.ndarray,
+        start: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        cones: list[tuple[np.ndarray | None, float]],
+        fixed_locations: bool,
+    ) -> RefinementResult:
+        """Refine a fit.
+
+        Args:
+            model: The frame's measurement model (targets and weights).
+            tensions_measured: Measured proximal tensions (n_tendons,) [N].
+            tension_std: Their standard deviations (n_tendons,) [N].
+            start: ``(q, tensions, forces (C, 3), arc_lengths (C,))`` of the Gauss-Newton fit.
+            cones: Per contact ``(normal, mu)``: ``normal`` of its known surface (or ``None``
+                for the wall cone about the tangent) and the friction coefficient [-].
+            fixed_locations: Keep the arc lengths (known contact locations).
+
+        Returns:
+            The refined point and IPOPT's verdict.
+        """
+        q0, t0, f0, s0 = (np.asarray(x, dtype=float) for x in start)
+        f0 = f0.reshape(-1, 3)
+        links = self.symbolic.links_at(s0) if len(s0) else ()
+        surfaces = tuple(None if n is None else tuple(np.round(n, 12)) for n, _ in cones)
+        mus = tuple(float(mu) for _, mu in cones)
+        key = (links, surfaces, mus, fixed_locations, model.layout)
+        if key not in self._solvers:
+            if len(self._solvers) >= _CACHE_SIZE:
+                self._solvers.pop(next(iter(self._solvers)))
+            self._solvers[key] = self._build(model, links, cones, fixed_locations)
+        solver, lbx, ubx, lbg, ubg, sizes = self._solvers[key]
+        nv, nt, n_c, n_s = sizes
+        x0 = np.concatenate([q0, t0, f0.ravel(), s0 if n_s else []])
+        rotation = (
+            model.measurement.tip_rotation
+            if model.measurement.tip_rotation is not None
+            else np.eye(3)
+        )
+        p = np.concatenate(
+            [
+                model.targets,
+                model.weights,
+                tensions_measured,
+                1.0 / tension_std,
+                s0 if not n_s else [],
+                rotation.ravel(order="F"),
+            ]
+        )
+        lower, upper = np.array(lbx, dtype=float), np.array(ubx, dtype=float)
+        x0 = np.clip(x0, lower, upper)
+        result = solver(x0=x0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        x = np.array(result["x"]).ravel()
+        status = str(stats.get("return_status", "unknown"))
+        success = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+        forces = x[nv + nt : nv + nt + 3 * n_c].reshape(n_c, 3)
+        arc_lengths = x[nv + nt + 3 * n_c :] if n_s else s0.copy()
+        return RefinementResult(
+            success=success and bool(np.all(np.isfinite(x))),
+            message=status,
+            q=x[:nv],
+            tensions=x[nv : nv + nt],
+            forces=forces,
+            arc_lengths=arc_lengths,
+            iterations=int(stats.get("iter_count", -1)),
+        )
+
+    # ------------------------------------------------------------------ building
+    def _build(self, model, links, cones, fixed_locations):  # noqa: ANN001, ANN202
+        sym = self.symbolic
+        chain = sym.chain
+        nv, nt, n_c = chain.nv, chain.catheter.n_tendons, len(links)
+        n_s = 0 if fixed_locations else n_c
+        q = ca.SX.sym("q", nv)
+        tensions = ca.SX.sym("T", nt)
+        forces = ca.SX.sym("f", 3, n_c)
+        s_var = ca.SX.sym("s", n_s)
+        m = model.size
+        targets, weights = ca.SX.sym("y", m), ca.SX.sym("w", m)
+        t_meas, t_weight = ca.SX.sym("Tm", nt), ca.SX.sym("wT", nt)
+        s_fixed = ca.SX.sym("s_fixed", n_c - n_s)
+        rotation_meas = ca.SX.sym("R_meas", 3, 3)
+        s_contacts = s_var if n_s else s_fixed
+
+        predicted = ca.vertcat(*self._predictions(model, q, rotation_meas))
+        misfit = weights * (predicted - targets)
+        prior = t_weight * (tensions - t_meas)
+        objective = ca.sumsqr(misfit) + ca.sumsqr(prior)
+
+        constraints, lbg, ubg = [], [], []
+        if n_c:
+            residual = sym.residual_function(links, gravity=self.gravity)
+            r = residual(q, tensions, forces, s_contacts)
+        else:
+            residual = sym.residual_function((), gravity=self.gravity)
+            r = residual(q, tensions, ca.SX(3, 0), ca.SX(0, 1))
+        constraints.append(r)
+        lbg += [0.0] * nv
+        ubg += [0.0] * nv
+        _, rotations = sym.link_frames(q)
+        for c, (normal, mu) in enumerate(cones):
+            f = forces[:, c]
+            if normal is None:
+                link = links[c]
+                tangent = rotations[link][:, 2] if link >= 0 else ca.DM([0.0, 0.0, 1.0])
+                axial = ca.dot(f, tangent)
+                constraints.append(axial**2 - mu**2 * (ca.dot(f, f) - axial**2))
+                lbg.append(-ca.inf)
+                ubg.append(0.0)
+            else:
+                n = ca.DM(np.asarray(normal, dtype=float))
+                pressing = ca.dot(f, n)
+                constraints += [pressing, ca.dot(f, f) - (1.0 + mu**2) * pressing**2]
+                lbg += [0.0, -ca.inf]
+                ubg += [ca.inf, 0.0]
+        x = ca.vertcat(q, tensions, ca.vec(forces), s_var)
+        p = ca.vertcat(targets, weights, t_meas, t_weight, s_fixed, ca.vec(rotation_meas))
+        nlp = {"x": x, "p": p, "f": objective, "g": ca.vertcat(*constraints)}
+        options = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": _IPOPT_TOLERANCE,
+            "ipopt.max_iter": _IPOPT_ITERATIONS,
+            # The Gauss-Newton start is close to the solution: a small barrier start keeps
+            # IPOPT from pushing it away from active cones.
+            "ipopt.mu_init": 1e-8,
+            "ipopt.warm_start_init_point": "yes",
+        }
+        solver = ca.nlpsol("contact_refinement", "ipopt", nlp, options)
+        lbx = [-np.inf] * nv + [0.0] * nt + [-np.inf] * (3 * n_c)
+        ubx = [np.inf] * (nv + nt + 3 * n_c)
+        if n_s:
+            lower, upper = sym.arc_length_bounds(links)
+            lbx += list(np.maximum(lower, 0.0))
+            ubx += list(np.minimum(upper, chain.catheter.length))
+        return solver, lbx, ubx, lbg, ubg, (nv, nt, n_c, n_s)
+
+    def _predictions(self, model: MeasurementModel, q: ca.SX, rotation_meas: ca.SX) -> list:
+        """Predicted observed components, in the order and selection of ``model``."""
+        sym = self.symbolic
+        measurement = model.measurement
+        parts = []
+        if measurement.arc_lengths is not None:
+            points = sym.point_function(sym.links_at(measurement.arc_lengths))
+            parts.append(ca.vec(points(q, measurement.arc_lengths)))  # x1 y1 z1 x2 ...
+        if measurement.curvature_arc_lengths is not None:
+            curvature = sym.curvature_function(measurement.curvature_arc_lengths)(q)
+            parts.append(ca.vec(curvature[:2, :]))
+        length = sym.chain.catheter.length
+        if measurement.tip_position is not None:
+            parts.append(sym.point_function(sym.links_at([length]))(q, [length]))
+        if measurement.tip_rotation is not None:
+            error = sym.tip_rotation(q) @ rotation_meas.T
+            parts.append(
+                0.5
+                * ca.vertcat(
+                    error[2, 1] - error[1, 2], error[0, 2] - error[2, 0], error[1, 0] - error[0, 1]
+                )
+            )
+        full = ca.vertcat(*parts)
+        keep = np.flatnonzero(model.keep)
+        return [full[int(i)] for i in keep]
