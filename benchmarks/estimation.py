@@ -95,6 +95,8 @@ def accuracy(n_frames: int) -> None:
     frames = scenarios.yaftian_tip_frames(n_frames, rng)
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
     row("Yaftian tip, 32 positions", "lateral <= 3 mN", score(obs, frames))
+    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, refinement="nlp")
+    row("  same, exact-cone NLP refinement", "lateral <= 3 mN", score(obs, frames))
     frames = scenarios.yaftian_tip_frames(n_frames, rng, positions=False, curvatures=True)
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
     row("Yaftian tip, 32 FBG curvatures", "lateral <= 1 mN", score(obs, frames))
@@ -102,6 +104,8 @@ def accuracy(n_frames: int) -> None:
     frames = scenarios.back_tip_frames(n_frames, rng)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length])
     row("Back 4 tendons, 3D tip, 32 positions", "lateral <= 3 mN", score(obs, frames))
+    obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length], refinement="nlp")
+    row("  same, exact-cone NLP refinement", "lateral <= 3 mN", score(obs, frames))
     frames = scenarios.back_wall_frames(n_frames, rng)
     wall = Surface(point=np.zeros(3), normal=scenarios.WALL_NORMAL, capture_distance=1.0)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length], surfaces=[wall])
@@ -112,6 +116,11 @@ def accuracy(n_frames: int) -> None:
     frames = scenarios.multi_contact_frames(n_frames, rng, curvatures=True)
     obs = ContactObserver(scenarios.long_catheter(), max_contacts=3)
     row("1-3 unknown contacts, 120 mm, FBG + pos.", "loc<=1mm lat<=10mN n>=95%", score(obs, frames))
+    free_space(max(n_frames, 200), rng)
+
+
+def free_space(n_frames: int, rng: np.random.Generator) -> None:
+    """False contacts in free space (0.5 % of 200 frames is one frame)."""
     catheter = scenarios.long_catheter()
     obs = ContactObserver(catheter, max_contacts=3)
     alarms = 0

@@ -139,7 +139,9 @@ class ExactConeRefinement:
         x0 = np.clip(x0, lower, upper)
         result = solver(x0=x0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
         stats = solver.stats()
-        x = np.array(result["x"]).ravel()
+        # IPOPT relaxes bounds by about 1e-8 of their scale: put the point back inside (a
+        # tension of -1e-8 N is not a valid input of the statics).
+        x = np.clip(np.array(result["x"]).ravel(), lower, upper)
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
         forces = x[nv + nt : nv + nt + 3 * n_c].reshape(n_c, 3)

@@ -283,6 +283,11 @@ def test_nlp_refinement_is_exact_on_noise_free_data():
     assert estimate.status is EstimateStatus.OK, estimate.message
     # IPOPT's tolerance 1e-10 on the scaled KKT conditions: forces to a few 1e-9 N.
     np.testing.assert_allclose(estimate.contacts[0].force, force, atol=1e-7)
+    # Noisy independent data: IPOPT ends slightly outside its bounds (tensions of -1e-8 N),
+    # which must not turn a good solve into a failure.
+    for frame in yaftian_tip_frames(3, np.random.default_rng(2)):
+        estimate = observer.estimate(frame.tensions, frame.shape)
+        assert estimate.status is EstimateStatus.OK, estimate.message
 
 
 def test_nlp_refinement_meets_the_exact_wall_cone():
