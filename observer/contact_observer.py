@@ -234,8 +234,8 @@ class ContactObserver:
             tip contact) [m]; their locations are then not estimated. ``None``: anywhere.
         refinement: ``"qp"``: Gauss-Newton with linearized cones (fast); ``"nlp"``: then
             refine the selected contacts with the exact cones in a CasADi/IPOPT NLP
-            (:mod:`observer.nlp`; milliseconds more per frame, plus a build per contact
-            structure).
+            (:mod:`observer.nlp`; about 0.1-0.3 s more per frame at 50 links, plus a few
+            seconds to build per contact structure).
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
