@@ -613,9 +613,11 @@ class ContactObserver:
         if lin is None:
             fit.refinement_failure = "NLP refinement: the linearization at its solution failed"
             return fit
-        return self._fit_from(
+        refined = self._fit_from(
             lin, result.q, result.tensions, arc_lengths, forces, True, fit.iterations
         )
+        refined.search_incomplete = fit.search_incomplete  # the contact set is unchanged
+        return refined
 
     def _cone_constraints(self, forces, tangents, points, n_params):  # noqa: ANN001, ANN202
         """Linearized friction cones as rows of ``G dtheta <= h``."""
