@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._validation import finite_array, nonnegative_float
+from .exceptions import ParameterError
 
-__all__ = ["PointLoad"]
+if TYPE_CHECKING:
+    from .chain import PRBChain
+
+__all__ = ["PointLoad", "check_loads"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,3 +51,24 @@ class PointLoad:
             f"PointLoad(arc_length={self.arc_length:g}, force={self.force.tolist()}, "
             f"moment={self.moment.tolist()}, frame={frame})"
         )
+
+
+def check_loads(chain: PRBChain, loads: object) -> tuple[tuple[PointLoad, ...], np.ndarray]:
+    """Validate loads for a chain: one :class:`PointLoad` or a sequence of them, on the body.
+
+    Returns:
+        The loads as a tuple, and their arc lengths (N,) [m].
+
+    Raises:
+        ParameterError: On an entry that is not a PointLoad, or an arc length outside [0, L].
+    """
+    if isinstance(loads, PointLoad):
+        loads = (loads,)
+    loads = tuple(loads)  # type: ignore[arg-type]
+    for i, load in enumerate(loads):
+        if not isinstance(load, PointLoad):
+            raise ParameterError(f"loads[{i}]: expected a PointLoad, got {load!r}")
+    s = chain.check_arc_lengths(
+        np.array([load.arc_length for load in loads], dtype=float), "loads[].arc_length"
+    )
+    return loads, s

@@ -40,7 +40,7 @@ from .chain import PRBChain
 from .configuration import Configuration
 from .exceptions import ConvergenceError, ParameterError
 from .kinematics import proximal_mask, wrench_torques
-from .loads import PointLoad
+from .loads import PointLoad, check_loads
 from .strain import joint_strain
 from .tendons import tendon_state
 
@@ -262,15 +262,7 @@ class StaticsSolver:
         """Validate the inputs of a solve (see :meth:`solve`)."""
         chain = self.chain
         tension = chain.check_tensions(tensions)
-        if isinstance(loads, PointLoad):
-            loads = (loads,)
-        loads = tuple(loads)
-        for i, load in enumerate(loads):
-            if not isinstance(load, PointLoad):
-                raise ParameterError(f"loads[{i}]: expected a PointLoad, got {load!r}")
-        s = chain.check_arc_lengths(
-            np.array([load.arc_length for load in loads], dtype=float), "loads[].arc_length"
-        )
+        loads, s = check_loads(chain, loads)
         g = None if gravity is None else finite_array(gravity, "gravity", [3])
         if g is not None and not np.any(g):
             g = None

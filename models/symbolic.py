@@ -74,7 +74,7 @@ import numpy as np
 from ._validation import finite_array
 from .chain import PRBChain
 from .exceptions import ParameterError
-from .loads import PointLoad
+from .loads import PointLoad, check_loads
 from .tendons import _WRAP_EPS
 from .urdf import _fmt
 
@@ -397,15 +397,7 @@ class SymbolicChain:
         """
         q = finite_array(q, "q", [self.nv])
         tension = self.chain.check_tensions(tensions)
-        if isinstance(loads, PointLoad):
-            loads = (loads,)
-        loads = tuple(loads)
-        for i, load in enumerate(loads):
-            if not isinstance(load, PointLoad):
-                raise ParameterError(f"loads[{i}]: expected a PointLoad, got {load!r}")
-        s = self.chain.check_arc_lengths(
-            np.array([load.arc_length for load in loads], dtype=float), "loads[].arc_length"
-        )
+        loads, s = check_loads(self.chain, loads)
         function = self.residual_function(
             self.chain.link_index(s),
             gravity=gravity,
