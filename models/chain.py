@@ -87,6 +87,9 @@ class PRBChain:
         self.link_masses = self._link_masses()
         self._route_tendons()
         self._weight_cache: dict[bytes, np.ndarray] = {}
+        self._arc_length_cache: dict[bytes, np.ndarray] = {}
+        #: Pinocchio joint id of each link's frame, as Python ints (for fast lookups).
+        self.link_joint_ids = [int(i) for i in self.link_joint_id(np.arange(self.n_links))]
         for array in (
             self.segment_bounds,
             self.segment_lengths,
@@ -214,7 +217,26 @@ class PRBChain:
         return weights
 
     def check_arc_lengths(self, arc_lengths: object, name: str = "arc_lengths") -> np.ndarray:
-        """Validate arc lengths: finite, 1-D (or scalar), within [0, L]; return an (N,) array."""
+        """Validate arc lengths: finite, 1-D (or scalar), within [0, L]; return an (N,) array.
+
+        The result is read-only. Float arrays that passed before are recognised by content,
+        so that a shape queried at the same points frame after frame is checked only once.
+        """
+        known = isinstance(arc_lengths, np.ndarray) and arc_lengths.dtype == np.float64
+        if known:
+            key = arc_lengths.tobytes() + bytes([arc_lengths.ndim])
+            cached = self._arc_length_cache.get(key)
+            if cached is not None:
+                return cached
+        checked = self._check_arc_lengths(arc_lengths, name)
+        checked.setflags(write=False)
+        if known:
+            if len(self._arc_length_cache) >= 64:
+                self._arc_length_cache.clear()
+            self._arc_length_cache[key] = checked
+        return checked
+
+    def _check_arc_lengths(self, arc_lengths: object, name: str) -> np.ndarray:
         s = np.atleast_1d(finite_array(arc_lengths, name, [None] * np.ndim(arc_lengths)))
         if s.ndim != 1:
             raise ParameterError(f"{name}: expected a scalar or a 1-D array, got shape {s.shape}")

@@ -65,11 +65,9 @@ class LinkFrames:
 
 def link_frames(chain: PRBChain, data) -> LinkFrames:  # noqa: ANN001 - pinocchio.Data
     """Read the link placements from Pinocchio data after forward kinematics."""
-    ids = chain.link_joint_id(np.arange(chain.n_links))
-    placements = [data.oMi[int(i)] for i in ids]
-    origins = np.array([m.translation for m in placements])
-    rotations = np.array([m.rotation for m in placements])
-    return LinkFrames(origins, rotations)
+    placements = data.oMi
+    homogeneous = np.array([placements[i].homogeneous for i in chain.link_joint_ids])
+    return LinkFrames(homogeneous[:, :3, 3], homogeneous[:, :3, :3])
 
 
 def proximal_mask(chain: PRBChain, link: np.ndarray) -> np.ndarray:
