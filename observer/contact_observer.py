@@ -34,6 +34,11 @@ refined fit lowers :math:`\chi^2` significantly. Contacts whose force is not sig
 test with the force covariance) are dropped; contacts closer than ``merge_distance`` merge at
 their force-weighted arc length.
 
+Streaming. Each frame warm-starts from the previous one. Recent linearizations are kept: a
+frame whose parameters stay close is fitted on one of them (predictions affine in the
+parameters, one QP) and the fit is verified against the equilibrium residual and the
+kinematics at its parameters; see ``linearization_tolerance``.
+
 Honest outputs. The covariance of the parameters is the inverse of the Gauss-Newton normal
 matrix at the solution; directions the data do not determine (the axial force of a nearly
 straight catheter, two contacts too close to separate) show up as large variances, and a
@@ -80,6 +85,8 @@ _EQUILIBRIUM_TOL = 1e-6
 #: Gauss-Newton iterations for the previous frame's contacts before the contact set is
 #: questioned [-]: a streaming frame needs one or two; more means the contacts changed.
 _WARM_ITERATIONS = 6
+#: Recent linearizations kept for reuse in streaming [-].
+_ANCHORS = 4
 
 __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "Surface"]
 
@@ -164,6 +171,9 @@ class ContactEstimate:
         iterations: Gauss-Newton iterations in this call.
         solve_time: Wall time of the call [s].
         message: Why the status is not ``ok``, if it is not.
+        linearized: ``True`` if this frame reused an earlier frame's linearization (streaming,
+            see ``linearization_tolerance`` of :class:`ContactObserver`); ``q`` is then the
+            linear prediction of the equilibrium.
     """
 
     status: EstimateStatus
@@ -175,6 +185,7 @@ class ContactEstimate:
     iterations: int
     solve_time: float
     message: str = ""
+    linearized: bool = False
 
 
 @dataclass
@@ -209,6 +220,34 @@ class _Fit:
     sensitivity: np.ndarray | None = None  # S (m + nt, p), tension prior rows last
     augmented_residual: np.ndarray | None = None
     configuration: Configuration | None = None
+    linearization: dict | None = None  # the geometry at the solution
+    positions: np.ndarray | None = None  # contact positions, when there is no configuration
+
+
+@dataclass
+class _Anchor:
+    """A linearization reused across streaming frames: predictions affine in the parameters.
+
+    Parameters theta = (f_1, s_1, ..., f_n, s_n, T). At the point (q_b, theta_b), with the
+    equilibrium residual correction Z_r = H^-1 r and Z_G = H^-1 dr/dtheta, the equilibrium is
+    q(theta) = q_b - Z_r - Z_G (theta - theta_b) and the predictions are
+    h(theta) = h(q_b) - C Z_r - C Z_G (theta - theta_b), to first order.
+    """
+
+    structure: bytes  # MeasurementModel.structure it was made for
+    theta: np.ndarray  # (p,)
+    arc_lengths: np.ndarray  # contact arc lengths at the point [m]
+    q: np.ndarray  # q_b - Z_r [rad]
+    dq: np.ndarray  # -Z_G (nv, p)
+    h: np.ndarray  # h(q_b), unweighted (size,)
+    correction: np.ndarray  # -C Z_r (size,)
+    D: np.ndarray  # -C Z_G (size, p); zero columns for known locations
+    tip_rotation: np.ndarray  # at q_b (3, 3)
+    tangents: list
+    points: np.ndarray  # contact positions at the point (n_c, 3) [m]
+    point_rates: np.ndarray  # their derivatives (n_c, 3, p)
+    C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
+    factor: tuple  # LU of the tangent H at q_b
 
 
 class ContactObserver:
@@ -236,6 +275,15 @@ class ContactObserver:
             refine the selected contacts with the exact cones in a CasADi/IPOPT NLP
             (:mod:`observer.nlp`; about 0.1-0.3 s more per frame at 50 links, plus a few
             seconds to build per contact structure).
+        linearization_tolerance: Streaming shortcut [standard deviations]. A frame is first
+            fitted on a recent linearization (one small QP, no equilibrium solve), and that
+            fit is checked: at its parameters, the equilibrium residual and the kinematics
+            give the true predictions to second order, and the fit is kept if their
+            difference from the affine ones would shift the estimate by at most this many
+            standard deviations (0.1 adds 1 % to its variance). Otherwise the frame is
+            relinearized at the fit and refitted, and if that fails too, or the contact tests
+            (chi-square, Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
+            Such frames report ``linearized=True``. ``0`` fits every frame in full.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -257,6 +305,7 @@ class ContactObserver:
         max_condition: float = 1e12,
         contact_locations: np.ndarray | list[float] | None = None,
         refinement: str = "qp",
+        linearization_tolerance: float = 0.1,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -307,13 +356,22 @@ class ContactObserver:
             ExactConeRefinement(SymbolicChain(self.chain), gravity) if refinement == "nlp" else None
         )
         self._trust_arc_length = float(np.max(self.chain.link_lengths))  # [m] per iteration
+        if not np.isfinite(linearization_tolerance) or linearization_tolerance < 0:
+            raise InputError(
+                f"linearization_tolerance: must be >= 0 (0 disables reuse), got "
+                f"{linearization_tolerance!r}"
+            )
+        self.linearization_tolerance = float(linearization_tolerance)
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
+        self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
+        self._thresholds: dict[int, float] = {}
 
     def reset(self) -> None:
         """Forget the streaming state (previous contacts and shape)."""
         self._state = None
         self._geometry_cache = None
+        self._anchors = []
 
     # ------------------------------------------------------------------ public entry point
     def estimate(
@@ -350,6 +408,13 @@ class ContactObserver:
             )
         state = self._state or _State(self.chain.neutral(), tension.copy())
         context = _Context(model, tension, sigma_t)
+        fast = self._reuse_linearization(context, state)
+        if fast is not None:
+            fit, iterations = fast
+            self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            estimate = self._report(context, fit, iterations, time.perf_counter() - start)
+            estimate.linearized = True
+            return estimate
         fit = self._refine(
             context,
             state.q,
@@ -382,6 +447,8 @@ class ContactObserver:
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
         if not fit.failed and fit.converged:
             self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            if self._reuse_allowed and fit.linearization is not None:
+                self._keep_anchor(self._make_anchor(context.model, fit.linearization, fit))
         else:
             self._state = None  # do not warm-start from a failed frame
         return estimate
@@ -498,6 +565,7 @@ class ContactObserver:
             sensitivity=lin["S"],
             augmented_residual=lin["e0"],
             configuration=lin["configuration"],
+            linearization=lin,
         )
 
     def _geometry(self, q, tensions, arc_lengths, forces, model) -> dict | None:  # noqa: ANN001
@@ -526,6 +594,7 @@ class ContactObserver:
         h, C = model.predict(configuration)
         G = np.empty((chain.nv, 4 * n_c + self.catheter.n_tendons))
         tangents, points = [], []
+        jac = np.zeros((0, 3, chain.nv))
         if n_c:
             s = np.array(arc_lengths)
             jac = configuration.position_jacobians(s)  # (C, 3, nv)
@@ -542,11 +611,13 @@ class ContactObserver:
         geometry = {
             "h": h,
             "C": C,
+            "C_raw": C,  # kept: the linearization's "C" is the weighted one
             "Zr": Z[:, 0],
             "ZG": Z[:, 1:],
             "factor": (lu, piv),
             "tangents": tangents,
             "points": points,
+            "contact_jacobians": jac,
             "configuration": configuration,
         }
         self._geometry_cache = (key, geometry)
@@ -619,6 +690,217 @@ class ContactObserver:
         refined.search_incomplete = fit.search_incomplete  # the contact set is unchanged
         return refined
 
+    # ------------------------------------------------------------------ reused linearization
+    @property
+    def _reuse_allowed(self) -> bool:
+        return self.linearization_tolerance > 0 and self._exact is None
+
+    def _make_anchor(self, model: MeasurementModel, lin: dict, fit: _Fit) -> _Anchor:
+        """The affine model of the predictions around a linearization point."""
+        n_c = len(fit.arc_lengths)
+        C, ZG = lin["C_raw"], lin["ZG"]
+        D = -C @ ZG
+        dq = -ZG
+        if self.fixed_locations:
+            D[:, 3 : 4 * n_c : 4] = 0.0
+            dq = dq.copy()
+            dq[:, 3 : 4 * n_c : 4] = 0.0
+        rates = np.einsum("cij,jp->cip", lin["contact_jacobians"], dq)
+        for c in range(n_c):
+            if not self.fixed_locations:
+                rates[c, :, 4 * c + 3] += lin["tangents"][c]
+        return _Anchor(
+            structure=model.structure,
+            theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
+            arc_lengths=np.array(fit.arc_lengths),
+            q=fit.q - lin["Zr"],
+            dq=dq,
+            h=lin["h"],
+            correction=-C @ lin["Zr"],
+            D=D,
+            tip_rotation=lin["configuration"].tip_rotation,
+            tangents=list(lin["tangents"]),
+            points=np.array(lin["points"]).reshape(n_c, 3),
+            point_rates=rates,
+            C=C,
+            factor=lin["factor"],
+        )
+
+    @staticmethod
+    def _anchor_predictions(anchor: _Anchor, model: MeasurementModel) -> np.ndarray:
+        """Unweighted predictions at the anchor's point for this frame's measurement."""
+        h = anchor.h.copy()
+        rows = model.rotation_rows
+        if len(rows):
+            h[rows] = model.rotation_residual(anchor.tip_rotation)
+        return h + anchor.correction
+
+    def _reuse_linearization(self, context, state: _State) -> tuple[_Fit, int] | None:  # noqa: ANN001
+        """This frame's fit on a recent linearization, or ``None`` for a full fit.
+
+        The frame is fitted on the last linearization used, then on the recent one nearest to
+        that fit, if another (an estimate whose poorly observed axial force sits on either
+        side of its friction cone alternates between two), and the fit is checked a
+        posteriori (:meth:`_check_affine`). If the check fails, the frame is relinearized at
+        the fit (one equilibrium linearization, no iterations), fitted and checked again.
+        """
+        usable = [
+            anchor
+            for anchor in self._anchors
+            if anchor.structure == context.model.structure
+            and len(anchor.arc_lengths) == len(state.arc_lengths)
+        ]
+        if not usable:
+            return None
+        fit = self._linear_fit(context, usable[0], state)
+        if fit is None:
+            return None
+        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
+        nearest = min(
+            usable, key=lambda a: (theta - a.theta) @ fit.normal_matrix @ (theta - a.theta)
+        )
+        if nearest is not usable[0]:
+            fit = self._linear_fit(context, nearest, state)
+            if fit is None:
+                return None
+        if self._check_affine(context, nearest, fit):
+            self._keep_anchor(nearest)
+            return (fit, 0) if self._contacts_hold(context, fit) else None
+        lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+        if lin is None:
+            return None
+        renewed = self._make_anchor(context.model, lin, fit)
+        self._keep_anchor(renewed)
+        fit = self._linear_fit(context, renewed, state)
+        if fit is None or not self._check_affine(context, renewed, fit):
+            return None
+        return (fit, 1) if self._contacts_hold(context, fit) else None
+
+    def _keep_anchor(self, anchor: _Anchor) -> None:
+        """Put a linearization first among the recent ones (at most ``_ANCHORS``)."""
+        rest = [a for a in self._anchors if a is not anchor]
+        self._anchors = [anchor, *rest][:_ANCHORS]
+
+    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> bool:  # noqa: ANN001
+        """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
+
+        At the fit's parameters, the equilibrium residual r of the predicted joint angles gives
+        the correction dq = -H^-1 r (the anchor's factorization) and the predictions
+        h(q) + C dq follow from the kinematics: the true model to second order in the
+        correction. The affine model holds if the shift of the estimate that its prediction
+        error m causes, sqrt(m^T S N^-1 S^T m) standard deviations, is within the tolerance.
+        The fit then reports the corrected joint angles and the true chi^2.
+        """
+        if fit.search_incomplete:  # a location reached a joint, where the affine model ends
+            return False
+        model = context.model
+        loads = [PointLoad(s, f) for s, f in zip(fit.arc_lengths, fit.forces, strict=True)]
+        try:
+            problem = self._statics.problem(fit.tensions, loads, gravity=self.gravity)
+            r, _ = self._statics.residual(fit.q, problem, tangent=False)
+        except (ModelError, ValueError):
+            return False
+        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
+        if info != 0 or not np.all(np.isfinite(dq)):
+            return False
+        try:
+            h = model.values(Configuration(self.chain, fit.q)) + anchor.C @ dq
+        except ModelError:
+            return False
+        w = model.weights
+        mismatch = w * (h - fit.residual)  # fit.residual holds the affine predictions here
+        S = fit.sensitivity
+        b = S[: model.size].T @ mismatch
+        try:
+            shift = float(np.sqrt(max(b @ np.linalg.solve(fit.normal_matrix, b), 0.0)))
+        except np.linalg.LinAlgError:
+            return False
+        if not shift <= self.linearization_tolerance:
+            return False
+        prior = fit.augmented_residual[model.size :]
+        error = w * (h - model.targets)
+        fit.q = fit.q + dq
+        fit.chi_square = float(error @ error + prior @ prior)
+        fit.residual = fit.sensitivity = fit.augmented_residual = None
+        return True
+
+    def _linear_fit(self, context, anchor: _Anchor, state: _State) -> _Fit | None:  # noqa: ANN001
+        """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
+        model = context.model
+        n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
+        n_p = 4 * n_c + n_t
+        theta = _pack(state.forces, state.arc_lengths, state.tensions)
+        w = model.weights
+        h = self._anchor_predictions(anchor, model) + anchor.D @ (theta - anchor.theta)
+        e = w * (h - model.targets)
+        prior = (state.tensions - context.tensions) / context.tension_std
+        S = np.zeros((model.size + n_t, n_p))
+        S[: model.size] = w[:, None] * anchor.D
+        S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
+        e0 = np.concatenate([e, prior])
+        N = S.T @ S
+        lb = np.full(n_p, -np.inf)
+        ub = np.full(n_p, np.inf)
+        low, high = self._link_span(anchor.arc_lengths)
+        k = np.arange(n_c) * 4 + 3
+        if self.fixed_locations:
+            N[k, :] = N[:, k] = 0.0
+            N[k, k] = 1.0
+            lb[k] = ub[k] = 0.0
+        else:
+            lb[k] = low - np.array(state.arc_lengths)
+            ub[k] = high - np.array(state.arc_lengths)
+        lb[4 * n_c :] = -state.tensions
+        G_rows, h_rows = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
+        result = self.qp.solve(N, S.T @ e0, G_rows, h_rows, lb, ub)
+        if not result.ok:
+            return None
+        step = np.clip(result.x, lb, ub)
+        residual = e0 + S @ step
+        theta = theta + step
+        forces, arc_lengths, tensions = _unpack(theta, n_c)
+        # A location stopped at a joint: the affine model ends there (the backbone turns).
+        s_new = np.array(arc_lengths)
+        edge = not self.fixed_locations and bool(
+            np.any((s_new <= low + 1e-12) & (low > 0.0))
+            or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
+        )
+        delta = theta - anchor.theta
+        return _Fit(
+            q=anchor.q + anchor.dq @ delta,
+            tensions=tensions,
+            arc_lengths=arc_lengths,
+            forces=forces,
+            chi_square=float(residual @ residual),
+            normal_matrix=N,
+            converged=True,
+            iterations=0,
+            search_incomplete=edge,
+            residual=h + anchor.D @ step,  # the affine predictions, for _check_affine
+            sensitivity=S,
+            augmented_residual=residual,
+            positions=anchor.points + anchor.point_rates @ delta,
+        )
+
+    def _link_span(self, arc_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc-length span [m] of the rigid link (or base stub) carrying each arc length."""
+        joints = self.chain.joint_arc_lengths
+        bounds = np.concatenate([[0.0], joints, [self.catheter.length]])
+        index = self.chain.link_index(arc_lengths) + 1
+        return bounds[index], bounds[index + 1]
+
+    def _contacts_hold(self, context, fit: _Fit) -> bool:  # noqa: ANN001
+        """Would the full fit keep this contact set? (chi-square, Wald and merge tests)."""
+        n_c = len(fit.arc_lengths)
+        if n_c < self.max_contacts and fit.chi_square > self._threshold(self._dof(context, n_c)):
+            return False
+        s = np.sort(fit.arc_lengths)
+        if n_c > 1 and np.min(np.diff(s)) < self.merge_distance:
+            return False
+        if n_c:
+            return min(self._force_significance(fit)) >= self._threshold(3)
+        return True
+
     def _cone_constraints(self, forces, tangents, points, n_params):  # noqa: ANN001, ANN202
         """Linearized friction cones as rows of ``G dtheta <= h``."""
         rows, bounds = [], []
@@ -663,7 +945,10 @@ class ContactObserver:
 
     # ------------------------------------------------------------------ model selection
     def _threshold(self, dof: int) -> float:
-        return float(chi2.ppf(self.confidence, max(dof, 1)))
+        dof = max(dof, 1)
+        if dof not in self._thresholds:
+            self._thresholds[dof] = float(chi2.ppf(self.confidence, dof))
+        return self._thresholds[dof]
 
     def _dof(self, context, n_contacts: int) -> int:  # noqa: ANN001
         return context.model.size - self._per_contact * n_contacts
@@ -841,9 +1126,10 @@ class ContactObserver:
                 status, message = EstimateStatus.OK, ""
         covariance = self._covariance(fit.normal_matrix)
         contacts = []
-        configuration = fit.configuration
-        if configuration is not None and n_c:
-            positions = configuration.positions(np.array(fit.arc_lengths))
+        positions = fit.positions
+        if positions is None and fit.configuration is not None and n_c:
+            positions = fit.configuration.positions(np.array(fit.arc_lengths))
+        if positions is not None and n_c:
             for c in range(n_c):
                 contacts.append(
                     Contact(
@@ -869,6 +1155,18 @@ class ContactObserver:
             solve_time=elapsed,
             message=message,
         )
+
+
+def _pack(forces, arc_lengths, tensions) -> np.ndarray:  # noqa: ANN001
+    """Parameter vector (f_1, s_1, ..., f_n, s_n, T)."""
+    parts = [np.append(f, s) for f, s in zip(forces, arc_lengths, strict=True)]
+    return np.concatenate([*parts, tensions])
+
+
+def _unpack(theta: np.ndarray, n_contacts: int) -> tuple[list, list, np.ndarray]:
+    """Forces, arc lengths and tensions of a parameter vector (see :func:`_pack`)."""
+    blocks = theta[: 4 * n_contacts].reshape(n_contacts, 4)
+    return list(blocks[:, :3].copy()), [float(x) for x in blocks[:, 3]], theta[4 * n_contacts :]
 
 
 @dataclass

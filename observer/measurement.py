@@ -220,19 +220,59 @@ class MeasurementModel:
     @property
     def layout(self) -> bytes:
         """What the predictions depend on (arc lengths, observed components), as a key."""
+        rotation = self.measurement.tip_rotation
+        return self._key(rotation.tobytes() if rotation is not None else b"-")
+
+    @property
+    def structure(self) -> bytes:
+        """:attr:`layout` without the measured tip rotation.
+
+        The measured rotation only shifts the orientation residual (see
+        :meth:`rotation_residual`), so linearizations made for one frame hold for the next.
+        """
+        return self._key(b"r" if self.measurement.tip_rotation is not None else b"-")
+
+    def _key(self, rotation: bytes) -> bytes:
         m = self.measurement
         parts = [
             np.asarray(x, dtype=float).tobytes() if x is not None else b"-"
             for x in (m.arc_lengths, m.curvature_arc_lengths)
         ]
-        parts += [b"t" if m.tip_position is not None else b"-"]
-        parts += [m.tip_rotation.tobytes() if m.tip_rotation is not None else b"-"]
+        parts += [b"t" if m.tip_position is not None else b"-", rotation]
         return b"|".join([*parts, self._keep.tobytes()])
+
+    @property
+    def rotation_rows(self) -> np.ndarray:
+        """Indices of the observed tip-orientation components in the residual vector."""
+        if self.measurement.tip_rotation is None:
+            return np.zeros(0, dtype=int)
+        first = len(self._keep) - 3
+        kept = np.flatnonzero(self._keep)
+        return np.flatnonzero(kept >= first)
+
+    def rotation_residual(self, tip_rotation: np.ndarray) -> np.ndarray:
+        """Observed orientation components for a predicted tip rotation (3, 3), unweighted [rad]."""
+        error = _rotation_log(tip_rotation @ self.measurement.tip_rotation.T)
+        return error[self._keep[-3:]]
 
     def evaluate(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Weighted residual (size,) [-] and its Jacobian (size, nv) [1/rad] at a configuration."""
         h, C = self.predict(configuration)
         return self.weights * (h - self.targets), self.weights[:, None] * C
+
+    def values(self, configuration: Configuration) -> np.ndarray:
+        """Predicted observed components (size,), unweighted, without their Jacobian."""
+        m = self.measurement
+        values = []
+        if m.arc_lengths is not None:
+            values.append(configuration.positions(m.arc_lengths).ravel())
+        if m.curvature_arc_lengths is not None:
+            values.append(configuration.curvatures(m.curvature_arc_lengths)[:, :2].ravel())
+        if m.tip_position is not None:
+            values.append(configuration.tip_position)
+        if m.tip_rotation is not None:
+            values.append(_rotation_log(configuration.tip_rotation @ m.tip_rotation.T))
+        return np.concatenate(values)[self._keep]
 
     def predict(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Predicted observed components (size,) and their Jacobian (size, nv), unweighted.

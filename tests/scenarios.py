@@ -141,6 +141,48 @@ def tip_force(
     raise RuntimeError("tip_force: no follower-load equilibrium found; lower the magnitude")
 
 
+def prb_stream(
+    catheter: Catheter,
+    tensions: list,
+    contacts: list,
+    rng: np.random.Generator,
+    *,
+    positions: bool = True,
+    curvatures: bool = False,
+    tip_pose: bool = False,
+) -> list[tuple[np.ndarray, ShapeMeasurement]]:
+    """(measured tensions, shape) frames of a stream made by a 64-link PRB chain, with noise.
+
+    For long smooth streams (speed, streaming behaviour), where the rod would be too slow.
+    ``contacts`` holds one list of (arc length [m], force [N]) per frame.
+    """
+    solver = fine_solver(catheter)
+    length = catheter.length
+    s_pos = np.linspace(length / 32, length, 32)
+    s_fbg = np.linspace(length / 64, length - length / 64, 32)
+    frames = []
+    for tension, loads in zip(tensions, contacts, strict=True):
+        eq = solver.solve(tension, [PointLoad(s, f) for s, f in loads])
+        kwargs = {}
+        if positions:
+            p = eq.positions(s_pos) + rng.normal(scale=POSITION_STD, size=(32, 3))
+            kwargs.update(arc_lengths=s_pos, positions=p, position_std=POSITION_STD)
+        if curvatures:
+            u = eq.curvatures(s_fbg)[:, :2] + rng.normal(scale=CURVATURE_STD, size=(32, 2))
+            kwargs.update(curvature_arc_lengths=s_fbg, curvatures=u, curvature_std=CURVATURE_STD)
+        if tip_pose:
+            turn = Rotation.from_rotvec(rng.normal(scale=TIP_ROTATION_STD, size=3))
+            kwargs.update(
+                tip_position=eq.tip_position + rng.normal(scale=TIP_POSITION_STD, size=3),
+                tip_position_std=TIP_POSITION_STD,
+                tip_rotation=turn.as_matrix() @ eq.tip_rotation,
+                tip_rotation_std=TIP_ROTATION_STD,
+            )
+        noise = 1 + rng.normal(scale=TENSION_RELATIVE_STD, size=len(tension))
+        frames.append((np.maximum(np.asarray(tension) * noise, 0.0), ShapeMeasurement(**kwargs)))
+    return frames
+
+
 def yaftian_tip_frames(n_frames: int, rng: np.random.Generator, **sensors) -> list[Frame]:
     """Planar tip contact on Yaftian's catheter: 0.02-0.5 N, tension 0.2-1.2 N.
 

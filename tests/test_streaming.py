@@ -1,0 +1,127 @@
+"""Streaming: frames that reuse an earlier linearization agree with full fits of each frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import presets
+from observer import ContactObserver, EstimateStatus, InputError
+from tests.scenarios import MULTI_CONTACTS, frictionless, long_catheter, prb_stream
+
+TRUSTWORTHY = (EstimateStatus.OK, EstimateStatus.NO_CONTACT)
+
+
+def _compare(make_observer, frames, tolerance=0.3):  # noqa: ANN001, ANN202
+    """Run a reusing and a full-fit observer over the same frames; return both estimates.
+
+    Every reused frame must match the full fit of the same frame to ``tolerance`` standard
+    deviations (Mahalanobis, with the full fit's covariance). The full fit itself stops
+    within about 0.1 standard deviation of the optimum, so the bound leaves room for both.
+    """
+    reusing, full = make_observer(), make_observer(linearization_tolerance=0.0)
+    pairs = []
+    for tensions, shape in frames:
+        fast, exact = reusing.estimate(tensions, shape), full.estimate(tensions, shape)
+        assert fast.status in TRUSTWORTHY, fast.message
+        assert exact.status in TRUSTWORTHY, exact.message
+        assert not exact.linearized
+        assert len(fast.contacts) == len(exact.contacts)
+        for a, b in zip(fast.contacts, exact.contacts, strict=True):
+            difference = a.force - b.force
+            distance = float(np.sqrt(difference @ np.linalg.solve(b.force_covariance, difference)))
+            assert distance <= tolerance, (
+                f"reused-linearization force differs from the full fit by {distance:.2f} sd"
+            )
+            assert abs(a.arc_length - b.arc_length) <= 3 * b.arc_length_std + 1e-9
+        pairs.append((fast, exact))
+    return pairs
+
+
+def test_tip_stream_reuses_linearizations_and_matches_full_fits():
+    catheter = presets.yaftian()
+    rng = np.random.default_rng(3)
+    t = np.arange(30) * 1e-3
+    contacts = [[(catheter.length, np.array([-0.2 - 0.5 * x, 0.0, -0.02]))] for x in t]
+    tensions = [[0.6 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    frames = prb_stream(catheter, tensions, contacts, rng)
+
+    def make(**kwargs):  # noqa: ANN003, ANN202
+        return ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], **kwargs
+        )
+
+    pairs = _compare(make, frames)
+    reused = sum(fast.linearized for fast, _ in pairs)
+    assert reused >= len(frames) // 2, f"only {reused} of {len(frames)} frames reused"
+    assert any(fast.linearized and fast.iterations == 0 for fast, _ in pairs)
+
+
+def test_three_contact_stream_matches_full_fits():
+    catheter = long_catheter()
+    rng = np.random.default_rng(4)
+    t = np.arange(10) * 1e-3
+    contacts = [[(s, (1 + 0.5 * x) * f) for s, f in MULTI_CONTACTS] for x in t]
+    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    frames = prb_stream(catheter, tensions, contacts, rng, curvatures=True)
+    pairs = _compare(lambda **kw: ContactObserver(catheter, max_contacts=3, **kw), frames)
+    assert all(len(fast.contacts) == 3 for fast, _ in pairs)
+    assert sum(fast.linearized for fast, _ in pairs) >= len(frames) // 2
+
+
+def test_tip_pose_stream_matches_full_fits():
+    # The measured tip rotation changes every frame; the reused linearization re-evaluates the
+    # orientation residual for it.
+    catheter = frictionless(presets.back2016())
+    rng = np.random.default_rng(5)
+    t = np.arange(12) * 1e-3
+    contacts = [[(catheter.length, np.array([0.015 + 0.2 * x, 0.005, -0.002]))] for x in t]
+    tensions = [[0.3, 0.0, 0.2, 0.0] for _ in t]
+    frames = prb_stream(catheter, tensions, contacts, rng, positions=False, tip_pose=True)
+
+    def make(**kwargs):  # noqa: ANN003, ANN202
+        return ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], **kwargs
+        )
+
+    pairs = _compare(make, frames)
+    assert sum(fast.linearized for fast, _ in pairs) >= len(frames) // 2
+
+
+def test_contact_appears_and_vanishes_in_a_stream():
+    catheter = long_catheter()
+    rng = np.random.default_rng(6)
+    force = np.array([0.0, -0.1, 0.0])
+    contacts = [[] for _ in range(6)] + [[(0.06, force)] for _ in range(6)] + [[]] * 6
+    tensions = [[0.5, 0.0]] * len(contacts)
+    frames = prb_stream(catheter, tensions, contacts, rng, curvatures=True)
+    observer = ContactObserver(catheter, max_contacts=3)
+    counts = []
+    for tensions_i, shape in frames:
+        estimate = observer.estimate(tensions_i, shape)
+        assert estimate.status in TRUSTWORTHY, estimate.message
+        counts.append(len(estimate.contacts))
+    assert counts[:6] == [0] * 6
+    assert counts[6:12] == [1] * 6, f"contact counts {counts}: the contact must appear at once"
+    assert counts[13:] == [0] * 5, f"contact counts {counts}: it must vanish within two frames"
+
+
+def test_changed_sensor_layout_is_fitted_in_full():
+    catheter = presets.yaftian()
+    rng = np.random.default_rng(8)
+    contacts = [[(catheter.length, np.array([-0.2, 0.0, -0.02]))]] * 3
+    frames = prb_stream(catheter, [[0.6, 0.0]] * 3, contacts, rng)
+    observer = ContactObserver(catheter, max_contacts=1, contact_locations=[catheter.length])
+    observer.estimate(*frames[0])
+    assert observer.estimate(*frames[1]).linearized
+    tensions, shape = frames[2]
+    fewer = type(shape)(
+        arc_lengths=shape.arc_lengths[1:], positions=shape.positions[1:], position_std=1e-4
+    )
+    assert not observer.estimate(tensions, fewer).linearized
+
+
+@pytest.mark.parametrize("value", [-0.1, np.nan, np.inf])
+def test_invalid_linearization_tolerance(value):
+    with pytest.raises(InputError, match="linearization_tolerance"):
+        ContactObserver(presets.yaftian(), linearization_tolerance=value)
