@@ -1,7 +1,7 @@
 """Small dense QPs through qpsolvers, with a backend chosen by measurement.
 
 The observer's QPs have a handful to a few tens of variables and a dense Hessian; active-set
-solvers win there (``benchmarks/estimation.py`` prints the comparison). ``DEFAULT_SOLVERS`` lists
+solvers win there (``benchmarks/observer.py`` prints the comparison). ``DEFAULT_SOLVERS`` lists
 the preference order measured on such problems; the first installed one is the default.
 """
 

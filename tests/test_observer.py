@@ -84,7 +84,7 @@ def test_tip_contact_on_independent_noisy_data():
         estimated = estimate.contacts[0].force if estimate.contacts else np.zeros(3)
         errors.append(np.linalg.norm(lateral(estimated - force, tangent)))
     rmse = float(np.sqrt(np.mean(np.square(errors))))
-    # Regression bound, not the goal: the goal is 3 mN (benchmarks/estimation.py prints the
+    # Regression bound, not the goal: the goal is 3 mN (benchmarks/observer.py prints the
     # figure); from positions alone the axial force of a tip contact is nearly unobservable
     # and, coupled to the in-plane lateral force, leaves about 5-6 mN today.
     assert rmse <= 8e-3, f"lateral RMSE {rmse * 1e3:.2f} mN exceeds 8 mN"

@@ -8,11 +8,13 @@ RMS over contacts and frames. NEES = normalized squared force error per degree o
 "lat sd" = the lateral standard deviation the estimate claims (RMS of its covariance across
 the tangent): where it exceeds the goal, the data cannot do better.
 
-Streaming speed is measured on long smooth sequences (the accuracy frames jump far between
+Streaming speed is measured with the default reuse of linearizations and with full fits of
+every frame ("reused%": frames fitted on a reused linearization; "iter": Gauss-Newton
+linearizations per frame), on long smooth sequences (the accuracy frames jump far between
 frames, and the contact count changes every frame in the multi-contact scenario): their data
 come from a 64-link PRB chain, finer than the observer's, with the same noise.
 
-Run: ``python benchmarks/estimation.py [--frames N]`` (data generation dominates the run time).
+Run: ``python benchmarks/observer.py [--frames N]`` (data generation dominates the run time).
 """
 
 from __future__ import annotations
@@ -168,59 +170,52 @@ def exactness() -> None:
         )
 
 
-def _prb_stream(catheter, tensions, contacts, rng, curvatures=False):  # noqa: ANN001, ANN202
-    """Frames of a smooth stream from a 64-link PRB chain, with sensor noise."""
-    solver = scenarios.fine_solver(catheter)
-    length = catheter.length
-    s_pos = np.linspace(length / 32, length, 32)
-    s_fbg = np.linspace(length / 64, length - length / 64, 32)
-    frames = []
-    for tension, loads in zip(tensions, contacts, strict=True):
-        eq = solver.solve(tension, [PointLoad(s, f) for s, f in loads])
-        kwargs = dict(
-            arc_lengths=s_pos,
-            positions=eq.positions(s_pos) + rng.normal(scale=1e-4, size=(32, 3)),
-            position_std=1e-4,
-        )
-        if curvatures:
-            u = eq.curvatures(s_fbg)[:, :2] + rng.normal(scale=0.05, size=(32, 2))
-            kwargs.update(curvature_arc_lengths=s_fbg, curvatures=u, curvature_std=0.05)
-        measured = np.asarray(tension) * (1 + rng.normal(scale=0.01, size=len(tension)))
-        frames.append((np.maximum(measured, 0.0), ShapeMeasurement(**kwargs)))
-    return frames
-
-
 def streaming(n_frames: int = 200) -> None:
     """Median time per estimate over smooth streams (1 ms apart at a 0.5 N/s force rate)."""
     rng = np.random.default_rng(7)
     print(f"\nStreaming speed, {n_frames} smooth frames, 1 core (data: 64-link PRB + noise)")
-    print(f"  {'stream':<52} {'median ms':>9} {'p90 ms':>7} {'per s':>6} {'iter':>5}  target")
+    print(
+        f"  {'stream':<46} {'median ms':>9} {'mean ms':>7} {'p90 ms':>7} {'per s':>6} "
+        f"{'iter':>5} {'reused%':>6}  target (per s = 1 / median)"
+    )
     yaftian = presets.yaftian()
     t = np.arange(n_frames) * 1e-3  # [s]
     tip_force = [[(yaftian.length, np.array([-0.2 - 0.5 * x, 0.0, -0.02]))] for x in t]
     tensions = [[0.6 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
-    frames = _prb_stream(yaftian, tensions, tip_force, rng)
-    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=[yaftian.length])
-    _time_stream("Yaftian tip contact, 32 positions", obs, frames, ">= 2000/s")
+    frames = scenarios.prb_stream(yaftian, tensions, tip_force, rng)
+    for tolerance in (0.1, 0.0):
+        obs = ContactObserver(
+            yaftian,
+            max_contacts=1,
+            contact_locations=[yaftian.length],
+            linearization_tolerance=tolerance,
+        )
+        name = "Yaftian tip contact, 32 positions" + (", full fits" if tolerance == 0 else "")
+        _time_stream(name, obs, frames, ">= 2000/s")
     catheter = scenarios.long_catheter()
     loads = [[(s, (1 + 0.5 * x) * f) for s, f in scenarios.MULTI_CONTACTS] for x in t]
     tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
-    frames = _prb_stream(catheter, tensions, loads, rng, curvatures=True)
-    obs = ContactObserver(catheter, max_contacts=3)
-    _time_stream("3 unknown contacts, 120 mm, FBG + positions", obs, frames, ">= 1000/s")
+    frames = scenarios.prb_stream(catheter, tensions, loads, rng, curvatures=True)
+    for tolerance in (0.1, 0.0):
+        obs = ContactObserver(catheter, max_contacts=3, linearization_tolerance=tolerance)
+        name = "3 unknown contacts, FBG + positions" + (", full fits" if tolerance == 0 else "")
+        _time_stream(name, obs, frames, ">= 1000/s")
 
 
 def _time_stream(name, obs, frames, target) -> None:  # noqa: ANN001
-    times, iterations, statuses = [], [], set()
-    for tensions, shape in frames:
+    times, iterations, statuses, reused = [], [], set(), 0
+    for i, (tensions, shape) in enumerate(frames):
         estimate = obs.estimate(tensions, shape)
-        times.append(estimate.solve_time)
-        iterations.append(estimate.iterations)
+        if i >= 5:  # the first frames find the contacts from scratch
+            times.append(estimate.solve_time)
+            iterations.append(estimate.iterations)
+            reused += estimate.linearized
         statuses.add(estimate.status.value)
-    ms = 1e3 * np.median(times[5:])  # the first frames find the contacts from scratch
+    ms = 1e3 * np.median(times)
     print(
-        f"  {name:<52} {ms:9.2f} {1e3 * np.percentile(times[5:], 90):7.2f} {1e3 / ms:6.0f} "
-        f"{np.mean(iterations[5:]):5.1f}  {target}  (statuses: {', '.join(sorted(statuses))})"
+        f"  {name:<46} {ms:9.2f} {1e3 * np.mean(times):7.2f} "
+        f"{1e3 * np.percentile(times, 90):7.2f} {1e3 / ms:6.0f} {np.mean(iterations):5.1f} "
+        f"{100 * reused / len(times):6.0f}  {target}  (statuses: {', '.join(sorted(statuses))})"
     )
 
 
