@@ -168,12 +168,12 @@ class ContactEstimate:
         tensions: Estimated proximal tensions [N].
         residual: Weighted squared residual :math:`\chi^2` of the fit [-].
         dof: Residual degrees of freedom (observations minus parameters).
-        iterations: Gauss-Newton iterations in this call.
+        iterations: Gauss-Newton linearizations in this call (0 if a reused one sufficed).
         solve_time: Wall time of the call [s].
         message: Why the status is not ``ok``, if it is not.
-        linearized: ``True`` if this frame reused an earlier frame's linearization (streaming,
+        linearized: ``True`` if this frame was fitted on a reused linearization (streaming,
             see ``linearization_tolerance`` of :class:`ContactObserver`); ``q`` is then the
-            linear prediction of the equilibrium.
+            affine prediction of the equilibrium plus one correction step toward it.
     """
 
     status: EstimateStatus
