@@ -292,6 +292,16 @@ class PRBChain:
         model.gravity.linear = np.zeros(3)
         return model
 
+    @cached_property
+    def joint_offsets(self) -> np.ndarray:
+        """Offset of each elastic joint along its parent link's z axis, (n_links,) [m].
+
+        As :attr:`model` holds it: parsed from the URDF's decimal text.
+        """
+        placements = self.model.jointPlacements
+        first = [i - self.dof_per_joint + 1 for i in self.link_joint_ids]
+        return np.array([placements[i].translation[2] for i in first])
+
     def scratch_data(self):  # noqa: ANN201 - pinocchio.Data
         """A ``pinocchio.Data`` of :attr:`model` for short-lived kinematics (created once).
 

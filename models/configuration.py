@@ -15,7 +15,7 @@ import numpy as np
 from ._validation import finite_array
 from .chain import PRBChain
 from .exceptions import ParameterError
-from .kinematics import LinkFrames, link_frames, point_jacobians, proximal_mask
+from .kinematics import LinkFrames, cross, link_frames, point_jacobians, proximal_mask
 from .strain import joint_strain
 
 __all__ = ["Configuration"]
@@ -117,7 +117,7 @@ class Configuration:
         link = self.chain.link_index(s)
         tangent = self.frames.rotations_at(self.chain, s)[:, :, 2]  # (N, 3)
         axis = self.joint_jacobian[3:].T  # (nv, 3)
-        rates = np.cross(axis[None, :, :], tangent[:, None, :])  # (N, nv, 3)
+        rates = cross(axis[None, :, :], tangent[:, None, :])  # (N, nv, 3)
         rates *= proximal_mask(self.chain, link)[..., None]
         return np.swapaxes(rates, 1, 2)
 

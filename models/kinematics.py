@@ -33,7 +33,15 @@ import numpy as np
 if TYPE_CHECKING:
     from .chain import PRBChain
 
-__all__ = ["LinkFrames", "hat", "link_frames", "point_jacobians", "proximal_mask", "wrench_torques"]
+__all__ = [
+    "LinkFrames",
+    "cross",
+    "hat",
+    "link_frames",
+    "point_jacobians",
+    "proximal_mask",
+    "wrench_torques",
+]
 
 
 class LinkFrames:
@@ -64,10 +72,32 @@ class LinkFrames:
 
 
 def link_frames(chain: PRBChain, data) -> LinkFrames:  # noqa: ANN001 - pinocchio.Data
-    """Read the link placements from Pinocchio data after forward kinematics."""
+    """The link placements from Pinocchio data after ``computeJointJacobians``.
+
+    With torsion, every elastic joint is three revolute joints about x, y and z in sequence
+    with no offset between them, so the axes in ``data.J`` already hold the frames: the z axis
+    of link k is its own torsion axis, its x axis the first axis of joint k + 1, and its origin
+    lies one segment along the previous link's z axis. That reads the frames without a Python
+    loop over links (the same floating-point operations as Pinocchio's, so the same numbers);
+    only the last link's x axis comes from its placement. Without torsion, the placements are
+    read one by one.
+    """
     placements = data.oMi
-    homogeneous = np.array([placements[i].homogeneous for i in chain.link_joint_ids])
-    return LinkFrames(homogeneous[:, :3, 3], homogeneous[:, :3, :3])
+    if not chain.torsion:
+        homogeneous = np.array([placements[i].homogeneous for i in chain.link_joint_ids])
+        return LinkFrames(homogeneous[:, :3, 3], homogeneous[:, :3, :3])
+    axes = data.J[3:].T.reshape(chain.n_links, 3, 3)  # (link, coordinate x/y/z, vector)
+    z = axes[:, 2]
+    x = np.empty_like(z)
+    x[:-1] = axes[1:, 0]
+    x[-1] = placements[chain.link_joint_ids[-1]].rotation[:, 0]
+    rotations = np.stack([x, cross(z, x), z], axis=-1)
+    offsets = chain.joint_offsets
+    origins = np.empty_like(z)
+    origins[0] = (0.0, 0.0, offsets[0])
+    origins[1:] = offsets[1:, None] * z[:-1]
+    np.cumsum(origins, axis=0, out=origins)
+    return LinkFrames(origins, rotations)
 
 
 def proximal_mask(chain: PRBChain, link: np.ndarray) -> np.ndarray:
@@ -91,6 +121,16 @@ def point_jacobians(
     columns = J[:3][None] - hat(points) @ J[3:]  # (N, 3, nv)
     columns *= proximal_mask(chain, link)[:, None, :]
     return columns
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of stacks of 3-vectors (last axis), broadcast.
+
+    ``np.cross`` without its per-call axis handling, which dominates for small stacks.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def hat(v: np.ndarray) -> np.ndarray:

@@ -738,11 +738,12 @@ class ContactObserver:
     def _reuse_linearization(self, context, state: _State) -> tuple[_Fit, int] | None:  # noqa: ANN001
         """This frame's fit on a recent linearization, or ``None`` for a full fit.
 
-        The frame is fitted on the last linearization used, then on the recent one nearest to
-        that fit, if another (an estimate whose poorly observed axial force sits on either
-        side of its friction cone alternates between two), and the fit is checked a
-        posteriori (:meth:`_check_affine`). If the check fails, the frame is relinearized at
-        the fit (one equilibrium linearization, no iterations), fitted and checked again.
+        The frame is fitted on the recent linearization nearest to its estimate (an estimate
+        whose poorly observed axial force sits on either side of its friction cone alternates
+        between two; the estimate is guessed from the last linearization used, without the
+        QP) and the fit is checked a posteriori (:meth:`_check_affine`). If the check fails,
+        the frame is relinearized at the fit (one equilibrium linearization, no iterations),
+        fitted and checked again.
         """
         usable = [
             anchor
@@ -752,17 +753,20 @@ class ContactObserver:
         ]
         if not usable:
             return None
-        fit = self._linear_fit(context, usable[0], state)
+        system = self._affine_system(context, usable[0], state)
+        nearest = usable[0]
+        if len(usable) > 1:
+            # Nearest in force and tension [N], not in standard deviations: the affine model's
+            # error grows with the change of the loads (the load stiffness is linear in them),
+            # which is large along a poorly observed direction that the data barely weigh.
+            guess = self._unconstrained_guess(system, usable[0], state)
+            if guess is not None:
+                nearest = min(usable, key=lambda a: float(np.sum(np.square(guess - a.theta))))
+        if nearest is not usable[0]:
+            system = self._affine_system(context, nearest, state)
+        fit = self._linear_fit(context, nearest, state, system)
         if fit is None:
             return None
-        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
-        nearest = min(
-            usable, key=lambda a: (theta - a.theta) @ fit.normal_matrix @ (theta - a.theta)
-        )
-        if nearest is not usable[0]:
-            fit = self._linear_fit(context, nearest, state)
-            if fit is None:
-                return None
         if self._check_affine(context, nearest, fit):
             self._keep_anchor(nearest)
             return (fit, 0) if self._contacts_hold(context, fit) else None
@@ -824,28 +828,53 @@ class ContactObserver:
         fit.residual = fit.sensitivity = fit.augmented_residual = None
         return True
 
-    def _linear_fit(self, context, anchor: _Anchor, state: _State) -> _Fit | None:  # noqa: ANN001
-        """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
+    def _affine_system(self, context, anchor: _Anchor, state: _State) -> tuple:  # noqa: ANN001
+        """Least-squares system of the affine model about ``state``: (theta, h, S, e0, N)."""
         model = context.model
         n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
-        n_p = 4 * n_c + n_t
         theta = _pack(state.forces, state.arc_lengths, state.tensions)
         w = model.weights
         h = self._anchor_predictions(anchor, model) + anchor.D @ (theta - anchor.theta)
-        e = w * (h - model.targets)
         prior = (state.tensions - context.tensions) / context.tension_std
-        S = np.zeros((model.size + n_t, n_p))
+        S = np.zeros((model.size + n_t, 4 * n_c + n_t))
         S[: model.size] = w[:, None] * anchor.D
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
-        e0 = np.concatenate([e, prior])
+        e0 = np.concatenate([w * (h - model.targets), prior])
         N = S.T @ S
+        if self.fixed_locations:
+            k = np.arange(n_c) * 4 + 3
+            N[k, :] = N[:, k] = 0.0
+            N[k, k] = 1.0
+        return theta, h, S, e0, N
+
+    def _unconstrained_guess(self, system: tuple, anchor: _Anchor, state: _State):  # noqa: ANN202
+        """The affine fit without its QP: least squares, forces clipped into their cones."""
+        theta, _, S, e0, N = system
+        try:
+            guess = theta - np.linalg.solve(N, S.T @ e0)
+        except np.linalg.LinAlgError:
+            return None
+        for c in range(len(state.arc_lengths)):
+            if self._surface_of(anchor.points[c]) is not None:
+                continue
+            force, tangent = guess[4 * c : 4 * c + 3], anchor.tangents[c]
+            axial = force @ tangent
+            bound = self.friction_coefficient * np.linalg.norm(force - axial * tangent)
+            force += (np.clip(axial, -bound, bound) - axial) * tangent
+        return guess
+
+    def _linear_fit(self, context, anchor: _Anchor, state: _State, system=None) -> _Fit | None:  # noqa: ANN001
+        """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
+        n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
+        n_p = 4 * n_c + n_t
+        if system is None:
+            system = self._affine_system(context, anchor, state)
+        theta, h, S, e0, N = system
         lb = np.full(n_p, -np.inf)
         ub = np.full(n_p, np.inf)
         low, high = self._link_span(anchor.arc_lengths)
         k = np.arange(n_c) * 4 + 3
         if self.fixed_locations:
-            N[k, :] = N[:, k] = 0.0
-            N[k, k] = 1.0
             lb[k] = ub[k] = 0.0
         else:
             lb[k] = low - np.array(state.arc_lengths)

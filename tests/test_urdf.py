@@ -79,3 +79,22 @@ def test_segments_align_with_sections_and_anchors(two_section_catheter):
         assert np.min(np.abs(chain.segment_bounds - point)) < 1e-15
     assert chain.n_links == 50
     assert chain.segment_bounds[-1] == two_section_catheter.length
+
+
+@pytest.mark.parametrize("torsion", [True, False])
+def test_link_frames_match_pinocchio_placements(torsion):
+    # link_frames reads the frames from the joint axes (with torsion); they must be
+    # Pinocchio's own placements.
+    import pinocchio as pin
+
+    from models.kinematics import link_frames
+    from tests.scenarios import long_catheter
+
+    chain = long_catheter().discretize(23, torsion=torsion)
+    data = chain.scratch_data()
+    q = np.random.default_rng(1).normal(scale=0.2, size=chain.nv)
+    pin.computeJointJacobians(chain.model, data, q)
+    frames = link_frames(chain, data)
+    placements = [data.oMi[i] for i in chain.link_joint_ids]
+    np.testing.assert_array_equal(frames.origins, [m.translation for m in placements])
+    np.testing.assert_allclose(frames.rotations, [m.rotation for m in placements], atol=1e-15)
