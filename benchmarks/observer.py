@@ -6,7 +6,10 @@ the observer's PRB chain) read through simulated sensors (``tests/scenarios.py``
 1 % relative. Lateral = perpendicular to the true backbone tangent; errors are vector norms,
 RMS over contacts and frames. NEES = normalized squared force error per degree of freedom.
 "lat sd" = the lateral standard deviation the estimate claims (RMS of its covariance across
-the tangent): where it exceeds the goal, the data cannot do better.
+the tangent): where it exceeds the goal, the data cannot do better. The observer runs with
+its defaults (axial prior on); rows marked "no axial prior" show plain constrained least
+squares, and the noise-free rows show the estimator exact without the prior and the prior's
+pull with it.
 
 Streaming speed is measured with the default reuse of linearizations and with full fits of
 every frame ("reused%": frames fitted on a reused linearization; "iter": Gauss-Newton
@@ -94,11 +97,15 @@ def accuracy(n_frames: int) -> None:
     )
     yaftian = presets.yaftian()
     tip = [yaftian.length]
-    frames = scenarios.yaftian_tip_frames(n_frames, rng)
+    # From positions the result swings with the noise draw (3.3-4.9 mN over draws of 10-20
+    # frames): pool four draws.
+    frames = [f for _ in range(4) for f in scenarios.yaftian_tip_frames(n_frames, rng)]
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
-    row("Yaftian tip, 32 positions", "lateral <= 3 mN", score(obs, frames))
+    row(f"Yaftian tip, 32 positions ({len(frames)} frames)", "lateral <= 3 mN", score(obs, frames))
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, refinement="nlp")
     row("  same, exact-cone NLP refinement", "lateral <= 3 mN", score(obs, frames))
+    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_prior=False)
+    row("  same, no axial prior", "lateral <= 3 mN", score(obs, frames))
     frames = scenarios.yaftian_tip_frames(n_frames, rng, positions=False, curvatures=True)
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
     row("Yaftian tip, 32 FBG curvatures", "lateral <= 1 mN", score(obs, frames))
@@ -152,21 +159,28 @@ def exactness() -> None:
         curvature_std=0.05,
     )
     print("\nNoise-free data from the observer's own discretization (2 unknown contacts)")
-    for solver in [
+    solvers = [
         x for x in ("daqp", "quadprog", "proxqp", "osqp") if x in qpsolvers.available_solvers
-    ]:
-        est = ContactObserver(catheter, max_contacts=3, qp_solver=solver).estimate(
-            [0.5, 0.0], shape
-        )
+    ]
+    for solver, prior in [(x, False) for x in solvers] + [(solvers[0], True)]:
+        est = ContactObserver(
+            catheter, max_contacts=3, qp_solver=solver, axial_prior=prior
+        ).estimate([0.5, 0.0], shape)
         force_error = max(
             np.linalg.norm(c.force - f) for c, (_, f) in zip(est.contacts, contacts, strict=False)
         )
         location_error = max(
             abs(c.arc_length - sc) for c, (sc, _) in zip(est.contacts, contacts, strict=False)
         )
+        nees = max(
+            float((c.force - f) @ np.linalg.solve(c.force_covariance, c.force - f))
+            for c, (_, f) in zip(est.contacts, contacts, strict=False)
+        )
+        name = f"{solver}, axial prior" if prior else f"{solver}, no prior"
         print(
-            f"  {solver:<9} contacts {len(est.contacts)}  max force error {force_error:.1e} N  "
-            f"max location error {location_error:.1e} m  ({1e3 * est.solve_time:.0f} ms)"
+            f"  {name:<20} contacts {len(est.contacts)}  max force error {force_error:.1e} N  "
+            f"max location error {location_error:.1e} m  max NEES {nees:.1e}  "
+            f"({1e3 * est.solve_time:.0f} ms)"
         )
 
 

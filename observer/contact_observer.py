@@ -8,10 +8,12 @@ force :math:`f_c`. The fit minimizes
 .. math::
 
     \|W (h(q) - y)\|^2 + \|(T - T_{meas}) / \sigma_T\|^2
+    + \sum_c (f_c \cdot t_c / \sigma_c)^2
     \quad \text{s.t.} \quad r(q; T, \{s_c, f_c\}) = 0, \quad f_c \in \mathcal{K}_c,
 
 with :math:`h` the predicted measurements (:mod:`observer.measurement`), :math:`r` the PRB
-equilibrium (:mod:`models.statics`) and :math:`\mathcal{K}_c` the contact's friction cone. Each
+equilibrium (:mod:`models.statics`), :math:`\mathcal{K}_c` the contact's friction cone and
+:math:`\sigma_c` the width of the axial prior (below). Each
 Gauss-Newton step linearizes the equilibrium, :math:`\Delta q = -H^{-1}(r + G \Delta\theta)`
 (one factorization of the tangent :math:`H`, :math:`G = \partial r / \partial \theta`), which
 turns the step into a small dense QP in :math:`\Delta\theta` with the linearized cones,
@@ -33,6 +35,12 @@ remaining residual: every link is a candidate, and the score of a candidate is t
 refined fit lowers :math:`\chi^2` significantly. Contacts whose force is not significant (Wald
 test with the force covariance) are dropped; contacts closer than ``merge_distance`` merge at
 their force-weighted arc length.
+
+Axial prior. With positions only, the axial force of a wall contact is nearly unobservable:
+constrained least squares puts it on an edge of the cone chosen by the noise, and its error
+leaks into the lateral force through the small angle between the unobservable direction and
+the tangent. By default the axial part carries a prior spread over the cone (``axial_prior``),
+which puts such an estimate at the cone's centre, the minimum mean-square error choice.
 
 Streaming. Each frame warm-starts from the previous one. Recent linearizations are kept: a
 frame whose parameters stay close is fitted on one of them (predictions affine in the
@@ -87,6 +95,9 @@ _EQUILIBRIUM_TOL = 1e-6
 _WARM_ITERATIONS = 6
 #: Recent linearizations kept for reuse in streaming [-].
 _ANCHORS = 4
+#: Smallest lateral force that scales the axial-force prior [N] (a new contact's force may
+#: start near zero; the prior's standard deviation must not).
+_AXIAL_PRIOR_FLOOR = 1e-3
 
 __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "Surface"]
 
@@ -284,6 +295,13 @@ class ContactObserver:
             relinearized at the fit and refitted, and if that fails too, or the contact tests
             (chi-square, Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
             Such frames report ``linearized=True``. ``0`` fits every frame in full.
+        axial_prior: Give the axial part of each wall contact's force a prior spread over its
+            friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
+            uniform spread). Where the data cannot tell the axial force (a nearly straight
+            catheter seen by positions), the estimate then sits at the cone's centre instead
+            of on an edge picked by the noise, and its covariance is the cone's width; the
+            price is a pull toward the centre on noise-free data. ``False``: plain
+            constrained least squares.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -306,6 +324,7 @@ class ContactObserver:
         contact_locations: np.ndarray | list[float] | None = None,
         refinement: str = "qp",
         linearization_tolerance: float = 0.1,
+        axial_prior: bool = True,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -362,6 +381,7 @@ class ContactObserver:
                 f"{linearization_tolerance!r}"
             )
         self.linearization_tolerance = float(linearization_tolerance)
+        self.axial_prior = bool(axial_prior)
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
         self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
@@ -517,7 +537,7 @@ class ContactObserver:
             result = self.qp.solve(P, g, G_rows, h_rows, lb, ub)
             if not result.ok:
                 return _Fit(
-                    q, tensions, arc_lengths, forces, lin["chi2"], P, False, iteration, True
+                    q, tensions, arc_lengths, forces, lin["chi2_data"], P, False, iteration, True
                 )
             # Backends meet bounds to their own tolerance: clip, so that q and theta move
             # consistently (a bound violated by 1e-9 would otherwise cycle).
@@ -555,7 +575,7 @@ class ContactObserver:
             tensions,
             arc_lengths,
             forces,
-            lin["chi2"],
+            lin["chi2_data"],
             lin["N"],
             converged,
             iterations,
@@ -637,6 +657,9 @@ class ContactObserver:
         S[: model.size] = -C @ ZG
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([e - C @ Zr, prior])
+        rows, values = self._axial_prior(forces, geometry["tangents"], geometry["points"])
+        S = np.vstack([S, rows])
+        e0 = np.concatenate([e0, values])
         N = S.T @ S
         if self.fixed_locations:
             # Known locations are not parameters: no sensitivity, unit placeholder curvature.
@@ -652,8 +675,38 @@ class ContactObserver:
             "e0": e0,
             "e": e,
             "C": C,
-            "chi2": float(e @ e + prior @ prior),
+            "chi2": float(e @ e + prior @ prior + values @ values),  # the objective
+            "chi2_data": float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
         }
+
+    def _axial_prior(self, forces, tangents, points) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        """Rows (k, p) and residuals (k,) of the axial-force prior of wall contacts.
+
+        A contact of unknown environment may carry any axial part within its friction cone,
+        |f . t| <= mu |f_perp|. Where the data cannot tell it (the axial force of a nearly
+        straight catheter), the constrained least-squares estimate sits on an edge of the
+        cone chosen by the noise; the prior takes the axial part as spread over the cone
+        instead (uniform: mean 0, standard deviation mu |f_perp| / sqrt(3)), so that such an
+        estimate sits at the cone's centre, the minimum mean-square error choice, and its
+        covariance says how wide the cone is. Informative data outweigh it. The standard
+        deviation uses the current lateral force (at least ``_AXIAL_PRIOR_FLOOR``).
+        """
+        n_c = len(forces)
+        n_p = 4 * n_c + self.catheter.n_tendons
+        rows, values = [], []
+        mu = self.friction_coefficient
+        if self.axial_prior and mu > 0:
+            for c, (force, tangent) in enumerate(zip(forces, tangents, strict=True)):
+                if self._surface_of(points[c]) is not None:
+                    continue  # a known surface has its own cone, about its normal
+                axial = force @ tangent
+                lateral = float(np.linalg.norm(force - axial * tangent))
+                sigma = mu / np.sqrt(3.0) * max(lateral, _AXIAL_PRIOR_FLOOR)
+                row = np.zeros(n_p)
+                row[4 * c : 4 * c + 3] = tangent / sigma
+                rows.append(row)
+                values.append(axial / sigma)
+        return np.array(rows).reshape(-1, n_p), np.array(values)
 
     def _refine_exact(self, context, fit: _Fit) -> _Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
@@ -667,6 +720,14 @@ class ContactObserver:
                 mu = self.surfaces[surface].friction_coefficient
                 mu = self.friction_coefficient if mu is None else mu
                 cones.append((self.surfaces[surface].normal, mu))
+        # The axial prior keeps the width it has at the Gauss-Newton estimate, so that both
+        # minimize the same objective.
+        weights = np.zeros(len(cones))
+        tangents = fit.configuration.tangents(np.array(fit.arc_lengths))
+        rows, _ = self._axial_prior(fit.forces, tangents, positions)
+        prior_contacts = [c for c, (normal, _) in enumerate(cones) if normal is None]
+        if len(rows):
+            weights[prior_contacts] = [np.linalg.norm(row) for row in rows]
         result = self._exact.solve(
             context.model,
             context.tensions,
@@ -674,6 +735,7 @@ class ContactObserver:
             (fit.q, fit.tensions, np.array(fit.forces), np.array(fit.arc_lengths)),
             cones,
             self.fixed_locations,
+            weights,
         )
         if not result.success:
             fit.refinement_failure = f"NLP refinement failed: IPOPT {result.message}"
@@ -821,7 +883,7 @@ class ContactObserver:
             return False
         if not shift <= self.linearization_tolerance:
             return False
-        prior = fit.augmented_residual[model.size :]
+        prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
         error = w * (h - model.targets)
         fit.q = fit.q + dq
         fit.chi_square = float(error @ error + prior @ prior)
@@ -840,6 +902,9 @@ class ContactObserver:
         S[: model.size] = w[:, None] * anchor.D
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([w * (h - model.targets), prior])
+        rows, values = self._axial_prior(state.forces, anchor.tangents, anchor.points)
+        S = np.vstack([S, rows])
+        e0 = np.concatenate([e0, values])
         N = S.T @ S
         if self.fixed_locations:
             k = np.arange(n_c) * 4 + 3
@@ -865,6 +930,7 @@ class ContactObserver:
 
     def _linear_fit(self, context, anchor: _Anchor, state: _State, system=None) -> _Fit | None:  # noqa: ANN001
         """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
+        model = context.model
         n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
         n_p = 4 * n_c + n_t
         if system is None:
@@ -900,7 +966,7 @@ class ContactObserver:
             tensions=tensions,
             arc_lengths=arc_lengths,
             forces=forces,
-            chi_square=float(residual @ residual),
+            chi_square=float(residual[: model.size + n_t] @ residual[: model.size + n_t]),
             normal_matrix=N,
             converged=True,
             iterations=0,

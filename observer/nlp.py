@@ -92,6 +92,7 @@ class ExactConeRefinement:
         start: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         cones: list[tuple[np.ndarray | None, float]],
         fixed_locations: bool,
+        axial_weights: np.ndarray | None = None,
     ) -> RefinementResult:
         """Refine a fit.
 
@@ -103,6 +104,9 @@ class ExactConeRefinement:
             cones: Per contact ``(normal, mu)``: ``normal`` of its known surface (or ``None``
                 for the wall cone about the tangent) and the friction coefficient [-].
             fixed_locations: Keep the arc lengths (known contact locations).
+            axial_weights: Per contact, 1 / standard deviation of the axial-force prior
+                [1/N] (see ``ContactObserver``'s ``axial_prior``; 0 for none); only wall
+                cones use it. Default: no prior.
 
         Returns:
             The refined point and IPOPT's verdict.
@@ -133,6 +137,7 @@ class ExactConeRefinement:
                 1.0 / tension_std,
                 s0 if not n_s else [],
                 rotation.ravel(order="F"),
+                np.zeros(n_c) if axial_weights is None else axial_weights,
             ]
         )
         lower, upper = np.array(lbx, dtype=float), np.array(ubx, dtype=float)
@@ -171,6 +176,7 @@ class ExactConeRefinement:
         t_meas, t_weight = ca.SX.sym("Tm", nt), ca.SX.sym("wT", nt)
         s_fixed = ca.SX.sym("s_fixed", n_c - n_s)
         rotation_meas = ca.SX.sym("R_meas", 3, 3)
+        axial_weights = ca.SX.sym("w_axial", n_c)
         s_contacts = s_var if n_s else s_fixed
 
         predicted = ca.vertcat(*self._predictions(model, q, rotation_meas))
@@ -195,6 +201,7 @@ class ExactConeRefinement:
                 link = links[c]
                 tangent = rotations[link][:, 2] if link >= 0 else ca.DM([0.0, 0.0, 1.0])
                 axial = ca.dot(f, tangent)
+                objective += (axial_weights[c] * axial) ** 2
                 constraints.append(axial**2 - mu**2 * (ca.dot(f, f) - axial**2))
                 lbg.append(-ca.inf)
                 ubg.append(0.0)
@@ -205,7 +212,9 @@ class ExactConeRefinement:
                 lbg += [0.0, -ca.inf]
                 ubg += [ca.inf, 0.0]
         x = ca.vertcat(q, tensions, ca.vec(forces), s_var)
-        p = ca.vertcat(targets, weights, t_meas, t_weight, s_fixed, ca.vec(rotation_meas))
+        p = ca.vertcat(
+            targets, weights, t_meas, t_weight, s_fixed, ca.vec(rotation_meas), axial_weights
+        )
         nlp = {"x": x, "p": p, "f": objective, "g": ca.vertcat(*constraints)}
         options = {
             "print_time": False,

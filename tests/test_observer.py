@@ -48,7 +48,11 @@ def test_noise_free_tip_contact_is_exact(solver):
     catheter = presets.yaftian()
     force = np.array([-0.12, 0.03, -0.01])
     shape = own_model_measurement(catheter, [0.6, 0.0], [(catheter.length, force)])
-    observer = ContactObserver(catheter, n_links=50, max_contacts=2, qp_solver=solver)
+    # The estimator without its axial-force prior (a prior pulls a weakly observed axial
+    # force toward the cone's centre, by design; see test_axial_prior_*).
+    observer = ContactObserver(
+        catheter, n_links=50, max_contacts=2, qp_solver=solver, axial_prior=False
+    )
     estimate = observer.estimate([0.6, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, f"{solver}: {estimate.status} {estimate.message}"
     assert len(estimate.contacts) == 1, f"{solver}: {len(estimate.contacts)} contacts"
@@ -62,7 +66,8 @@ def test_noise_free_two_unknown_contacts_are_exact():
     catheter = long_catheter()
     contacts = [(0.0531, np.array([0.0, -0.1, 0.0])), (0.0923, np.array([0.06, 0.04, 0.0]))]
     shape = own_model_measurement(catheter, [0.5, 0.0], contacts, curvatures=True)
-    estimate = ContactObserver(catheter, n_links=50, max_contacts=3).estimate([0.5, 0.0], shape)
+    observer = ContactObserver(catheter, n_links=50, max_contacts=3, axial_prior=False)
+    estimate = observer.estimate([0.5, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
     assert len(estimate.contacts) == 2
     for contact, (s, f) in zip(estimate.contacts, contacts, strict=True):
@@ -84,10 +89,11 @@ def test_tip_contact_on_independent_noisy_data():
         estimated = estimate.contacts[0].force if estimate.contacts else np.zeros(3)
         errors.append(np.linalg.norm(lateral(estimated - force, tangent)))
     rmse = float(np.sqrt(np.mean(np.square(errors))))
-    # Regression bound, not the goal: the goal is 3 mN (benchmarks/observer.py prints the
-    # figure); from positions alone the axial force of a tip contact is nearly unobservable
-    # and, coupled to the in-plane lateral force, leaves about 5-6 mN today.
-    assert rmse <= 8e-3, f"lateral RMSE {rmse * 1e3:.2f} mN exceeds 8 mN"
+    # Regression bound, not the goal (3 mN; benchmarks/observer.py prints the figure over
+    # several noise draws). From positions alone the axial force of a tip contact is nearly
+    # unobservable: on these frames it leaks 4.2 mN into the lateral with the axial prior,
+    # 6.9 mN without it (on an edge of the cone).
+    assert rmse <= 5.5e-3, f"lateral RMSE {rmse * 1e3:.2f} mN exceeds 5.5 mN"
 
 
 def test_back_3d_tip_contact_meets_the_goal():
@@ -277,7 +283,11 @@ def test_nlp_refinement_is_exact_on_noise_free_data():
     force = np.array([-0.2, 0.0, -0.02])
     shape = own_model_measurement(catheter, [0.6, 0.0], [(catheter.length, force)])
     observer = ContactObserver(
-        catheter, max_contacts=1, contact_locations=[catheter.length], refinement="nlp"
+        catheter,
+        max_contacts=1,
+        contact_locations=[catheter.length],
+        refinement="nlp",
+        axial_prior=False,
     )
     estimate = observer.estimate([0.6, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
@@ -302,7 +312,11 @@ def test_nlp_refinement_meets_the_exact_wall_cone():
         catheter, [0.6, 0.0], [(catheter.length, 0.2 * normal + 0.12 * tangent)]
     )
     observer = ContactObserver(
-        catheter, max_contacts=1, contact_locations=[catheter.length], refinement="nlp"
+        catheter,
+        max_contacts=1,
+        contact_locations=[catheter.length],
+        refinement="nlp",
+        axial_prior=False,
     )
     estimate = observer.estimate([0.6, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
@@ -311,3 +325,72 @@ def test_nlp_refinement_meets_the_exact_wall_cone():
     ratio = abs(force @ t) / np.linalg.norm(lateral(force, t))
     # IPOPT meets its constraints to about 1e-10 of their scale.
     assert abs(ratio - 0.3) < 1e-6, f"axial/lateral {ratio:.8f}, expected the cone's 0.3"
+
+
+def test_nlp_refinement_keeps_the_axial_prior():
+    # Both refinements minimize the same objective, prior included: where no cone binds, the
+    # exact-cone NLP must land on the Gauss-Newton estimate.
+    catheter = presets.yaftian()
+    tip = [catheter.length]
+    qp = ContactObserver(catheter, max_contacts=1, contact_locations=tip)
+    nlp = ContactObserver(catheter, max_contacts=1, contact_locations=tip, refinement="nlp")
+    for frame in yaftian_tip_frames(3, np.random.default_rng(4)):
+        a, b = qp.estimate(frame.tensions, frame.shape), nlp.estimate(frame.tensions, frame.shape)
+        assert a.status is b.status is EstimateStatus.OK, (a.message, b.message)
+        difference = a.contacts[0].force - b.contacts[0].force
+        covariance = a.contacts[0].force_covariance
+        assert difference @ np.linalg.solve(covariance, difference) <= 0.01
+
+
+def _weakly_observed_tip(axial_prior):  # noqa: ANN001, ANN202
+    """A nearly straight catheter pushed at the tip, seen by positions: axial unobservable."""
+    catheter = presets.yaftian()
+    chain = catheter.discretize(50)
+    tangent = chain.solve_statics([0.05, 0.0]).tangents([catheter.length])[0]
+    normal = np.cross([0.0, 1.0, 0.0], tangent)
+    truth = 0.05 * normal
+    shape = own_model_measurement(catheter, [0.05, 0.0], [(catheter.length, truth)])
+    rng = np.random.default_rng(9)
+    noisy = ShapeMeasurement(
+        arc_lengths=shape.arc_lengths,
+        positions=shape.positions + rng.normal(scale=1e-4, size=shape.positions.shape),
+        position_std=1e-4,
+    )
+    observer = ContactObserver(
+        catheter, max_contacts=1, contact_locations=[catheter.length], axial_prior=axial_prior
+    )
+    estimate = observer.estimate([0.05, 0.0], noisy)
+    assert estimate.status is EstimateStatus.OK, estimate.message
+    contact = estimate.contacts[0]
+    t = Configuration(chain, estimate.q).tangents([catheter.length])[0]
+    ratio = (contact.force @ t) / np.linalg.norm(lateral(contact.force, t))
+    axial_sd = float(np.sqrt(t @ contact.force_covariance @ t))
+    return ratio, axial_sd, np.linalg.norm(lateral(contact.force, t))
+
+
+def test_axial_prior_centres_an_unobservable_axial_force():
+    # Without the prior, the axial part sits on an edge of the cone (axial/lateral = +-0.3),
+    # picked by the noise, and its claimed standard deviation is far wider than the cone;
+    # with it, the axial part sits near the cone's centre and the claimed standard
+    # deviation is the cone's (mu / sqrt(3) of the lateral force).
+    ratio, axial_sd, lateral_force = _weakly_observed_tip(axial_prior=False)
+    assert abs(abs(ratio) - 0.3) < 1e-3, f"axial/lateral {ratio:.4f}: expected a cone edge"
+    assert axial_sd > lateral_force
+    ratio, axial_sd, lateral_force = _weakly_observed_tip(axial_prior=True)
+    assert abs(ratio) < 0.1, f"axial/lateral {ratio:.4f}: expected near the cone's centre"
+    assert 0.5 < axial_sd / (0.3 / np.sqrt(3) * lateral_force) <= 1.0 + 1e-9
+
+
+def test_axial_prior_bias_on_noise_free_data_stays_within_the_claimed_covariance():
+    # The prior's price: on noise-free data the axial part is pulled toward the cone's
+    # centre; the pull stays inside what the covariance claims.
+    catheter = long_catheter()
+    contacts = [(0.0531, np.array([0.0, -0.1, 0.0])), (0.0923, np.array([0.06, 0.04, 0.0]))]
+    shape = own_model_measurement(catheter, [0.5, 0.0], contacts, curvatures=True)
+    estimate = ContactObserver(catheter, max_contacts=3).estimate([0.5, 0.0], shape)
+    assert estimate.status is EstimateStatus.OK, estimate.message
+    assert len(estimate.contacts) == 2
+    for contact, (s, f) in zip(estimate.contacts, contacts, strict=True):
+        error = contact.force - f
+        assert error @ np.linalg.solve(contact.force_covariance, error) <= 3.0
+        assert abs(contact.arc_length - s) < 1e-3
