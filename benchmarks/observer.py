@@ -122,9 +122,16 @@ def accuracy(n_frames: int) -> None:
     frames = scenarios.back_tip_frames(n_frames, rng, positions=False, tip_pose=True)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length])
     row("Back, tip pose only (0.1 mm, 0.5 deg)", "lateral <= 10 mN", score(obs, frames))
-    frames = scenarios.multi_contact_frames(n_frames, rng, curvatures=True)
+    # Two draws: the NEES of a dozen frames scatters by about +-0.2.
+    frames = [
+        f for _ in range(2) for f in scenarios.multi_contact_frames(n_frames, rng, curvatures=True)
+    ]
     obs = ContactObserver(scenarios.long_catheter(), max_contacts=3)
-    row("1-3 unknown contacts, 120 mm, FBG + pos.", "loc<=1mm lat<=10mN n>=95%", score(obs, frames))
+    row(
+        f"1-3 unknown contacts, FBG + pos. ({len(frames)} fr.)",
+        "loc<=1mm lat<=10mN n>=95%",
+        score(obs, frames),
+    )
     free_space(max(n_frames, 200), rng)
 
 

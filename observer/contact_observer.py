@@ -807,11 +807,15 @@ class ContactObserver:
         the frame is relinearized at the fit (one equilibrium linearization, no iterations),
         fitted and checked again.
         """
+        # Same measurement layout and the same contacts, in the same order (each within the
+        # merge distance of its counterpart: contacts are farther apart than that).
+        s = np.array(state.arc_lengths)
         usable = [
             anchor
             for anchor in self._anchors
             if anchor.structure == context.model.structure
-            and len(anchor.arc_lengths) == len(state.arc_lengths)
+            and len(anchor.arc_lengths) == len(s)
+            and np.all(np.abs(anchor.arc_lengths - s) < self.merge_distance)
         ]
         if not usable:
             return None
