@@ -260,17 +260,33 @@ class StaticsSolver:
 
     def problem(self, tensions, loads=(), gravity=None) -> _Problem:  # noqa: ANN001
         """Validate the inputs of a solve (see :meth:`solve`)."""
+        tension = self.chain.check_tensions(tensions)
+        loads, s = check_loads(self.chain, loads)
+        forces = np.array([load.force for load in loads]).reshape(-1, 3)
+        couples = np.array([load.moment for load in loads]).reshape(-1, 3)
+        follower = np.array([load.follower for load in loads], dtype=bool)
+        return self._assemble(tension, loads, s, forces, couples, follower, gravity)
+
+    def point_force_problem(self, tensions, arc_lengths, forces, gravity=None) -> _Problem:  # noqa: ANN001
+        """:meth:`problem` for dead point forces given as arrays: (N,) [m] and (N, 3) [N].
+
+        For estimators that evaluate many force values at the same points (no
+        :class:`PointLoad` objects are made: the problem's ``loads`` is empty, so it serves
+        :meth:`residual`, not :meth:`solve`).
+        """
+        tension = self.chain.check_tensions(tensions)
+        s = self.chain.check_arc_lengths(arc_lengths, "arc_lengths")
+        forces = finite_array(forces, "forces", [len(s), 3])
+        follower = np.zeros(len(s), dtype=bool)
+        return self._assemble(tension, (), s, forces, np.zeros_like(forces), follower, gravity)
+
+    def _assemble(self, tension, loads, s, forces, couples, follower, gravity) -> _Problem:  # noqa: ANN001
         chain = self.chain
-        tension = chain.check_tensions(tensions)
-        loads, s = check_loads(chain, loads)
         g = None if gravity is None else finite_array(gravity, "gravity", [3])
         if g is not None and not np.any(g):
             g = None
         link = chain.link_index(s)
         along = s - np.where(link >= 0, chain.joint_arc_lengths[np.maximum(link, 0)], 0.0)
-        forces = np.array([load.force for load in loads]).reshape(-1, 3)
-        couples = np.array([load.moment for load in loads]).reshape(-1, 3)
-        follower = np.array([load.follower for load in loads], dtype=bool)
         if g is not None:
             # Weight of each link at its centre: the lumped mass of the rod around it.
             links = np.arange(chain.n_links)

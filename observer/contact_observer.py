@@ -68,7 +68,6 @@ from models import (
     Catheter,
     Configuration,
     ModelError,
-    PointLoad,
     PRBChain,
     StaticsSolver,
     SymbolicChain,
@@ -233,6 +232,7 @@ class _Fit:
     configuration: Configuration | None = None
     linearization: dict | None = None  # the geometry at the solution
     positions: np.ndarray | None = None  # contact positions, when there is no configuration
+    covariance: np.ndarray | None = None  # inverse of normal_matrix, once computed
 
 
 @dataclass
@@ -385,6 +385,7 @@ class ContactObserver:
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
         self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
+        self._stale_frames = 0  # consecutive frames whose reused linearization failed
         self._thresholds: dict[int, float] = {}
 
     def reset(self) -> None:
@@ -392,6 +393,7 @@ class ContactObserver:
         self._state = None
         self._geometry_cache = None
         self._anchors = []
+        self._stale_frames = 0
 
     # ------------------------------------------------------------------ public entry point
     def estimate(
@@ -601,9 +603,10 @@ class ContactObserver:
             return cached[1]
         chain = self.chain
         n_c = len(arc_lengths)
-        loads = [PointLoad(s, f) for s, f in zip(arc_lengths, forces, strict=True)]
         try:
-            problem = self._statics.problem(tensions, loads, gravity=self.gravity)
+            problem = self._statics.point_force_problem(
+                tensions, np.array(arc_lengths), np.array(forces).reshape(-1, 3), self.gravity
+            )
             r, H = self._statics.residual(q, problem, tangent=True)
             lu, piv, info = scipy.linalg.lapack.dgetrf(H)
         except (ModelError, ValueError, np.linalg.LinAlgError):
@@ -833,9 +836,15 @@ class ContactObserver:
         fit = self._linear_fit(context, nearest, state, system)
         if fit is None:
             return None
-        if self._check_affine(context, nearest, fit):
+        # A stream whose frames keep outrunning their linearization (strong data, where a
+        # frame's noise alone exceeds the affine model's range) skips the check that would
+        # fail, trying it again every few frames.
+        hopeless = self._stale_frames >= 2 and self._stale_frames % 4 != 0
+        if not hopeless and self._check_affine(context, nearest, fit):
+            self._stale_frames = 0
             self._keep_anchor(nearest)
             return (fit, 0) if self._contacts_hold(context, fit) else None
+        self._stale_frames += 1
         lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
         if lin is None:
             return None
@@ -864,9 +873,13 @@ class ContactObserver:
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False
         model = context.model
-        loads = [PointLoad(s, f) for s, f in zip(fit.arc_lengths, fit.forces, strict=True)]
         try:
-            problem = self._statics.problem(fit.tensions, loads, gravity=self.gravity)
+            problem = self._statics.point_force_problem(
+                fit.tensions,
+                np.array(fit.arc_lengths),
+                np.array(fit.forces).reshape(-1, 3),
+                self.gravity,
+            )
             r, _ = self._statics.residual(fit.q, problem, tangent=False)
         except (ModelError, ValueError):
             return False
@@ -1139,13 +1152,15 @@ class ContactObserver:
         covariance hides a clear detection; with it fixed, the statistic is the chi-square
         increase of removing the force (to first order), the other parameters re-fitted.
         """
-        N = fit.normal_matrix
+        A = self._fit_covariance(fit)
         scores = []
         for c in range(len(fit.arc_lengths)):
-            keep = [i for i in range(N.shape[0]) if i != 4 * c + 3]
-            covariance = self._covariance(N[np.ix_(keep, keep)])
-            start = keep.index(4 * c)
-            block = covariance[start : start + 3, start : start + 3]
+            f, k = slice(4 * c, 4 * c + 3), 4 * c + 3
+            # Covariance given the location (the inverse of N without its row and column):
+            # a rank-one downdate of the full covariance. Known locations are decoupled.
+            block = A[f, f]
+            if not self.fixed_locations and np.isfinite(A[k, k]) and A[k, k] > 0:
+                block = block - np.outer(A[f, k], A[k, f]) / A[k, k]
             try:
                 scores.append(float(fit.forces[c] @ np.linalg.solve(block, fit.forces[c])))
             except np.linalg.LinAlgError:
@@ -1191,6 +1206,12 @@ class ContactObserver:
         return s, force
 
     # ------------------------------------------------------------------ outputs
+    def _fit_covariance(self, fit: _Fit) -> np.ndarray:
+        """The inverse of the fit's normal matrix, computed once per fit."""
+        if fit.covariance is None:
+            fit.covariance = self._covariance(fit.normal_matrix)
+        return fit.covariance
+
     @staticmethod
     def _covariance(normal_matrix: np.ndarray) -> np.ndarray:
         try:
@@ -1223,7 +1244,7 @@ class ContactObserver:
                 status, message = EstimateStatus.NO_CONTACT, ""
             else:
                 status, message = EstimateStatus.OK, ""
-        covariance = self._covariance(fit.normal_matrix)
+        covariance = self._fit_covariance(fit)
         contacts = []
         positions = fit.positions
         if positions is None and fit.configuration is not None and n_c:
