@@ -78,9 +78,9 @@ def link_frames(chain: PRBChain, data) -> LinkFrames:  # noqa: ANN001 - pinocchi
     with no offset between them, so the axes in ``data.J`` already hold the frames: the z axis
     of link k is its own torsion axis, its x axis the first axis of joint k + 1, and its origin
     lies one segment along the previous link's z axis. That reads the frames without a Python
-    loop over links (the same floating-point operations as Pinocchio's, so the same numbers);
-    only the last link's x axis comes from its placement. Without torsion, the placements are
-    read one by one.
+    loop over links: the origins and the x and z axes are Pinocchio's to the bit, the y axis
+    (their cross product) to rounding; only the last link's x axis comes from its placement.
+    Without torsion, the placements are read one by one.
     """
     placements = data.oMi
     if not chain.torsion:

@@ -7,10 +7,13 @@ keeping its contacts on the links where it found them:
 .. math::
 
     \min_{q, T, f_c, s_c} \|W (h(q) - y)\|^2 + \|(T - T_{meas}) / \sigma_T\|^2
+    + \sum_c (w_c\, f_c \cdot t_c)^2
     \quad \text{s.t.} \quad r(q; T, \{s_c, f_c\}) = 0, \quad f_c \in \mathcal{K}_c,
 
 with :math:`h` and :math:`r` from :class:`models.SymbolicChain` (CasADi expressions that equal
-Pinocchio's kinematics and the numeric statics). Cones:
+Pinocchio's kinematics and the numeric statics) and :math:`w_c` the weight of the axial-force
+prior of a wall contact (``axial_weights``; the observer passes the one of its Gauss-Newton
+fit, so both minimize the same objective). Cones:
 
 - unknown environment (the force enters through the wall):
   :math:`(f \cdot t)^2 \le \mu^2 (|f|^2 - (f \cdot t)^2)`, :math:`t` the contact's tangent;

@@ -162,3 +162,38 @@ def test_unconverged_solve_raises():
     with pytest.raises(ConvergenceError) as info:
         solver.solve([0, 0], loads=[PointLoad(0.04, force=[3.0, 0, 0])])
     assert info.value.iterations > 0 and info.value.residual > 0
+
+
+def test_arc_length_cache_checks_content_not_identity(chain):
+    # Validated arc lengths are cached by content: an array that passed once and is then
+    # changed in place must be checked again, and the returned array cannot be written.
+    eq = chain.solve_statics([0.1, 0.0])
+    s = np.array([0.01, 0.02])
+    checked = chain.check_arc_lengths(s)
+    with pytest.raises(ValueError, match="read-only"):
+        checked[0] = 0.5
+    s[1] = 0.041
+    with pytest.raises(ParameterError, match="arc_lengths: must lie in"):
+        eq.positions(s)
+    s[1] = np.nan
+    with pytest.raises(ParameterError, match="finite"):
+        eq.positions(s)
+
+
+def test_point_force_problem_matches_and_validates(chain):
+    from models import StaticsSolver
+
+    solver = StaticsSolver(chain)
+    s, force = np.array([0.025, 0.04]), np.array([[0.01, 0.0, -0.02], [0.0, 0.03, 0.0]])
+    q = solver.solve([0.3, 0.0]).q
+    loads = [PointLoad(a, f) for a, f in zip(s, force, strict=True)]
+    expected = solver.residual(q, solver.problem([0.3, 0.0], loads), tangent=True)
+    actual = solver.residual(q, solver.point_force_problem([0.3, 0.0], s, force), tangent=True)
+    np.testing.assert_array_equal(actual[0], expected[0])
+    np.testing.assert_array_equal(actual[1], expected[1])
+    with pytest.raises(ParameterError, match="forces"):
+        solver.point_force_problem([0.3, 0.0], s, force[:1])
+    with pytest.raises(ParameterError, match="forces"):
+        solver.point_force_problem([0.3, 0.0], s, np.full((2, 3), np.nan))
+    with pytest.raises(ParameterError, match="arc_lengths"):
+        solver.point_force_problem([0.3, 0.0], [0.02, 0.05], force)
