@@ -57,7 +57,7 @@ normal matrix whose condition number exceeds ``max_condition`` sets the status
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -94,6 +94,12 @@ _EQUILIBRIUM_TOL = 1e-6
 _WARM_ITERATIONS = 6
 #: Recent linearizations kept for reuse in streaming [-].
 _ANCHORS = 4
+#: Largest relative change of the loads (forces and tensions, Euclidean) over which a
+#: linearization's sensitivities are reused with updated predictions [-]: it shifts an
+#: estimate by about as many standard deviations.
+_SECANT_CHANGE = 0.05
+#: ... relative to at least this load [N].
+_SECANT_FLOOR = 0.01
 #: Smallest lateral force that scales the axial-force prior [N] (a new contact's force may
 #: start near zero; the prior's standard deviation must not).
 _AXIAL_PRIOR_FLOOR = 1e-3
@@ -259,6 +265,7 @@ class _Anchor:
     point_rates: np.ndarray  # their derivatives (n_c, 3, p)
     C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
     factor: tuple  # LU of the tangent H at q_b
+    sensitivity_theta: np.ndarray  # theta where D, dq, C and H were evaluated
 
 
 class ContactObserver:
@@ -385,7 +392,6 @@ class ContactObserver:
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
         self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
-        self._stale_frames = 0  # consecutive frames whose reused linearization failed
         self._thresholds: dict[int, float] = {}
 
     def reset(self) -> None:
@@ -393,7 +399,6 @@ class ContactObserver:
         self._state = None
         self._geometry_cache = None
         self._anchors = []
-        self._stale_frames = 0
 
     # ------------------------------------------------------------------ public entry point
     def estimate(
@@ -789,6 +794,7 @@ class ContactObserver:
             point_rates=rates,
             C=C,
             factor=lin["factor"],
+            sensitivity_theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
         )
 
     @staticmethod
@@ -839,28 +845,66 @@ class ContactObserver:
         # A stream whose frames keep outrunning their linearization (strong data, where a
         # frame's noise alone exceeds the affine model's range) skips the check that would
         # fail, trying it again every few frames.
-        hopeless = self._stale_frames >= 2 and self._stale_frames % 4 != 0
-        if not hopeless and self._check_affine(context, nearest, fit):
-            self._stale_frames = 0
+        accepted, truth = self._check_affine(context, nearest, fit)
+        if accepted:
             self._keep_anchor(nearest)
             return (fit, 0) if self._contacts_hold(context, fit) else None
-        self._stale_frames += 1
+        if truth is not None and self._sensitivities_hold(nearest, fit):
+            # Secant update: the check has just evaluated the true predictions at the fit;
+            # an affine model through them, with the same sensitivities, costs no
+            # linearization.
+            secant = self._secant_anchor(nearest, fit, truth)
+            self._keep_anchor(secant)
+            refit = self._linear_fit(context, secant, state)
+            if refit is not None and self._check_affine(context, secant, refit)[0]:
+                return (refit, 0) if self._contacts_hold(context, refit) else None
         lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
         if lin is None:
             return None
         renewed = self._make_anchor(context.model, lin, fit)
         self._keep_anchor(renewed)
         fit = self._linear_fit(context, renewed, state)
-        if fit is None or not self._check_affine(context, renewed, fit):
+        if fit is None or not self._check_affine(context, renewed, fit)[0]:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
+
+    def _sensitivities_hold(self, anchor: _Anchor, fit: _Fit) -> bool:
+        """Are the anchor's sensitivities still good at this fit?
+
+        They change with the loads (the load and tendon stiffness are linear in them): a
+        relative change of the forces and tensions eps since they were computed shifts the
+        estimate by about eps standard deviations (the change of the sensitivities, against
+        the fit's residual). They are kept up to ``_SECANT_CHANGE``.
+        """
+        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
+        loads = np.ones(len(theta), dtype=bool)
+        loads[3 : 4 * len(fit.arc_lengths) : 4] = False  # arc lengths are not loads
+        reference = anchor.sensitivity_theta[loads]
+        change = float(np.linalg.norm(theta[loads] - reference))
+        return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
+
+    def _secant_anchor(self, anchor: _Anchor, fit: _Fit, truth: tuple) -> _Anchor:
+        """An affine model through the true predictions at ``fit``, sensitivities kept."""
+        h, dq, configuration = truth
+        s = np.array(fit.arc_lengths)
+        return replace(
+            anchor,
+            theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
+            arc_lengths=s,
+            q=configuration.q + dq,
+            h=h,
+            correction=anchor.C @ dq,
+            tip_rotation=configuration.tip_rotation,
+            tangents=list(configuration.tangents(s)) if len(s) else [],
+            points=configuration.positions(s).reshape(len(s), 3),
+        )
 
     def _keep_anchor(self, anchor: _Anchor) -> None:
         """Put a linearization first among the recent ones (at most ``_ANCHORS``)."""
         rest = [a for a in self._anchors if a is not anchor]
         self._anchors = [anchor, *rest][:_ANCHORS]
 
-    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> bool:  # noqa: ANN001
+    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> tuple[bool, tuple | None]:  # noqa: ANN001
         """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
 
         At the fit's parameters, the equilibrium residual r of the predicted joint angles gives
@@ -869,9 +913,13 @@ class ContactObserver:
         correction. The affine model holds if the shift of the estimate that its prediction
         error m causes, sqrt(m^T S N^-1 S^T m) standard deviations, is within the tolerance.
         The fit then reports the corrected joint angles and the true chi^2.
+
+        Returns:
+            Whether it holds, and the true predictions at the fit (h(q) unweighted, dq and the
+            configuration at q), or ``None`` where they could not be evaluated.
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
-            return False
+            return False, None
         model = context.model
         try:
             problem = self._statics.point_force_problem(
@@ -882,14 +930,17 @@ class ContactObserver:
             )
             r, _ = self._statics.residual(fit.q, problem, tangent=False)
         except (ModelError, ValueError):
-            return False
+            return False, None
         dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
         if info != 0 or not np.all(np.isfinite(dq)):
-            return False
+            return False, None
         try:
-            h = model.values(Configuration(self.chain, fit.q)) + anchor.C @ dq
+            configuration = Configuration(self.chain, fit.q)
+            h_q = model.values(configuration)
         except ModelError:
-            return False
+            return False, None
+        truth = (h_q, dq, configuration)
+        h = h_q + anchor.C @ dq
         w = model.weights
         mismatch = w * (h - fit.residual)  # fit.residual holds the affine predictions here
         S = fit.sensitivity
@@ -897,15 +948,15 @@ class ContactObserver:
         try:
             shift = float(np.sqrt(max(b @ np.linalg.solve(fit.normal_matrix, b), 0.0)))
         except np.linalg.LinAlgError:
-            return False
+            return False, truth
         if not shift <= self.linearization_tolerance:
-            return False
+            return False, truth
         prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
         error = w * (h - model.targets)
         fit.q = fit.q + dq
         fit.chi_square = float(error @ error + prior @ prior)
         fit.residual = fit.sensitivity = fit.augmented_residual = None
-        return True
+        return True, truth
 
     def _affine_system(self, context, anchor: _Anchor, state: _State) -> tuple:  # noqa: ANN001
         """Least-squares system of the affine model about ``state``: (theta, h, S, e0, N)."""
