@@ -1006,11 +1006,11 @@ class ContactObserver:
         theta, h, S, e0, N = system
         lb = np.full(n_p, -np.inf)
         ub = np.full(n_p, np.inf)
-        low, high = self._link_span(anchor.arc_lengths)
         k = np.arange(n_c) * 4 + 3
         if self.fixed_locations:
             lb[k] = ub[k] = 0.0
         else:
+            low, high = self._link_span(anchor.arc_lengths)
             lb[k] = low - np.array(state.arc_lengths)
             ub[k] = high - np.array(state.arc_lengths)
         lb[4 * n_c :] = -state.tensions
@@ -1023,11 +1023,13 @@ class ContactObserver:
         theta = theta + step
         forces, arc_lengths, tensions = _unpack(theta, n_c)
         # A location stopped at a joint: the affine model ends there (the backbone turns).
-        s_new = np.array(arc_lengths)
-        edge = not self.fixed_locations and bool(
-            np.any((s_new <= low + 1e-12) & (low > 0.0))
-            or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
-        )
+        edge = False
+        if not self.fixed_locations:
+            s_new = np.array(arc_lengths)
+            edge = bool(
+                np.any((s_new <= low + 1e-12) & (low > 0.0))
+                or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
+            )
         delta = theta - anchor.theta
         return _Fit(
             q=anchor.q + anchor.dq @ delta,
@@ -1287,7 +1289,7 @@ class ContactObserver:
                 f"{self.max_iterations} iterations"
             )
         else:
-            condition = np.linalg.cond(fit.normal_matrix)
+            condition = _condition(fit.normal_matrix)
             if not np.isfinite(condition) or condition > self.max_condition:
                 status = EstimateStatus.ILL_CONDITIONED
                 message = f"normal matrix condition number {condition:.2e}"
@@ -1326,6 +1328,17 @@ class ContactObserver:
             solve_time=elapsed,
             message=message,
         )
+
+
+def _condition(normal_matrix: np.ndarray) -> float:
+    """2-norm condition number of a symmetric positive semidefinite matrix (inf if singular)."""
+    try:
+        eigenvalues = np.linalg.eigvalsh(normal_matrix)
+    except np.linalg.LinAlgError:
+        return np.inf
+    if not np.all(np.isfinite(eigenvalues)) or eigenvalues[0] <= 0.0:
+        return np.inf
+    return float(eigenvalues[-1] / eigenvalues[0])
 
 
 def _pack(forces, arc_lengths, tensions) -> np.ndarray:  # noqa: ANN001
