@@ -45,7 +45,8 @@ which puts such an estimate at the cone's centre, the minimum mean-square error 
 Streaming. Each frame warm-starts from the previous one. Recent linearizations are kept: a
 frame whose parameters stay close is fitted on one of them (predictions affine in the
 parameters, one QP) and the fit is verified against the equilibrium residual and the
-kinematics at its parameters; see ``linearization_tolerance``.
+kinematics at its parameters; a failed check's true predictions give a secant model (same
+sensitivities) for a second try before a new linearization; see ``linearization_tolerance``.
 
 Honest outputs. The covariance of the parameters is the inverse of the Gauss-Newton normal
 matrix at the solution; directions the data do not determine (the axial force of a nearly
@@ -182,7 +183,8 @@ class ContactEstimate:
         contacts: Estimated contacts (empty for ``no_contact``).
         q: Joint angles of the fitted shape [rad].
         tensions: Estimated proximal tensions [N].
-        residual: Weighted squared residual :math:`\chi^2` of the fit [-].
+        residual: Weighted squared residual :math:`\chi^2` of the fit: measurements and
+            tension prior, not the axial prior [-].
         dof: Residual degrees of freedom (observations minus parameters).
         iterations: Gauss-Newton linearizations in this call (0 if a reused one sufficed).
         solve_time: Wall time of the call [s].
@@ -299,8 +301,10 @@ class ContactObserver:
             give the true predictions to second order, and the fit is kept if their
             difference from the affine ones would shift the estimate by at most this many
             standard deviations (0.1 adds 1 % to its variance). Otherwise the frame is
-            relinearized at the fit and refitted, and if that fails too, or the contact tests
-            (chi-square, Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
+            refitted on an affine model through the true predictions just evaluated (same
+            sensitivities, while the loads stay within 5 % of where they were computed), then
+            relinearized at the fit; if that fails too, or the contact tests (chi-square,
+            Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
             Such frames report ``linearized=True``. ``0`` fits every frame in full.
         axial_prior: Give the axial part of each wall contact's force a prior spread over its
             friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
