@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from models import presets
-from observer import ContactObserver, EstimateStatus, InputError
-from tests.scenarios import MULTI_CONTACTS, frictionless, long_catheter, prb_stream
+from observer import ContactObserver, EstimateStatus, InputError, Surface
+from tests.scenarios import MULTI_CONTACTS, WALL_NORMAL, frictionless, long_catheter, prb_stream
 
 TRUSTWORTHY = (EstimateStatus.OK, EstimateStatus.NO_CONTACT)
 
@@ -87,6 +87,32 @@ def test_tip_pose_stream_matches_full_fits():
         )
 
     pairs = _compare(make, frames)
+    assert sum(fast.linearized for fast, _ in pairs) >= len(frames) // 2
+
+
+def test_known_surface_stream_matches_full_fits():
+    # A contact on a known wall: its cone is the surface's, and it has no axial prior.
+    catheter = frictionless(presets.back2016())
+    rng = np.random.default_rng(5)
+    t = np.arange(12) * 1e-3
+    along = np.cross(WALL_NORMAL, [0.0, 0.0, 1.0])
+    along /= np.linalg.norm(along)
+    force = WALL_NORMAL + 0.1 * along  # inside the wall's friction cone
+    contacts = [[(catheter.length, (0.04 + 0.3 * x) * force)] for x in t]
+    frames = prb_stream(catheter, [[0.3, 0.0, 0.2, 0.0]] * len(t), contacts, rng)
+    wall = Surface(point=np.zeros(3), normal=WALL_NORMAL, capture_distance=1.0)
+
+    def make(**kwargs):  # noqa: ANN003, ANN202
+        return ContactObserver(
+            catheter,
+            max_contacts=1,
+            contact_locations=[catheter.length],
+            surfaces=[wall],
+            **kwargs,
+        )
+
+    pairs = _compare(make, frames)
+    assert all(fast.contacts[0].surface == 0 for fast, _ in pairs)
     assert sum(fast.linearized for fast, _ in pairs) >= len(frames) // 2
 
 
