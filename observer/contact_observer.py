@@ -846,9 +846,6 @@ class ContactObserver:
         fit = self._linear_fit(context, nearest, state, system)
         if fit is None:
             return None
-        # A stream whose frames keep outrunning their linearization (strong data, where a
-        # frame's noise alone exceeds the affine model's range) skips the check that would
-        # fail, trying it again every few frames.
         accepted, truth = self._check_affine(context, nearest, fit)
         if accepted:
             self._keep_anchor(nearest)
