@@ -823,10 +823,11 @@ class ContactObserver:
         # Same measurement layout and the same contacts, in the same order (each within the
         # merge distance of its counterpart: contacts are farther apart than that).
         s = np.array(state.arc_lengths)
+        structure = context.model.structure
         usable = [
             anchor
             for anchor in self._anchors
-            if anchor.structure == context.model.structure
+            if anchor.structure == structure
             and len(anchor.arc_lengths) == len(s)
             and np.all(np.abs(anchor.arc_lengths - s) < self.merge_distance)
         ]

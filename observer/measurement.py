@@ -9,6 +9,7 @@ bending curvatures, and an EM-tracked tip pose. The observer turns it into a wei
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -223,7 +224,7 @@ class MeasurementModel:
         rotation = self.measurement.tip_rotation
         return self._key(rotation.tobytes() if rotation is not None else b"-")
 
-    @property
+    @cached_property
     def structure(self) -> bytes:
         """:attr:`layout` without the measured tip rotation.
 
