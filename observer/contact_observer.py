@@ -61,6 +61,7 @@ import time
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
+import casadi as ca
 import numpy as np
 import scipy.linalg
 from scipy.stats import chi2
@@ -396,6 +397,8 @@ class ContactObserver:
         self._state: _State | None = None
         self._geometry_cache: tuple | None = None
         self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
+        self._symbolic: SymbolicChain | None = None  # for the checks of reused linearizations
+        self._check_functions: dict = {}
         self._thresholds: dict[int, float] = {}
 
     def reset(self) -> None:
@@ -870,6 +873,36 @@ class ContactObserver:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
 
+    def _check_function(self, model: MeasurementModel, arc_lengths):  # noqa: ANN001, ANN202
+        """CasADi function (q, T, forces, arc lengths) -> (residual, predictions), kept.
+
+        One per contact links and measurement layout: the residual depends on the links that
+        carry the contacts, the predictions on the layout (:meth:`values_from` finishes them).
+        """
+        if self._symbolic is None:
+            self._symbolic = SymbolicChain(self.chain)
+        sym = self._symbolic
+        links = sym.links_at(np.array(arc_lengths)) if len(arc_lengths) else ()
+        key = (links, model.structure)
+        function = self._check_functions.get(key)
+        if function is None:
+            q = ca.SX.sym("q", self.chain.nv)
+            tensions = ca.SX.sym("T", self.catheter.n_tendons)
+            forces = ca.SX.sym("f", 3, len(links))
+            s = ca.SX.sym("s", len(links))
+            residual = sym.residual_function(links, gravity=self.gravity)(q, tensions, forces, s)
+            predictions = model.prediction_function(sym)(q)
+            # One flat expression graph; common subexpressions (the link frames, shared by
+            # the residual and the predictions) are evaluated once.
+            function = ca.Function(
+                "check",
+                [q, tensions, forces, s],
+                [ca.vertcat(residual, predictions)],
+                {"cse": True},
+            )
+            self._check_functions = _bounded(self._check_functions, key, function)
+        return function
+
     def _sensitivities_hold(self, anchor: _Anchor, fit: _Fit) -> bool:
         """Are the anchor's sensitivities still good at this fit?
 
@@ -887,13 +920,14 @@ class ContactObserver:
 
     def _secant_anchor(self, anchor: _Anchor, fit: _Fit, truth: tuple) -> _Anchor:
         """An affine model through the true predictions at ``fit``, sensitivities kept."""
-        h, dq, configuration = truth
+        h, dq, q = truth
+        configuration = Configuration(self.chain, q)
         s = np.array(fit.arc_lengths)
         return replace(
             anchor,
             theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
             arc_lengths=s,
-            q=configuration.q + dq,
+            q=q + dq,
             h=h,
             correction=anchor.C @ dq,
             tip_rotation=configuration.tip_rotation,
@@ -912,36 +946,31 @@ class ContactObserver:
         At the fit's parameters, the equilibrium residual r of the predicted joint angles gives
         the correction dq = -H^-1 r (the anchor's factorization) and the predictions
         h(q) + C dq follow from the kinematics: the true model to second order in the
-        correction. The affine model holds if the shift of the estimate that its prediction
-        error m causes, sqrt(m^T S N^-1 S^T m) standard deviations, is within the tolerance.
-        The fit then reports the corrected joint angles and the true chi^2.
+        correction. Both are evaluated by CasADi functions of :class:`models.SymbolicChain`
+        (the numeric model's numbers, in one call each). The affine model holds if the shift
+        of the estimate that its prediction error m causes, sqrt(m^T S N^-1 S^T m) standard
+        deviations, is within the tolerance. The fit then reports the corrected joint angles
+        and the true chi^2.
 
         Returns:
-            Whether it holds, and the true predictions at the fit (h(q) unweighted, dq and the
-            configuration at q), or ``None`` where they could not be evaluated.
+            Whether it holds, and the true predictions at the fit (h(q) unweighted, dq and q),
+            or ``None`` where they could not be evaluated.
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False, None
         model = context.model
+        function = self._check_function(model, fit.arc_lengths)
+        forces = np.array(fit.forces).reshape(-1, 3).T
         try:
-            problem = self._statics.point_force_problem(
-                fit.tensions,
-                np.array(fit.arc_lengths),
-                np.array(fit.forces).reshape(-1, 3),
-                self.gravity,
-            )
-            r, _ = self._statics.residual(fit.q, problem, tangent=False)
-        except (ModelError, ValueError):
+            out = np.array(function(fit.q, fit.tensions, forces, fit.arc_lengths)).ravel()
+        except RuntimeError:  # CasADi's evaluation errors
             return False, None
+        nv = self.chain.nv
+        r, h_q = out[:nv], model.values_from(out[nv:])
         dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
-        if info != 0 or not np.all(np.isfinite(dq)):
+        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
             return False, None
-        try:
-            configuration = Configuration(self.chain, fit.q)
-            h_q = model.values(configuration)
-        except ModelError:
-            return False, None
-        truth = (h_q, dq, configuration)
+        truth = (h_q, dq, fit.q.copy())
         h = h_q + anchor.C @ dq
         w = model.weights
         mismatch = w * (h - fit.residual)  # fit.residual holds the affine predictions here
@@ -1330,6 +1359,14 @@ class ContactObserver:
             solve_time=elapsed,
             message=message,
         )
+
+
+def _bounded(cache: dict, key, value, size: int = 32) -> dict:  # noqa: ANN001
+    """``cache`` with ``key: value`` added, the oldest entry dropped beyond ``size``."""
+    cache[key] = value
+    while len(cache) > size:
+        cache.pop(next(iter(cache)))
+    return cache
 
 
 def _condition(normal_matrix: np.ndarray) -> float:

@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+import casadi as ca
 import numpy as np
 
-from models import Configuration, PRBChain
+from models import Configuration, PRBChain, SymbolicChain
 
 from ._checks import float_array
 from .exceptions import InputError
@@ -274,6 +275,49 @@ class MeasurementModel:
         if m.tip_rotation is not None:
             values.append(_rotation_log(configuration.tip_rotation @ m.tip_rotation.T))
         return np.concatenate(values)[self._keep]
+
+    def symbolic_parts(self, symbolic: SymbolicChain, q: ca.SX) -> tuple[list, ca.SX | None]:
+        """CasADi expressions of the predictions before the orientation residual.
+
+        Returns:
+            The parts of the full component vector up to the tip position (positions
+            x1 y1 z1 x2 ..., curvatures u1 u2 per grating, tip position), as :meth:`values`
+            orders them, and the tip rotation (3, 3) if it is observed, else ``None``; the
+            ``keep`` selection is not applied.
+        """
+        m = self.measurement
+        parts = []
+        if m.arc_lengths is not None:
+            points = symbolic.point_function(symbolic.links_at(m.arc_lengths))
+            parts.append(ca.vec(points(q, m.arc_lengths)))
+        if m.curvature_arc_lengths is not None:
+            curvature = symbolic.curvature_function(m.curvature_arc_lengths)(q)
+            parts.append(ca.vec(curvature[:2, :]))
+        length = [self.chain.catheter.length]
+        if m.tip_position is not None:
+            parts.append(symbolic.point_function(symbolic.links_at(length))(q, length))
+        rotation = symbolic.tip_rotation(q) if m.tip_rotation is not None else None
+        return parts, rotation
+
+    def prediction_function(self, symbolic: SymbolicChain) -> ca.Function:
+        """CasADi ``Function`` q -> the input of :meth:`values_from`.
+
+        Its output: the components before the orientation residual, then the tip rotation
+        (column-major) if it is observed.
+        """
+        q = ca.SX.sym("q", self.chain.nv)
+        parts, rotation = self.symbolic_parts(symbolic, q)
+        if rotation is not None:
+            parts.append(ca.vec(rotation))
+        return ca.Function("predictions", [q], [ca.vertcat(*parts)])
+
+    def values_from(self, raw: np.ndarray) -> np.ndarray:
+        """:meth:`values` from the output of :meth:`prediction_function`."""
+        if self.measurement.tip_rotation is None:
+            return raw[self._keep]
+        rotation = raw[-9:].reshape(3, 3, order="F")
+        error = _rotation_log(rotation @ self.measurement.tip_rotation.T)
+        return np.concatenate([raw[:-9], error])[self._keep]
 
     def predict(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Predicted observed components (size,) and their Jacobian (size, nv), unweighted.

@@ -241,20 +241,9 @@ class ExactConeRefinement:
 
     def _predictions(self, model: MeasurementModel, q: ca.SX, rotation_meas: ca.SX) -> list:
         """Predicted observed components, in the order and selection of ``model``."""
-        sym = self.symbolic
-        measurement = model.measurement
-        parts = []
-        if measurement.arc_lengths is not None:
-            points = sym.point_function(sym.links_at(measurement.arc_lengths))
-            parts.append(ca.vec(points(q, measurement.arc_lengths)))  # x1 y1 z1 x2 ...
-        if measurement.curvature_arc_lengths is not None:
-            curvature = sym.curvature_function(measurement.curvature_arc_lengths)(q)
-            parts.append(ca.vec(curvature[:2, :]))
-        length = sym.chain.catheter.length
-        if measurement.tip_position is not None:
-            parts.append(sym.point_function(sym.links_at([length]))(q, [length]))
-        if measurement.tip_rotation is not None:
-            error = sym.tip_rotation(q) @ rotation_meas.T
+        parts, rotation = model.symbolic_parts(self.symbolic, q)
+        if rotation is not None:
+            error = rotation @ rotation_meas.T
             parts.append(
                 0.5
                 * ca.vertcat(
