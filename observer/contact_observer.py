@@ -306,7 +306,9 @@ class ContactObserver:
             sensitivities, while the loads stay within 5 % of where they were computed), then
             relinearized at the fit; if that fails too, or the contact tests (chi-square,
             Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
-            Such frames report ``linearized=True``. ``0`` fits every frame in full.
+            Such frames report ``linearized=True``. ``0`` fits every frame in full. The check
+            evaluates a CasADi function built once per contact links and sensor layout (about
+            0.1 s each).
         axial_prior: Give the axial part of each wall contact's force a prior spread over its
             friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
             uniform spread). Where the data cannot tell the axial force (a nearly straight
