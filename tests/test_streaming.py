@@ -153,3 +153,55 @@ def test_changed_sensor_layout_is_fitted_in_full():
 def test_invalid_linearization_tolerance(value):
     with pytest.raises(InputError, match="linearization_tolerance"):
         ContactObserver(presets.yaftian(), linearization_tolerance=value)
+
+
+@pytest.mark.parametrize("sensors", ["positions", "fbg", "tip_pose"])
+def test_casadi_predictions_equal_the_numeric_ones(sensors):
+    # The checks of reused linearizations evaluate the predictions with CasADi: they must be
+    # the numeric model's, for every kind of sensor.
+    from models import Configuration, SymbolicChain
+    from observer.measurement import MeasurementModel
+
+    catheter = long_catheter() if sensors == "fbg" else frictionless(presets.back2016())
+    options = {
+        "positions": {},
+        "fbg": {"curvatures": True},
+        "tip_pose": {"positions": False, "tip_pose": True},
+    }[sensors]
+    tensions = [[0.3] + [0.0] * (catheter.n_tendons - 1)]
+    loads = [[(catheter.length, np.array([0.01, 0.02, 0.0]))]]
+    _, shape = prb_stream(catheter, tensions, loads, np.random.default_rng(0), **options)[0]
+    chain = catheter.discretize(30)
+    model = MeasurementModel(chain, shape)
+    function = model.prediction_function(SymbolicChain(chain))
+    for seed in range(3):
+        q = np.random.default_rng(seed).normal(scale=0.05, size=chain.nv)
+        numeric = model.values(Configuration(chain, q))
+        np.testing.assert_allclose(numeric, model.predict(Configuration(chain, q))[0], atol=0)
+        casadi = model.values_from(np.array(function(q)).ravel())
+        np.testing.assert_allclose(casadi, numeric, rtol=0, atol=1e-14)
+
+
+def test_check_function_residual_equals_the_numeric_statics():
+    # The check's one CasADi function (residual and predictions, common subexpressions
+    # shared) against the numeric equilibrium residual, with two contacts and gravity.
+    from models import StaticsSolver
+    from observer.measurement import MeasurementModel
+
+    catheter = long_catheter()
+    gravity = np.array([0.0, -9.81, 0.0])
+    observer = ContactObserver(catheter, n_links=30, max_contacts=2, gravity=gravity)
+    frames = prb_stream(catheter, [[0.4, 0.0]], [[]], np.random.default_rng(1), curvatures=True)
+    model = MeasurementModel(observer.chain, frames[0][1])
+    s = np.array([0.05, 0.1])
+    forces = np.array([[0.0, -0.05, 0.01], [0.03, 0.0, 0.0]])
+    solver = StaticsSolver(observer.chain)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        q = rng.normal(scale=0.05, size=observer.chain.nv)
+        tensions = np.array([0.4, 0.1])
+        out = np.array(observer._check_function(model, s)(q, tensions, forces.T, s)).ravel()
+        problem = solver.point_force_problem(tensions, s, forces, gravity)
+        expected = solver.residual(q, problem, tangent=False)[0]
+        scale = np.max(np.abs(expected))
+        np.testing.assert_allclose(out[: observer.chain.nv], expected, rtol=0, atol=1e-12 * scale)
