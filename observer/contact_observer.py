@@ -596,7 +596,7 @@ class ContactObserver:
             converged,
             iterations,
             factor=lin["factor"],
-            jacobian=lin["C"],
+            jacobian=lin["C_weighted"],
             residual=lin["e"],
             sensitivity=lin["S"],
             augmented_residual=lin["e0"],
@@ -648,7 +648,6 @@ class ContactObserver:
         geometry = {
             "h": h,
             "C": C,
-            "C_raw": C,  # kept: the linearization's "C" is the weighted one
             "Zr": Z[:, 0],
             "ZG": Z[:, 1:],
             "factor": (lu, piv),
@@ -691,7 +690,7 @@ class ContactObserver:
             "S": S,
             "e0": e0,
             "e": e,
-            "C": C,
+            "C_weighted": C,
             "chi2": float(e @ e + prior @ prior + values @ values),  # the objective
             "chi2_data": float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
         }
@@ -777,7 +776,7 @@ class ContactObserver:
     def _make_anchor(self, model: MeasurementModel, lin: dict, fit: _Fit) -> _Anchor:
         """The affine model of the predictions around a linearization point."""
         n_c = len(fit.arc_lengths)
-        C, ZG = lin["C_raw"], lin["ZG"]
+        C, ZG = lin["C"], lin["ZG"]
         D = -C @ ZG
         dq = -ZG
         if self.fixed_locations:

@@ -262,26 +262,12 @@ class MeasurementModel:
         h, C = self.predict(configuration)
         return self.weights * (h - self.targets), self.weights[:, None] * C
 
-    def values(self, configuration: Configuration) -> np.ndarray:
-        """Predicted observed components (size,), unweighted, without their Jacobian."""
-        m = self.measurement
-        values = []
-        if m.arc_lengths is not None:
-            values.append(configuration.positions(m.arc_lengths).ravel())
-        if m.curvature_arc_lengths is not None:
-            values.append(configuration.curvatures(m.curvature_arc_lengths)[:, :2].ravel())
-        if m.tip_position is not None:
-            values.append(configuration.tip_position)
-        if m.tip_rotation is not None:
-            values.append(_rotation_log(configuration.tip_rotation @ m.tip_rotation.T))
-        return np.concatenate(values)[self._keep]
-
     def symbolic_parts(self, symbolic: SymbolicChain, q: ca.SX) -> tuple[list, ca.SX | None]:
         """CasADi expressions of the predictions before the orientation residual.
 
         Returns:
             The parts of the full component vector up to the tip position (positions
-            x1 y1 z1 x2 ..., curvatures u1 u2 per grating, tip position), as :meth:`values`
+            x1 y1 z1 x2 ..., curvatures u1 u2 per grating, tip position), as :meth:`predict`
             orders them, and the tip rotation (3, 3) if it is observed, else ``None``; the
             ``keep`` selection is not applied.
         """
@@ -312,7 +298,7 @@ class MeasurementModel:
         return ca.Function("predictions", [q], [ca.vertcat(*parts)])
 
     def values_from(self, raw: np.ndarray) -> np.ndarray:
-        """:meth:`values` from the output of :meth:`prediction_function`."""
+        """The values of :meth:`predict` from the output of :meth:`prediction_function`."""
         if self.measurement.tip_rotation is None:
             return raw[self._keep]
         rotation = raw[-9:].reshape(3, 3, order="F")

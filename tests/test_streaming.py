@@ -176,8 +176,7 @@ def test_casadi_predictions_equal_the_numeric_ones(sensors):
     function = model.prediction_function(SymbolicChain(chain))
     for seed in range(3):
         q = np.random.default_rng(seed).normal(scale=0.05, size=chain.nv)
-        numeric = model.values(Configuration(chain, q))
-        np.testing.assert_allclose(numeric, model.predict(Configuration(chain, q))[0], atol=0)
+        numeric = model.predict(Configuration(chain, q))[0]
         casadi = model.values_from(np.array(function(q)).ravel())
         np.testing.assert_allclose(casadi, numeric, rtol=0, atol=1e-14)
 
