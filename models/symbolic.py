@@ -217,6 +217,32 @@ class SymbolicChain:
             ["positions"],
         )
 
+    def tangent_function(self, links: Sequence[int]) -> ca.Function:
+        """Unit backbone tangents of the given links (as :meth:`models.Configuration.tangents`).
+
+        Args:
+            links: Link index per point (``-1`` for the base stub), e.g. from :meth:`links_at`.
+
+        Returns:
+            ``Function`` ``q (nv,) [rad] -> tangents (3, N)`` in the base frame: the links'
+            z axes (the base stub's is z).
+
+        Raises:
+            ParameterError: If a link index is not an integer in [-1, n_links - 1].
+        """
+        links = self._check_links(links)
+        columns = [
+            ca.SX(ca.DM([0.0, 0.0, 1.0])) if link < 0 else self._rotations[link][:, 2]
+            for link in links
+        ]
+        return ca.Function(
+            "backbone_tangents",
+            [self._q],
+            [ca.horzcat(*columns) if columns else ca.SX(3, 0)],
+            ["q"],
+            ["tangents"],
+        )
+
     def link_frames(self, q: object) -> tuple[object, list]:
         """World placements of all rigid links (what Pinocchio's forward kinematics gives).
 

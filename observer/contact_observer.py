@@ -76,6 +76,7 @@ from models import (
     tension_jacobian,
 )
 
+from .buffered import BufferedFunction
 from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
 from .nlp import ExactConeRefinement
@@ -269,6 +270,18 @@ class _Anchor:
     C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
     factor: tuple  # LU of the tangent H at q_b
     sensitivity_theta: np.ndarray  # theta where D, dq, C and H were evaluated
+
+
+@dataclass
+class _Truth:
+    """The true model at a parameter vector, evaluated about an anchor (see ``_truth``)."""
+
+    h: np.ndarray  # predictions h(q) at the affine model's joint angles, unweighted (size,)
+    dq: np.ndarray  # equilibrium correction -H^-1 r [rad] (nv,)
+    q: np.ndarray  # the affine model's joint angles [rad] (nv,)
+    tip_rotation: np.ndarray  # (3, 3), tip to base
+    tangents: np.ndarray  # contact tangents (n_c, 3)
+    points: np.ndarray  # contact points (n_c, 3) [m]
 
 
 class ContactObserver:
@@ -859,7 +872,8 @@ class ContactObserver:
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
             # linearization.
-            secant = self._secant_anchor(nearest, fit, truth)
+            theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
+            secant = self._secant_anchor(nearest, theta, truth)
             self._keep_anchor(secant)
             refit = self._linear_fit(context, secant, state)
             if refit is not None and self._check_affine(context, secant, refit)[0]:
@@ -874,35 +888,65 @@ class ContactObserver:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
 
-    def _check_function(self, model: MeasurementModel, arc_lengths):  # noqa: ANN001, ANN202
-        """CasADi function (q, T, forces, arc lengths) -> (residual, predictions), kept.
+    def _check_function(self, model: MeasurementModel, arc_lengths) -> BufferedFunction:  # noqa: ANN001
+        """CasADi function (q, T, forces, arc lengths) -> the true model's numbers, kept.
 
-        One per contact links and measurement layout: the residual depends on the links that
-        carry the contacts, the predictions on the layout (:meth:`values_from` finishes them).
+        Its outputs: the equilibrium residual, the predictions (input of
+        :meth:`MeasurementModel.values_from`), and the contacts' tangents and points. One
+        function per contact links and measurement layout: the residual depends on the links
+        that carry the contacts, the predictions on the layout.
         """
-        if self._symbolic is None:
-            self._symbolic = SymbolicChain(self.chain)
-        sym = self._symbolic
-        links = sym.links_at(np.array(arc_lengths)) if len(arc_lengths) else ()
+        links = tuple(self.chain.link_index(np.asarray(arc_lengths, dtype=float)).tolist())
         key = (links, model.structure)
         function = self._check_functions.get(key)
         if function is None:
+            if self._symbolic is None:
+                self._symbolic = SymbolicChain(self.chain)
+            sym = self._symbolic
             q = ca.SX.sym("q", self.chain.nv)
             tensions = ca.SX.sym("T", self.catheter.n_tendons)
             forces = ca.SX.sym("f", 3, len(links))
             s = ca.SX.sym("s", len(links))
             residual = sym.residual_function(links, gravity=self.gravity)(q, tensions, forces, s)
             predictions = model.prediction_function(sym)(q)
+            tangents = sym.tangent_function(links)(q)
+            points = sym.point_function(links)(q, s)
             # One flat expression graph; common subexpressions (the link frames, shared by
             # the residual and the predictions) are evaluated once.
-            function = ca.Function(
-                "check",
-                [q, tensions, forces, s],
-                [ca.vertcat(residual, predictions)],
-                {"cse": True},
+            function = BufferedFunction(
+                [q, tensions, forces, s], [residual, predictions, tangents, points], "check"
             )
             self._check_functions = _bounded(self._check_functions, key, function)
         return function
+
+    def _truth(self, context, anchor: _Anchor, theta: np.ndarray, q: np.ndarray) -> _Truth | None:  # noqa: ANN001
+        """The true model at parameters ``theta``, from the affine model's joint angles ``q``.
+
+        The equilibrium residual r of ``q`` gives the correction dq = -H^-1 r (the anchor's
+        factorization) and the predictions h(q) + C dq follow from the kinematics: the true
+        model to second order in the correction. ``None`` where it cannot be evaluated.
+        """
+        n_c = (len(theta) - self.catheter.n_tendons) // 4
+        forces, arc_lengths, tensions = _unpack(theta, n_c)
+        function = self._check_function(context.model, arc_lengths)
+        out = function(q, tensions, np.ravel(forces), arc_lengths)
+        if out is None:
+            return None
+        r, raw, tangents, points = out
+        h_q = context.model.values_from(raw)
+        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
+        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
+            return None
+        rows = context.model.rotation_rows
+        rotation = raw[-9:].reshape(3, 3, order="F") if len(rows) else anchor.tip_rotation
+        return _Truth(
+            h=h_q,
+            dq=dq,
+            q=q.copy(),
+            tip_rotation=rotation,
+            tangents=tangents.reshape(n_c, 3),
+            points=points.reshape(n_c, 3),
+        )
 
     def _sensitivities_hold(self, anchor: _Anchor, fit: _Fit) -> bool:
         """Are the anchor's sensitivities still good at this fit?
@@ -919,21 +963,23 @@ class ContactObserver:
         change = float(np.linalg.norm(theta[loads] - reference))
         return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
 
-    def _secant_anchor(self, anchor: _Anchor, fit: _Fit, truth: tuple) -> _Anchor:
-        """An affine model through the true predictions at ``fit``, sensitivities kept."""
-        h, dq, q = truth
-        configuration = Configuration(self.chain, q)
-        s = np.array(fit.arc_lengths)
+    def _secant_anchor(self, anchor: _Anchor, theta: np.ndarray, truth: _Truth) -> _Anchor:
+        """An affine model through the true predictions at ``theta``, sensitivities kept.
+
+        Tangents and points are those of the affine model's joint angles (first order in the
+        equilibrium correction, which is small where the secant is used).
+        """
+        n_c = len(truth.points)
         return replace(
             anchor,
-            theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
-            arc_lengths=s,
-            q=q + dq,
-            h=h,
-            correction=anchor.C @ dq,
-            tip_rotation=configuration.tip_rotation,
-            tangents=list(configuration.tangents(s)) if len(s) else [],
-            points=configuration.positions(s).reshape(len(s), 3),
+            theta=theta.copy(),
+            arc_lengths=theta[3 : 4 * n_c : 4].copy(),
+            q=truth.q + truth.dq,
+            h=truth.h,
+            correction=anchor.C @ truth.dq,
+            tip_rotation=truth.tip_rotation,
+            tangents=list(truth.tangents),
+            points=truth.points,
         )
 
     def _keep_anchor(self, anchor: _Anchor) -> None:
@@ -941,54 +987,52 @@ class ContactObserver:
         rest = [a for a in self._anchors if a is not anchor]
         self._anchors = [anchor, *rest][:_ANCHORS]
 
-    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> tuple[bool, tuple | None]:  # noqa: ANN001
+    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> tuple[bool, _Truth | None]:  # noqa: ANN001
         """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
 
-        At the fit's parameters, the equilibrium residual r of the predicted joint angles gives
-        the correction dq = -H^-1 r (the anchor's factorization) and the predictions
-        h(q) + C dq follow from the kinematics: the true model to second order in the
-        correction. Both are evaluated by CasADi functions of :class:`models.SymbolicChain`
-        (the numeric model's numbers, in one call each). The affine model holds if the shift
-        of the estimate that its prediction error m causes, sqrt(m^T S N^-1 S^T m) standard
-        deviations, is within the tolerance. The fit then reports the corrected joint angles
-        and the true chi^2.
+        The true model at the fit's parameters (:meth:`_truth`) is evaluated by one CasADi
+        function of :class:`models.SymbolicChain` (the numeric model's numbers). The affine
+        model holds if its prediction error moves the estimate by at most the tolerance
+        (:meth:`_shift`). The fit then reports the corrected joint angles and the true chi^2.
 
         Returns:
-            Whether it holds, and the true predictions at the fit (h(q) unweighted, dq and q),
-            or ``None`` where they could not be evaluated.
+            Whether it holds, and the true model at the fit, or ``None`` where it could not
+            be evaluated.
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False, None
         model = context.model
-        function = self._check_function(model, fit.arc_lengths)
-        forces = np.array(fit.forces).reshape(-1, 3).T
-        try:
-            out = np.array(function(fit.q, fit.tensions, forces, fit.arc_lengths)).ravel()
-        except RuntimeError:  # CasADi's evaluation errors
+        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
+        truth = self._truth(context, anchor, theta, fit.q)
+        if truth is None:
             return False, None
-        nv = self.chain.nv
-        r, h_q = out[:nv], model.values_from(out[nv:])
-        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
-        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
-            return False, None
-        truth = (h_q, dq, fit.q.copy())
-        h = h_q + anchor.C @ dq
-        w = model.weights
-        mismatch = w * (h - fit.residual)  # fit.residual holds the affine predictions here
-        S = fit.sensitivity
-        b = S[: model.size].T @ mismatch
-        try:
-            shift = float(np.sqrt(max(b @ np.linalg.solve(fit.normal_matrix, b), 0.0)))
-        except np.linalg.LinAlgError:
-            return False, truth
+        h = truth.h + anchor.C @ truth.dq
+        # fit.residual holds the affine predictions here.
+        shift = self._shift(model, h - fit.residual, fit.sensitivity, fit.normal_matrix)
         if not shift <= self.linearization_tolerance:
             return False, truth
         prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
-        error = w * (h - model.targets)
-        fit.q = fit.q + dq
+        error = model.weights * (h - model.targets)
+        fit.q = fit.q + truth.dq
         fit.chi_square = float(error @ error + prior @ prior)
         fit.residual = fit.sensitivity = fit.augmented_residual = None
         return True, truth
+
+    @staticmethod
+    def _shift(
+        model: MeasurementModel, mismatch: np.ndarray, S: np.ndarray, N: np.ndarray
+    ) -> float:
+        """Shift of a fit [standard deviations] that an error of its predictions causes.
+
+        An error m of the (unweighted) predictions moves the least-squares estimate by
+        N^-1 S^T W m, which is sqrt(m^T W S N^-1 S^T W m) standard deviations in the metric of
+        its covariance N^-1.
+        """
+        b = S[: model.size].T @ (model.weights * mismatch)
+        try:
+            return float(np.sqrt(max(b @ np.linalg.solve(N, b), 0.0)))
+        except np.linalg.LinAlgError:
+            return np.inf
 
     def _affine_system(self, context, anchor: _Anchor, state: _State) -> tuple:  # noqa: ANN001
         """Least-squares system of the affine model about ``state``: (theta, h, S, e0, N)."""

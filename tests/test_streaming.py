@@ -181,10 +181,11 @@ def test_casadi_predictions_equal_the_numeric_ones(sensors):
         np.testing.assert_allclose(casadi, numeric, rtol=0, atol=1e-14)
 
 
-def test_check_function_residual_equals_the_numeric_statics():
-    # The check's one CasADi function (residual and predictions, common subexpressions
-    # shared) against the numeric equilibrium residual, with two contacts and gravity.
-    from models import StaticsSolver
+def test_check_function_equals_the_numeric_model():
+    # The check's one CasADi function (residual, predictions, contact tangents and points,
+    # common subexpressions shared) against the numeric statics and kinematics, with two
+    # contacts (one on the base stub) and gravity.
+    from models import Configuration, StaticsSolver
     from observer.measurement import MeasurementModel
 
     catheter = long_catheter()
@@ -192,15 +193,20 @@ def test_check_function_residual_equals_the_numeric_statics():
     observer = ContactObserver(catheter, n_links=30, max_contacts=2, gravity=gravity)
     frames = prb_stream(catheter, [[0.4, 0.0]], [[]], np.random.default_rng(1), curvatures=True)
     model = MeasurementModel(observer.chain, frames[0][1])
-    s = np.array([0.05, 0.1])
-    forces = np.array([[0.0, -0.05, 0.01], [0.03, 0.0, 0.0]])
     solver = StaticsSolver(observer.chain)
-    for seed in range(3):
+    forces = np.array([[0.0, -0.05, 0.01], [0.03, 0.0, 0.0]])
+    for seed, s in enumerate([np.array([0.05, 0.1]), np.array([0.0005, 0.1])]):
         rng = np.random.default_rng(seed)
         q = rng.normal(scale=0.05, size=observer.chain.nv)
         tensions = np.array([0.4, 0.1])
-        out = np.array(observer._check_function(model, s)(q, tensions, forces.T, s)).ravel()
+        function = observer._check_function(model, s)
+        residual, raw, tangents, points = function(q, tensions, forces.ravel(), s)
         problem = solver.point_force_problem(tensions, s, forces, gravity)
-        expected = solver.residual(q, problem, tangent=False)[0]
-        scale = np.max(np.abs(expected))
-        np.testing.assert_allclose(out[: observer.chain.nv], expected, rtol=0, atol=1e-12 * scale)
+        expected = solver.residual(q, problem, tangent=False)
+        scale = np.max(np.abs(expected[0]))
+        np.testing.assert_allclose(residual, expected[0], rtol=0, atol=1e-12 * scale)
+        configuration = Configuration(observer.chain, q)
+        predictions = model.predict(configuration)[0]
+        np.testing.assert_allclose(model.values_from(raw), predictions, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(tangents.reshape(2, 3), configuration.tangents(s), atol=1e-14)
+        np.testing.assert_allclose(points.reshape(2, 3), configuration.positions(s), atol=1e-14)

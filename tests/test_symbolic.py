@@ -127,6 +127,14 @@ def test_positions_match_configuration(chain, symbolic, rng):
         np.testing.assert_allclose(symbolic.positions(q, s).T, expected, atol=POSITION_ATOL)
 
 
+def test_tangents_match_configuration(chain, symbolic, rng):
+    s = sample_arc_lengths(chain, rng)  # the base stub included
+    tangent = symbolic.tangent_function(symbolic.links_at(s))
+    for q in configurations(chain, rng):
+        expected = Configuration(chain, q).tangents(s)
+        np.testing.assert_allclose(np.array(tangent(q)).T, expected, atol=ROTATION_ATOL)
+
+
 def test_fifty_link_chain_matches_pinocchio(rng):
     chain = presets.yu_ablation().discretize(50)  # two sections, the shipped discretization
     symbolic = SymbolicChain(chain)
