@@ -830,50 +830,30 @@ class ContactObserver:
     def _reuse_linearization(self, context, state: _State) -> tuple[_Fit, int] | None:  # noqa: ANN001
         """This frame's fit on a recent linearization, or ``None`` for a full fit.
 
-        The frame is fitted on the recent linearization nearest to its estimate (an estimate
-        whose poorly observed axial force sits on either side of its friction cone alternates
-        between two; the estimate is guessed from the last linearization used, without the
-        QP) and the fit is checked a posteriori (:meth:`_check_affine`). If the check fails,
-        the frame is relinearized at the fit (one equilibrium linearization, no iterations),
-        fitted and checked again.
+        The frame is fitted on the most recently used linearization of its contacts and sensor
+        layout, and the fit is checked a posteriori (:meth:`_check_affine`). If the check
+        fails, the frame is refitted on a secant model through the true predictions at the
+        fit, then relinearized at the fit (one equilibrium linearization, no iterations),
+        each fit checked again.
         """
-        # Same measurement layout and the same contacts, in the same order (each within the
-        # merge distance of its counterpart: contacts are farther apart than that).
         s = np.array(state.arc_lengths)
-        structure = context.model.structure
-        usable = [
-            anchor
-            for anchor in self._anchors
-            if anchor.structure == structure
-            and len(anchor.arc_lengths) == len(s)
-            and np.all(np.abs(anchor.arc_lengths - s) < self.merge_distance)
-        ]
+        usable = [a for a in self._anchors if self._same_family(a, context.model.structure, s)]
         if not usable:
             return None
-        system = self._affine_system(context, usable[0], state)
-        nearest = usable[0]
-        if len(usable) > 1:
-            # Nearest in force and tension [N], not in standard deviations: the affine model's
-            # error grows with the change of the loads (the load stiffness is linear in them),
-            # which is large along a poorly observed direction that the data barely weigh.
-            guess = self._unconstrained_guess(system, usable[0], state)
-            if guess is not None:
-                nearest = min(usable, key=lambda a: float(np.sum(np.square(guess - a.theta))))
-        if nearest is not usable[0]:
-            system = self._affine_system(context, nearest, state)
-        fit = self._linear_fit(context, nearest, state, system)
+        anchor = usable[0]
+        fit = self._linear_fit(context, anchor, state)
         if fit is None:
             return None
-        accepted, truth = self._check_affine(context, nearest, fit)
+        accepted, truth = self._check_affine(context, anchor, fit)
         if accepted:
-            self._keep_anchor(nearest)
+            self._keep_anchor(anchor)
             return (fit, 0) if self._contacts_hold(context, fit) else None
-        if truth is not None and self._sensitivities_hold(nearest, fit):
+        if truth is not None and self._sensitivities_hold(anchor, fit):
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
             # linearization.
             theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
-            secant = self._secant_anchor(nearest, theta, truth)
+            secant = self._secant_anchor(anchor, theta, truth)
             self._keep_anchor(secant)
             refit = self._linear_fit(context, secant, state)
             if refit is not None and self._check_affine(context, secant, refit)[0]:
@@ -982,9 +962,30 @@ class ContactObserver:
             points=truth.points,
         )
 
+    def _same_family(self, anchor: _Anchor, structure: bytes, arc_lengths: np.ndarray) -> bool:
+        """Is ``anchor`` made for this sensor layout and these contacts, in this order?
+
+        Each contact must lie within the merge distance of its counterpart (contacts are
+        farther apart than that).
+        """
+        return (
+            anchor.structure == structure
+            and len(anchor.arc_lengths) == len(arc_lengths)
+            and bool(np.all(np.abs(anchor.arc_lengths - arc_lengths) < self.merge_distance))
+        )
+
     def _keep_anchor(self, anchor: _Anchor) -> None:
-        """Put a linearization first among the recent ones (at most ``_ANCHORS``)."""
-        rest = [a for a in self._anchors if a is not anchor]
+        """Put a linearization first among the recent ones (at most ``_ANCHORS``).
+
+        It replaces the one of its family (:meth:`_same_family`): the list keeps one per
+        contact set and sensor layout in use, so that a contact that comes and goes, or
+        sensors that alternate, find theirs again.
+        """
+        rest = [
+            a
+            for a in self._anchors
+            if not self._same_family(a, anchor.structure, anchor.arc_lengths)
+        ]
         self._anchors = [anchor, *rest][:_ANCHORS]
 
     def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> tuple[bool, _Truth | None]:  # noqa: ANN001
@@ -1056,30 +1057,12 @@ class ContactObserver:
             N[k, k] = 1.0
         return theta, h, S, e0, N
 
-    def _unconstrained_guess(self, system: tuple, anchor: _Anchor, state: _State):  # noqa: ANN202
-        """The affine fit without its QP: least squares, forces clipped into their cones."""
-        theta, _, S, e0, N = system
-        try:
-            guess = theta - np.linalg.solve(N, S.T @ e0)
-        except np.linalg.LinAlgError:
-            return None
-        for c in range(len(state.arc_lengths)):
-            if self._surface_of(anchor.points[c]) is not None:
-                continue
-            force, tangent = guess[4 * c : 4 * c + 3], anchor.tangents[c]
-            axial = force @ tangent
-            bound = self.friction_coefficient * np.linalg.norm(force - axial * tangent)
-            force += (np.clip(axial, -bound, bound) - axial) * tangent
-        return guess
-
-    def _linear_fit(self, context, anchor: _Anchor, state: _State, system=None) -> _Fit | None:  # noqa: ANN001
+    def _linear_fit(self, context, anchor: _Anchor, state: _State) -> _Fit | None:  # noqa: ANN001
         """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
         model = context.model
         n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
         n_p = 4 * n_c + n_t
-        if system is None:
-            system = self._affine_system(context, anchor, state)
-        theta, h, S, e0, N = system
+        theta, h, S, e0, N = self._affine_system(context, anchor, state)
         lb = np.full(n_p, -np.inf)
         ub = np.full(n_p, np.inf)
         k = np.arange(n_c) * 4 + 3
