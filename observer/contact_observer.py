@@ -273,6 +273,27 @@ class _Anchor:
 
 
 @dataclass
+class _System:
+    """A streaming frame's least-squares problem on an affine model, about its warm start.
+
+    Minimize ||e0 + S step||^2 subject to G step <= g and lb <= step <= ub (the normal
+    matrix N = S^T S); the locations stay on the links of [low, high] [m].
+    """
+
+    theta: np.ndarray  # the warm start's parameters (p,)
+    h: np.ndarray  # affine predictions there, unweighted (size,)
+    S: np.ndarray  # weighted sensitivities: data, tension prior, axial prior rows
+    e0: np.ndarray  # weighted residual at theta, same rows
+    N: np.ndarray  # (p, p)
+    G: np.ndarray | None  # linearized cones
+    g: np.ndarray | None
+    lb: np.ndarray  # step bounds (p,)
+    ub: np.ndarray
+    low: np.ndarray | None  # link spans of the locations [m], None for known locations
+    high: np.ndarray | None
+
+
+@dataclass
 class _Truth:
     """The true model at a parameter vector, evaluated about an anchor (see ``_truth``)."""
 
@@ -841,7 +862,8 @@ class ContactObserver:
         if not usable:
             return None
         anchor = usable[0]
-        fit = self._linear_fit(context, anchor, state)
+        system = self._affine_system(context, anchor, state)
+        fit = self._linear_fit(context, anchor, system)
         if fit is None:
             return None
         accepted, truth = self._check_affine(context, anchor, fit)
@@ -851,11 +873,11 @@ class ContactObserver:
         if truth is not None and self._sensitivities_hold(anchor, fit):
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
-            # linearization.
+            # linearization, and the frame's problem only changes its data residual.
             theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
             secant = self._secant_anchor(anchor, theta, truth)
             self._keep_anchor(secant)
-            refit = self._linear_fit(context, secant, state)
+            refit = self._linear_fit(context, secant, self._shifted_system(context, system, secant))
             if refit is not None and self._check_affine(context, secant, refit)[0]:
                 return (refit, 0) if self._contacts_hold(context, refit) else None
         lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
@@ -863,7 +885,7 @@ class ContactObserver:
             return None
         renewed = self._make_anchor(context.model, lin, fit)
         self._keep_anchor(renewed)
-        fit = self._linear_fit(context, renewed, state)
+        fit = self._linear_fit(context, renewed, self._affine_system(context, renewed, state))
         if fit is None or not self._check_affine(context, renewed, fit)[0]:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
@@ -1035,15 +1057,20 @@ class ContactObserver:
         except np.linalg.LinAlgError:
             return np.inf
 
-    def _affine_system(self, context, anchor: _Anchor, state: _State) -> tuple:  # noqa: ANN001
-        """Least-squares system of the affine model about ``state``: (theta, h, S, e0, N)."""
+    def _affine_system(self, context, anchor: _Anchor, state: _State) -> _System:  # noqa: ANN001
+        """The frame's least-squares problem on the affine model of ``anchor``, about ``state``.
+
+        The axial prior and the cones are linearized about the warm start's forces, with the
+        anchor's tangents; the locations are bounded to the anchor's links.
+        """
         model = context.model
         n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
+        n_p = 4 * n_c + n_t
         theta = _pack(state.forces, state.arc_lengths, state.tensions)
         w = model.weights
         h = self._anchor_predictions(anchor, model) + anchor.D @ (theta - anchor.theta)
         prior = (state.tensions - context.tensions) / context.tension_std
-        S = np.zeros((model.size + n_t, 4 * n_c + n_t))
+        S = np.zeros((model.size + n_t, n_p))
         S[: model.size] = w[:, None] * anchor.D
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([w * (h - model.targets), prior])
@@ -1051,39 +1078,50 @@ class ContactObserver:
         S = np.vstack([S, rows])
         e0 = np.concatenate([e0, values])
         N = S.T @ S
-        if self.fixed_locations:
-            k = np.arange(n_c) * 4 + 3
-            N[k, :] = N[:, k] = 0.0
-            N[k, k] = 1.0
-        return theta, h, S, e0, N
-
-    def _linear_fit(self, context, anchor: _Anchor, state: _State) -> _Fit | None:  # noqa: ANN001
-        """One QP: the frame's fit with the affine predictions of ``anchor`` (exact for them)."""
-        model = context.model
-        n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
-        n_p = 4 * n_c + n_t
-        theta, h, S, e0, N = self._affine_system(context, anchor, state)
         lb = np.full(n_p, -np.inf)
         ub = np.full(n_p, np.inf)
         k = np.arange(n_c) * 4 + 3
+        low = high = None
         if self.fixed_locations:
+            N[k, :] = N[:, k] = 0.0
+            N[k, k] = 1.0
             lb[k] = ub[k] = 0.0
         else:
             low, high = self._link_span(anchor.arc_lengths)
             lb[k] = low - np.array(state.arc_lengths)
             ub[k] = high - np.array(state.arc_lengths)
         lb[4 * n_c :] = -state.tensions
-        G_rows, h_rows = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
-        result = self.qp.solve(N, S.T @ e0, G_rows, h_rows, lb, ub)
+        G, g = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
+        return _System(theta, h, S, e0, N, G, g, lb, ub, low, high)
+
+    def _shifted_system(self, context, system: _System, anchor: _Anchor) -> _System:  # noqa: ANN001
+        """``system`` with the predictions of another affine model with the same sensitivities.
+
+        The priors, cones and bounds stay as they are: only the data residual moves.
+        """
+        model = context.model
+        h = self._anchor_predictions(anchor, model) + anchor.D @ (system.theta - anchor.theta)
+        e0 = system.e0.copy()
+        e0[: model.size] = model.weights * (h - model.targets)
+        return replace(system, h=h, e0=e0)
+
+    def _linear_fit(self, context, anchor: _Anchor, system: _System) -> _Fit | None:  # noqa: ANN001
+        """One QP: the frame's fit on the affine model of ``anchor`` (exact for it)."""
+        model = context.model
+        n_c = len(anchor.arc_lengths)
+        n_t = self.catheter.n_tendons
+        lb, ub = system.lb, system.ub
+        result = self.qp.solve(system.N, system.S.T @ system.e0, system.G, system.g, lb, ub)
         if not result.ok:
             return None
         step = np.clip(result.x, lb, ub)
-        residual = e0 + S @ step
-        theta = theta + step
+        residual = system.e0 + system.S @ step
+        theta = system.theta + step
         forces, arc_lengths, tensions = _unpack(theta, n_c)
         # A location stopped at a joint: the affine model ends there (the backbone turns).
         edge = False
-        if not self.fixed_locations:
+        if system.low is not None:
+            low, high = system.low, system.high
             s_new = np.array(arc_lengths)
             edge = bool(
                 np.any((s_new <= low + 1e-12) & (low > 0.0))
@@ -1096,12 +1134,12 @@ class ContactObserver:
             arc_lengths=arc_lengths,
             forces=forces,
             chi_square=float(residual[: model.size + n_t] @ residual[: model.size + n_t]),
-            normal_matrix=N,
+            normal_matrix=system.N,
             converged=True,
             iterations=0,
             search_incomplete=edge,
-            residual=h + anchor.D @ step,  # the affine predictions, for _check_affine
-            sensitivity=S,
+            residual=system.h + anchor.D @ step,  # the affine predictions, for _check_affine
+            sensitivity=system.S,
             augmented_residual=residual,
             positions=anchor.points + anchor.point_rates @ delta,
         )
