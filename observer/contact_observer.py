@@ -46,7 +46,8 @@ Streaming. Each frame warm-starts from the previous one. Recent linearizations a
 frame whose parameters stay close is fitted on one of them (predictions affine in the
 parameters, one QP) and the fit is verified against the equilibrium residual and the
 kinematics at its parameters; a failed check's true predictions give a secant model (same
-sensitivities) for a second try before a new linearization; see ``linearization_tolerance``.
+sensitivities) for a second try before a new linearization; see ``linearization_tolerance``
+and :mod:`observer._streaming`.
 
 Honest outputs. The covariance of the parameters is the inverse of the Gauss-Newton normal
 matrix at the solution; directions the data do not determine (the axial force of a nearly
@@ -58,10 +59,9 @@ normal matrix whose condition number exceeds ``max_condition`` sets the status
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from enum import StrEnum
 
-import casadi as ca
 import numpy as np
 import scipy.linalg
 from scipy.stats import chi2
@@ -76,7 +76,8 @@ from models import (
     tension_jacobian,
 )
 
-from .buffered import BufferedFunction
+from ._fit import Context, Fit, State
+from ._streaming import LinearizationReuse
 from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
 from .nlp import ExactConeRefinement
@@ -95,14 +96,6 @@ _EQUILIBRIUM_TOL = 1e-6
 #: Gauss-Newton iterations for the previous frame's contacts before the contact set is
 #: questioned [-]: a streaming frame needs one or two; more means the contacts changed.
 _WARM_ITERATIONS = 6
-#: Recent linearizations kept for reuse in streaming [-].
-_ANCHORS = 4
-#: Largest relative change of the loads (forces and tensions, Euclidean) over which a
-#: linearization's sensitivities are reused with updated predictions [-]: it shifts an
-#: estimate by about as many standard deviations.
-_SECANT_CHANGE = 0.05
-#: ... relative to at least this load [N].
-_SECANT_FLOOR = 0.01
 #: Smallest lateral force that scales the axial-force prior [N] (a new contact's force may
 #: start near zero; the prior's standard deviation must not).
 _AXIAL_PRIOR_FLOOR = 1e-3
@@ -208,104 +201,7 @@ class ContactEstimate:
     linearized: bool = False
 
 
-@dataclass
-class _State:
-    """Streaming state: the previous fit, used as the warm start."""
-
-    q: np.ndarray
-    tensions: np.ndarray
-    arc_lengths: list[float] = field(default_factory=list)
-    forces: list[np.ndarray] = field(default_factory=list)
-
-
-@dataclass
-class _Fit:
-    """A converged (or not) Gauss-Newton fit for a fixed set of contacts."""
-
-    q: np.ndarray
-    tensions: np.ndarray
-    arc_lengths: list[float]
-    forces: list[np.ndarray]
-    chi_square: float
-    normal_matrix: np.ndarray
-    converged: bool
-    iterations: int
-    failed: bool = False
-    search_incomplete: bool = False
-    refinement_failure: str = ""
-    # For contact proposals: linearization at the solution.
-    factor: tuple | None = None
-    jacobian: np.ndarray | None = None  # measurement Jacobian C (m, nv)
-    residual: np.ndarray | None = None  # weighted measurement residual (m,)
-    sensitivity: np.ndarray | None = None  # S (m + nt, p), tension prior rows last
-    augmented_residual: np.ndarray | None = None
-    configuration: Configuration | None = None
-    linearization: dict | None = None  # the geometry at the solution
-    positions: np.ndarray | None = None  # contact positions, when there is no configuration
-    covariance: np.ndarray | None = None  # inverse of normal_matrix, once computed
-
-
-@dataclass
-class _Anchor:
-    """A linearization reused across streaming frames: predictions affine in the parameters.
-
-    Parameters theta = (f_1, s_1, ..., f_n, s_n, T). At the point (q_b, theta_b), with the
-    equilibrium residual correction Z_r = H^-1 r and Z_G = H^-1 dr/dtheta, the equilibrium is
-    q(theta) = q_b - Z_r - Z_G (theta - theta_b) and the predictions are
-    h(theta) = h(q_b) - C Z_r - C Z_G (theta - theta_b), to first order.
-    """
-
-    structure: bytes  # MeasurementModel.structure it was made for
-    theta: np.ndarray  # (p,)
-    arc_lengths: np.ndarray  # contact arc lengths at the point [m]
-    q: np.ndarray  # q_b - Z_r [rad]
-    dq: np.ndarray  # -Z_G (nv, p)
-    h: np.ndarray  # h(q_b), unweighted (size,)
-    correction: np.ndarray  # -C Z_r (size,)
-    D: np.ndarray  # -C Z_G (size, p); zero columns for known locations
-    tip_rotation: np.ndarray  # at q_b (3, 3)
-    tangents: list
-    points: np.ndarray  # contact positions at the point (n_c, 3) [m]
-    point_rates: np.ndarray  # their derivatives (n_c, 3, p)
-    C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
-    factor: tuple  # LU of the tangent H at q_b
-    sensitivity_theta: np.ndarray  # theta where D, dq, C and H were evaluated
-
-
-@dataclass
-class _System:
-    """A streaming frame's least-squares problem on an affine model, about its warm start.
-
-    Minimize ||e0 + S step||^2 subject to G step <= g and lb <= step <= ub (the normal
-    matrix N = S^T S); the locations stay on the links of [low, high] [m].
-    """
-
-    theta: np.ndarray  # the warm start's parameters (p,)
-    h: np.ndarray  # affine predictions there, unweighted (size,)
-    S: np.ndarray  # weighted sensitivities: data, tension prior, axial prior rows
-    e0: np.ndarray  # weighted residual at theta, same rows
-    N: np.ndarray  # (p, p)
-    G: np.ndarray | None  # linearized cones
-    g: np.ndarray | None
-    lb: np.ndarray  # step bounds (p,)
-    ub: np.ndarray
-    low: np.ndarray | None  # link spans of the locations [m], None for known locations
-    high: np.ndarray | None
-
-
-@dataclass
-class _Truth:
-    """The true model at a parameter vector, evaluated about an anchor (see ``_truth``)."""
-
-    h: np.ndarray  # predictions h(q) at the affine model's joint angles, unweighted (size,)
-    dq: np.ndarray  # equilibrium correction -H^-1 r [rad] (nv,)
-    q: np.ndarray  # the affine model's joint angles [rad] (nv,)
-    tip_rotation: np.ndarray  # (3, 3), tip to base
-    tangents: np.ndarray  # contact tangents (n_c, 3)
-    points: np.ndarray  # contact points (n_c, 3) [m]
-
-
-class ContactObserver:
+class ContactObserver(LinearizationReuse):
     """Estimates contact forces and locations on a tendon-driven catheter.
 
     Args:
@@ -430,18 +326,16 @@ class ContactObserver:
             )
         self.linearization_tolerance = float(linearization_tolerance)
         self.axial_prior = bool(axial_prior)
-        self._state: _State | None = None
+        self._state: State | None = None
         self._geometry_cache: tuple | None = None
-        self._anchors: list[_Anchor] = []  # recent linearizations, most recently used first
-        self._symbolic: SymbolicChain | None = None  # for the checks of reused linearizations
-        self._check_functions: dict = {}
+        LinearizationReuse.__init__(self)
         self._thresholds: dict[int, float] = {}
 
     def reset(self) -> None:
         """Forget the streaming state (previous contacts and shape)."""
         self._state = None
         self._geometry_cache = None
-        self._anchors = []
+        self._anchors = []  # the check functions stay: they depend on the chain only
 
     # ------------------------------------------------------------------ public entry point
     def estimate(
@@ -476,12 +370,12 @@ class ContactObserver:
                 f"contacts (3 force components and a location each): give at least {needed}, "
                 "or lower max_contacts"
             )
-        state = self._state or _State(self.chain.neutral(), tension.copy())
-        context = _Context(model, tension, sigma_t)
+        state = self._state or State(self.chain.neutral(), tension.copy())
+        context = Context(model, tension, sigma_t)
         fast = self._reuse_linearization(context, state)
         if fast is not None:
             fit, iterations = fast
-            self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
             estimate = self._report(context, fit, iterations, time.perf_counter() - start)
             estimate.linearized = True
             return estimate
@@ -516,7 +410,7 @@ class ContactObserver:
             fit = self._refine_exact(context, fit)
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
         if not fit.failed and fit.converged:
-            self._state = _State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
             if self._reuse_allowed and fit.linearization is not None:
                 self._keep_anchor(self._make_anchor(context.model, fit.linearization, fit))
         else:
@@ -549,7 +443,7 @@ class ContactObserver:
     # ------------------------------------------------------------------ Gauss-Newton fit
     def _refine(  # noqa: ANN001
         self, context, q, tensions, arc_lengths, forces, max_iterations: int | None = None
-    ) -> _Fit:
+    ) -> Fit:
         max_iterations = self.max_iterations if max_iterations is None else max_iterations
         q = np.array(q, dtype=float)
         tensions = np.array(tensions, dtype=float)
@@ -566,7 +460,7 @@ class ContactObserver:
         for iteration in range(1, max_iterations + 1):
             lin = self._linearize(context, q, tensions, arc_lengths, forces)
             if lin is None:
-                return _Fit(
+                return Fit(
                     q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, iteration, True
                 )
             S, e0, Zr, ZG, P = lin["S"], lin["e0"], lin["Zr"], lin["ZG"], lin["N"]
@@ -586,7 +480,7 @@ class ContactObserver:
             lb[4 * n_c :] = -tensions
             result = self.qp.solve(P, g, G_rows, h_rows, lb, ub)
             if not result.ok:
-                return _Fit(
+                return Fit(
                     q, tensions, arc_lengths, forces, lin["chi2_data"], P, False, iteration, True
                 )
             # Backends meet bounds to their own tolerance: clip, so that q and theta move
@@ -613,14 +507,14 @@ class ContactObserver:
             tensions = tensions + step[4 * n_c :]
         final = self._linearize(context, q, tensions, arc_lengths, forces)
         if final is None:
-            return _Fit(
+            return Fit(
                 q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, max_iterations, True
             )
         return self._fit_from(final, q, tensions, arc_lengths, forces, False, max_iterations)
 
     @staticmethod
-    def _fit_from(lin, q, tensions, arc_lengths, forces, converged, iterations) -> _Fit:  # noqa: ANN001
-        return _Fit(
+    def _fit_from(lin, q, tensions, arc_lengths, forces, converged, iterations) -> Fit:  # noqa: ANN001
+        return Fit(
             q,
             tensions,
             arc_lengths,
@@ -758,7 +652,7 @@ class ContactObserver:
                 values.append(axial / sigma)
         return np.array(rows).reshape(-1, n_p), np.array(values)
 
-    def _refine_exact(self, context, fit: _Fit) -> _Fit:  # noqa: ANN001
+    def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
         positions = fit.configuration.positions(np.array(fit.arc_lengths))
         cones = []
@@ -802,347 +696,9 @@ class ContactObserver:
         refined.search_incomplete = fit.search_incomplete  # the contact set is unchanged
         return refined
 
-    # ------------------------------------------------------------------ reused linearization
     @property
     def _reuse_allowed(self) -> bool:
         return self.linearization_tolerance > 0 and self._exact is None
-
-    def _make_anchor(self, model: MeasurementModel, lin: dict, fit: _Fit) -> _Anchor:
-        """The affine model of the predictions around a linearization point."""
-        n_c = len(fit.arc_lengths)
-        C, ZG = lin["C"], lin["ZG"]
-        D = -C @ ZG
-        dq = -ZG
-        if self.fixed_locations:
-            D[:, 3 : 4 * n_c : 4] = 0.0
-            dq = dq.copy()
-            dq[:, 3 : 4 * n_c : 4] = 0.0
-        rates = np.einsum("cij,jp->cip", lin["contact_jacobians"], dq)
-        for c in range(n_c):
-            if not self.fixed_locations:
-                rates[c, :, 4 * c + 3] += lin["tangents"][c]
-        return _Anchor(
-            structure=model.structure,
-            theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
-            arc_lengths=np.array(fit.arc_lengths),
-            q=fit.q - lin["Zr"],
-            dq=dq,
-            h=lin["h"],
-            correction=-C @ lin["Zr"],
-            D=D,
-            tip_rotation=lin["configuration"].tip_rotation,
-            tangents=list(lin["tangents"]),
-            points=np.array(lin["points"]).reshape(n_c, 3),
-            point_rates=rates,
-            C=C,
-            factor=lin["factor"],
-            sensitivity_theta=_pack(fit.forces, fit.arc_lengths, fit.tensions),
-        )
-
-    @staticmethod
-    def _anchor_predictions(anchor: _Anchor, model: MeasurementModel) -> np.ndarray:
-        """Unweighted predictions at the anchor's point for this frame's measurement."""
-        h = anchor.h.copy()
-        rows = model.rotation_rows
-        if len(rows):
-            h[rows] = model.rotation_residual(anchor.tip_rotation)
-        return h + anchor.correction
-
-    def _reuse_linearization(self, context, state: _State) -> tuple[_Fit, int] | None:  # noqa: ANN001
-        """This frame's fit on a recent linearization, or ``None`` for a full fit.
-
-        The frame is fitted on the most recently used linearization of its contacts and sensor
-        layout, and the fit is checked a posteriori (:meth:`_check_affine`). If the check
-        fails, the frame is refitted on a secant model through the true predictions at the
-        fit, then relinearized at the fit (one equilibrium linearization, no iterations),
-        each fit checked again.
-        """
-        s = np.array(state.arc_lengths)
-        usable = [a for a in self._anchors if self._same_family(a, context.model.structure, s)]
-        if not usable:
-            return None
-        anchor = usable[0]
-        system = self._affine_system(context, anchor, state)
-        fit = self._linear_fit(context, anchor, system)
-        if fit is None:
-            return None
-        accepted, truth = self._check_affine(context, anchor, fit)
-        if accepted:
-            self._keep_anchor(anchor)
-            return (fit, 0) if self._contacts_hold(context, fit) else None
-        if truth is not None and self._sensitivities_hold(anchor, fit):
-            # Secant update: the check has just evaluated the true predictions at the fit;
-            # an affine model through them, with the same sensitivities, costs no
-            # linearization, and the frame's problem only changes its data residual.
-            theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
-            secant = self._secant_anchor(anchor, theta, truth)
-            self._keep_anchor(secant)
-            refit = self._linear_fit(context, secant, self._shifted_system(context, system, secant))
-            if refit is not None and self._check_affine(context, secant, refit)[0]:
-                return (refit, 0) if self._contacts_hold(context, refit) else None
-        lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
-        if lin is None:
-            return None
-        renewed = self._make_anchor(context.model, lin, fit)
-        self._keep_anchor(renewed)
-        fit = self._linear_fit(context, renewed, self._affine_system(context, renewed, state))
-        if fit is None or not self._check_affine(context, renewed, fit)[0]:
-            return None
-        return (fit, 1) if self._contacts_hold(context, fit) else None
-
-    def _check_function(self, model: MeasurementModel, arc_lengths) -> BufferedFunction:  # noqa: ANN001
-        """CasADi function (q, T, forces, arc lengths) -> the true model's numbers, kept.
-
-        Its outputs: the equilibrium residual, the predictions (input of
-        :meth:`MeasurementModel.values_from`), and the contacts' tangents and points. One
-        function per contact links and measurement layout: the residual depends on the links
-        that carry the contacts, the predictions on the layout.
-        """
-        links = tuple(self.chain.link_index(np.asarray(arc_lengths, dtype=float)).tolist())
-        key = (links, model.structure)
-        function = self._check_functions.get(key)
-        if function is None:
-            if self._symbolic is None:
-                self._symbolic = SymbolicChain(self.chain)
-            sym = self._symbolic
-            q = ca.SX.sym("q", self.chain.nv)
-            tensions = ca.SX.sym("T", self.catheter.n_tendons)
-            forces = ca.SX.sym("f", 3, len(links))
-            s = ca.SX.sym("s", len(links))
-            residual = sym.residual_function(links, gravity=self.gravity)(q, tensions, forces, s)
-            predictions = model.prediction_function(sym)(q)
-            tangents = sym.tangent_function(links)(q)
-            points = sym.point_function(links)(q, s)
-            # One flat expression graph; common subexpressions (the link frames, shared by
-            # the residual and the predictions) are evaluated once.
-            function = BufferedFunction(
-                [q, tensions, forces, s], [residual, predictions, tangents, points], "check"
-            )
-            self._check_functions = _bounded(self._check_functions, key, function)
-        return function
-
-    def _truth(self, context, anchor: _Anchor, theta: np.ndarray, q: np.ndarray) -> _Truth | None:  # noqa: ANN001
-        """The true model at parameters ``theta``, from the affine model's joint angles ``q``.
-
-        The equilibrium residual r of ``q`` gives the correction dq = -H^-1 r (the anchor's
-        factorization) and the predictions h(q) + C dq follow from the kinematics: the true
-        model to second order in the correction. ``None`` where it cannot be evaluated.
-        """
-        n_c = (len(theta) - self.catheter.n_tendons) // 4
-        forces, arc_lengths, tensions = _unpack(theta, n_c)
-        function = self._check_function(context.model, arc_lengths)
-        out = function(q, tensions, np.ravel(forces), arc_lengths)
-        if out is None:
-            return None
-        r, raw, tangents, points = out
-        h_q = context.model.values_from(raw)
-        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
-        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
-            return None
-        rows = context.model.rotation_rows
-        rotation = raw[-9:].reshape(3, 3, order="F") if len(rows) else anchor.tip_rotation
-        return _Truth(
-            h=h_q,
-            dq=dq,
-            q=q.copy(),
-            tip_rotation=rotation,
-            tangents=tangents.reshape(n_c, 3),
-            points=points.reshape(n_c, 3),
-        )
-
-    def _sensitivities_hold(self, anchor: _Anchor, fit: _Fit) -> bool:
-        """Are the anchor's sensitivities still good at this fit?
-
-        They change with the loads (the load and tendon stiffness are linear in them): a
-        relative change of the forces and tensions eps since they were computed shifts the
-        estimate by about eps standard deviations (the change of the sensitivities, against
-        the fit's residual). They are kept up to ``_SECANT_CHANGE``.
-        """
-        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
-        loads = np.ones(len(theta), dtype=bool)
-        loads[3 : 4 * len(fit.arc_lengths) : 4] = False  # arc lengths are not loads
-        reference = anchor.sensitivity_theta[loads]
-        change = float(np.linalg.norm(theta[loads] - reference))
-        return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
-
-    def _secant_anchor(self, anchor: _Anchor, theta: np.ndarray, truth: _Truth) -> _Anchor:
-        """An affine model through the true predictions at ``theta``, sensitivities kept.
-
-        Tangents and points are those of the affine model's joint angles (first order in the
-        equilibrium correction, which is small where the secant is used).
-        """
-        n_c = len(truth.points)
-        return replace(
-            anchor,
-            theta=theta.copy(),
-            arc_lengths=theta[3 : 4 * n_c : 4].copy(),
-            q=truth.q + truth.dq,
-            h=truth.h,
-            correction=anchor.C @ truth.dq,
-            tip_rotation=truth.tip_rotation,
-            tangents=list(truth.tangents),
-            points=truth.points,
-        )
-
-    def _same_family(self, anchor: _Anchor, structure: bytes, arc_lengths: np.ndarray) -> bool:
-        """Is ``anchor`` made for this sensor layout and these contacts, in this order?
-
-        Each contact must lie within the merge distance of its counterpart (contacts are
-        farther apart than that).
-        """
-        return (
-            anchor.structure == structure
-            and len(anchor.arc_lengths) == len(arc_lengths)
-            and bool(np.all(np.abs(anchor.arc_lengths - arc_lengths) < self.merge_distance))
-        )
-
-    def _keep_anchor(self, anchor: _Anchor) -> None:
-        """Put a linearization first among the recent ones (at most ``_ANCHORS``).
-
-        It replaces the one of its family (:meth:`_same_family`): the list keeps one per
-        contact set and sensor layout in use, so that a contact that comes and goes, or
-        sensors that alternate, find theirs again.
-        """
-        rest = [
-            a
-            for a in self._anchors
-            if not self._same_family(a, anchor.structure, anchor.arc_lengths)
-        ]
-        self._anchors = [anchor, *rest][:_ANCHORS]
-
-    def _check_affine(self, context, anchor: _Anchor, fit: _Fit) -> tuple[bool, _Truth | None]:  # noqa: ANN001
-        """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
-
-        The true model at the fit's parameters (:meth:`_truth`) is evaluated by one CasADi
-        function of :class:`models.SymbolicChain` (the numeric model's numbers). The affine
-        model holds if its prediction error moves the estimate by at most the tolerance
-        (:meth:`_shift`). The fit then reports the corrected joint angles and the true chi^2.
-
-        Returns:
-            Whether it holds, and the true model at the fit, or ``None`` where it could not
-            be evaluated.
-        """
-        if fit.search_incomplete:  # a location reached a joint, where the affine model ends
-            return False, None
-        model = context.model
-        theta = _pack(fit.forces, fit.arc_lengths, fit.tensions)
-        truth = self._truth(context, anchor, theta, fit.q)
-        if truth is None:
-            return False, None
-        h = truth.h + anchor.C @ truth.dq
-        # fit.residual holds the affine predictions here.
-        shift = self._shift(model, h - fit.residual, fit.sensitivity, fit.normal_matrix)
-        if not shift <= self.linearization_tolerance:
-            return False, truth
-        prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
-        error = model.weights * (h - model.targets)
-        fit.q = fit.q + truth.dq
-        fit.chi_square = float(error @ error + prior @ prior)
-        fit.residual = fit.sensitivity = fit.augmented_residual = None
-        return True, truth
-
-    @staticmethod
-    def _shift(
-        model: MeasurementModel, mismatch: np.ndarray, S: np.ndarray, N: np.ndarray
-    ) -> float:
-        """Shift of a fit [standard deviations] that an error of its predictions causes.
-
-        An error m of the (unweighted) predictions moves the least-squares estimate by
-        N^-1 S^T W m, which is sqrt(m^T W S N^-1 S^T W m) standard deviations in the metric of
-        its covariance N^-1.
-        """
-        b = S[: model.size].T @ (model.weights * mismatch)
-        try:
-            return float(np.sqrt(max(b @ np.linalg.solve(N, b), 0.0)))
-        except np.linalg.LinAlgError:
-            return np.inf
-
-    def _affine_system(self, context, anchor: _Anchor, state: _State) -> _System:  # noqa: ANN001
-        """The frame's least-squares problem on the affine model of ``anchor``, about ``state``.
-
-        The axial prior and the cones are linearized about the warm start's forces, with the
-        anchor's tangents; the locations are bounded to the anchor's links.
-        """
-        model = context.model
-        n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
-        n_p = 4 * n_c + n_t
-        theta = _pack(state.forces, state.arc_lengths, state.tensions)
-        w = model.weights
-        h = self._anchor_predictions(anchor, model) + anchor.D @ (theta - anchor.theta)
-        prior = (state.tensions - context.tensions) / context.tension_std
-        S = np.zeros((model.size + n_t, n_p))
-        S[: model.size] = w[:, None] * anchor.D
-        S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
-        e0 = np.concatenate([w * (h - model.targets), prior])
-        rows, values = self._axial_prior(state.forces, anchor.tangents, anchor.points)
-        S = np.vstack([S, rows])
-        e0 = np.concatenate([e0, values])
-        N = S.T @ S
-        lb = np.full(n_p, -np.inf)
-        ub = np.full(n_p, np.inf)
-        k = np.arange(n_c) * 4 + 3
-        low = high = None
-        if self.fixed_locations:
-            N[k, :] = N[:, k] = 0.0
-            N[k, k] = 1.0
-            lb[k] = ub[k] = 0.0
-        else:
-            low, high = self._link_span(anchor.arc_lengths)
-            lb[k] = low - np.array(state.arc_lengths)
-            ub[k] = high - np.array(state.arc_lengths)
-        lb[4 * n_c :] = -state.tensions
-        G, g = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
-        return _System(theta, h, S, e0, N, G, g, lb, ub, low, high)
-
-    def _shifted_system(self, context, system: _System, anchor: _Anchor) -> _System:  # noqa: ANN001
-        """``system`` with the predictions of another affine model with the same sensitivities.
-
-        The priors, cones and bounds stay as they are: only the data residual moves.
-        """
-        model = context.model
-        h = self._anchor_predictions(anchor, model) + anchor.D @ (system.theta - anchor.theta)
-        e0 = system.e0.copy()
-        e0[: model.size] = model.weights * (h - model.targets)
-        return replace(system, h=h, e0=e0)
-
-    def _linear_fit(self, context, anchor: _Anchor, system: _System) -> _Fit | None:  # noqa: ANN001
-        """One QP: the frame's fit on the affine model of ``anchor`` (exact for it)."""
-        model = context.model
-        n_c = len(anchor.arc_lengths)
-        n_t = self.catheter.n_tendons
-        lb, ub = system.lb, system.ub
-        result = self.qp.solve(system.N, system.S.T @ system.e0, system.G, system.g, lb, ub)
-        if not result.ok:
-            return None
-        step = np.clip(result.x, lb, ub)
-        residual = system.e0 + system.S @ step
-        theta = system.theta + step
-        forces, arc_lengths, tensions = _unpack(theta, n_c)
-        # A location stopped at a joint: the affine model ends there (the backbone turns).
-        edge = False
-        if system.low is not None:
-            low, high = system.low, system.high
-            s_new = np.array(arc_lengths)
-            edge = bool(
-                np.any((s_new <= low + 1e-12) & (low > 0.0))
-                or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
-            )
-        delta = theta - anchor.theta
-        return _Fit(
-            q=anchor.q + anchor.dq @ delta,
-            tensions=tensions,
-            arc_lengths=arc_lengths,
-            forces=forces,
-            chi_square=float(residual[: model.size + n_t] @ residual[: model.size + n_t]),
-            normal_matrix=system.N,
-            converged=True,
-            iterations=0,
-            search_incomplete=edge,
-            residual=system.h + anchor.D @ step,  # the affine predictions, for _check_affine
-            sensitivity=system.S,
-            augmented_residual=residual,
-            positions=anchor.points + anchor.point_rates @ delta,
-        )
 
     def _link_span(self, arc_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc-length span [m] of the rigid link (or base stub) carrying each arc length."""
@@ -1151,7 +707,7 @@ class ContactObserver:
         index = self.chain.link_index(arc_lengths) + 1
         return bounds[index], bounds[index + 1]
 
-    def _contacts_hold(self, context, fit: _Fit) -> bool:  # noqa: ANN001
+    def _contacts_hold(self, context, fit: Fit) -> bool:  # noqa: ANN001
         """Would the full fit keep this contact set? (chi-square, Wald and merge tests)."""
         n_c = len(fit.arc_lengths)
         if n_c < self.max_contacts and fit.chi_square > self._threshold(self._dof(context, n_c)):
@@ -1220,7 +776,7 @@ class ContactObserver:
         """Parameters per contact: a force, and a location unless locations are known."""
         return 3 if self.fixed_locations else 4
 
-    def _select_contacts(self, context, fit: _Fit) -> tuple[_Fit, int]:  # noqa: ANN001
+    def _select_contacts(self, context, fit: Fit) -> tuple[Fit, int]:  # noqa: ANN001
         extra = 0
         if fit.converged:  # the tests that drop contacts need a converged fit
             fit, merged_iterations = self._merge_and_drop(context, fit)
@@ -1261,7 +817,7 @@ class ContactObserver:
                 break
         return fit, extra
 
-    def _merge_and_drop(self, context, fit: _Fit) -> tuple[_Fit, int]:  # noqa: ANN001
+    def _merge_and_drop(self, context, fit: Fit) -> tuple[Fit, int]:  # noqa: ANN001
         """Merge contacts that are too close, drop insignificant ones, refit if changed."""
         extra = 0
         for _ in range(2 * self.max_contacts + 1):
@@ -1295,7 +851,7 @@ class ContactObserver:
             fit = refit
         return fit, extra
 
-    def _force_significance(self, fit: _Fit) -> list[float]:
+    def _force_significance(self, fit: Fit) -> list[float]:
         """Wald statistic of each contact force, with its own location held fixed.
 
         With the location free, a weak force and a shifted location trade off and the marginal
@@ -1317,7 +873,7 @@ class ContactObserver:
                 scores.append(0.0)
         return scores
 
-    def _propose(self, fit: _Fit) -> tuple[float, np.ndarray] | None:
+    def _propose(self, fit: Fit) -> tuple[float, np.ndarray] | None:
         """Best new contact by orthogonal matching pursuit on the linearized model."""
         chain = self.chain
         configuration = fit.configuration
@@ -1356,7 +912,7 @@ class ContactObserver:
         return s, force
 
     # ------------------------------------------------------------------ outputs
-    def _fit_covariance(self, fit: _Fit) -> np.ndarray:
+    def _fit_covariance(self, fit: Fit) -> np.ndarray:
         """The inverse of the fit's normal matrix, computed once per fit."""
         if fit.covariance is None:
             fit.covariance = self._covariance(fit.normal_matrix)
@@ -1369,7 +925,7 @@ class ContactObserver:
         except np.linalg.LinAlgError:
             return np.full_like(normal_matrix, np.inf)
 
-    def _report(self, context, fit: _Fit, iterations: int, elapsed: float) -> ContactEstimate:  # noqa: ANN001
+    def _report(self, context, fit: Fit, iterations: int, elapsed: float) -> ContactEstimate:  # noqa: ANN001
         n_c = len(fit.arc_lengths)
         dof = self._dof(context, n_c)
         if fit.failed:
@@ -1427,14 +983,6 @@ class ContactObserver:
         )
 
 
-def _bounded(cache: dict, key, value, size: int = 32) -> dict:  # noqa: ANN001
-    """``cache`` with ``key: value`` added, the oldest entry dropped beyond ``size``."""
-    cache[key] = value
-    while len(cache) > size:
-        cache.pop(next(iter(cache)))
-    return cache
-
-
 def _condition(normal_matrix: np.ndarray) -> float:
     """2-norm condition number of a symmetric positive semidefinite matrix (inf if singular)."""
     try:
@@ -1444,24 +992,3 @@ def _condition(normal_matrix: np.ndarray) -> float:
     if not np.all(np.isfinite(eigenvalues)) or eigenvalues[0] <= 0.0:
         return np.inf
     return float(eigenvalues[-1] / eigenvalues[0])
-
-
-def _pack(forces, arc_lengths, tensions) -> np.ndarray:  # noqa: ANN001
-    """Parameter vector (f_1, s_1, ..., f_n, s_n, T)."""
-    parts = [np.append(f, s) for f, s in zip(forces, arc_lengths, strict=True)]
-    return np.concatenate([*parts, tensions])
-
-
-def _unpack(theta: np.ndarray, n_contacts: int) -> tuple[list, list, np.ndarray]:
-    """Forces, arc lengths and tensions of a parameter vector (see :func:`_pack`)."""
-    blocks = theta[: 4 * n_contacts].reshape(n_contacts, 4)
-    return list(blocks[:, :3].copy()), [float(x) for x in blocks[:, 3]], theta[4 * n_contacts :]
-
-
-@dataclass
-class _Context:
-    """Per-frame inputs shared by the fits of one estimate."""
-
-    model: MeasurementModel
-    tensions: np.ndarray
-    tension_std: np.ndarray

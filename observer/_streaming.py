@@ -1,0 +1,448 @@
+"""Streaming shortcut of the contact observer: frames fitted on reused linearizations.
+
+A linearization of the observer's fit (the equilibrium sensitivities at an estimate) makes
+the predictions affine in the parameters (an :class:`Anchor`). A streaming frame whose
+contacts and sensors match a recent anchor is fitted on it: one small QP, no equilibrium
+solve. Each such fit is checked a posteriori against the true model at its parameters
+(the equilibrium residual and the kinematics, one CasADi function of
+:class:`models.SymbolicChain`, evaluated through :class:`observer.buffered.BufferedFunction`),
+and kept only if the affine model's error would move the estimate by at most
+``linearization_tolerance`` standard deviations. A failed check gives a secant model through
+the true predictions (same sensitivities) for a second fit, then a relinearization.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from models import SymbolicChain
+
+from ._fit import Fit, State, bounded, pack, unpack
+from .buffered import BufferedFunction
+from .measurement import MeasurementModel
+
+#: Recent linearizations kept for reuse in streaming [-].
+_ANCHORS = 4
+#: Largest relative change of the loads (forces and tensions, Euclidean) over which a
+#: linearization's sensitivities are reused with updated predictions [-]: it shifts an
+#: estimate by about as many standard deviations.
+_SECANT_CHANGE = 0.05
+#: ... relative to at least this load [N].
+_SECANT_FLOOR = 0.01
+
+
+@dataclass
+class Anchor:
+    """A linearization reused across streaming frames: predictions affine in the parameters.
+
+    Parameters theta = (f_1, s_1, ..., f_n, s_n, T). At the point (q_b, theta_b), with the
+    equilibrium residual correction Z_r = H^-1 r and Z_G = H^-1 dr/dtheta, the equilibrium is
+    q(theta) = q_b - Z_r - Z_G (theta - theta_b) and the predictions are
+    h(theta) = h(q_b) - C Z_r - C Z_G (theta - theta_b), to first order.
+    """
+
+    structure: bytes  # MeasurementModel.structure it was made for
+    theta: np.ndarray  # (p,)
+    arc_lengths: np.ndarray  # contact arc lengths at the point [m]
+    q: np.ndarray  # q_b - Z_r [rad]
+    dq: np.ndarray  # -Z_G (nv, p)
+    h: np.ndarray  # h(q_b), unweighted (size,)
+    correction: np.ndarray  # -C Z_r (size,)
+    D: np.ndarray  # -C Z_G (size, p); zero columns for known locations
+    tip_rotation: np.ndarray  # at q_b (3, 3)
+    tangents: list
+    points: np.ndarray  # contact positions at the point (n_c, 3) [m]
+    point_rates: np.ndarray  # their derivatives (n_c, 3, p)
+    C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
+    factor: tuple  # LU of the tangent H at q_b
+    sensitivity_theta: np.ndarray  # theta where D, dq, C and H were evaluated
+
+
+@dataclass
+class System:
+    """A streaming frame's least-squares problem on an affine model, about its warm start.
+
+    Minimize ||e0 + S step||^2 subject to G step <= g and lb <= step <= ub (the normal
+    matrix N = S^T S); the locations stay on the links of [low, high] [m].
+    """
+
+    theta: np.ndarray  # the warm start's parameters (p,)
+    h: np.ndarray  # affine predictions there, unweighted (size,)
+    S: np.ndarray  # weighted sensitivities: data, tension prior, axial prior rows
+    e0: np.ndarray  # weighted residual at theta, same rows
+    N: np.ndarray  # (p, p)
+    G: np.ndarray | None  # linearized cones
+    g: np.ndarray | None
+    lb: np.ndarray  # step bounds (p,)
+    ub: np.ndarray
+    low: np.ndarray | None  # link spans of the locations [m], None for known locations
+    high: np.ndarray | None
+
+
+@dataclass
+class Truth:
+    """The true model at a parameter vector, evaluated about an anchor (see ``_truth``)."""
+
+    h: np.ndarray  # predictions h(q) at the affine model's joint angles, unweighted (size,)
+    dq: np.ndarray  # equilibrium correction -H^-1 r [rad] (nv,)
+    q: np.ndarray  # the affine model's joint angles [rad] (nv,)
+    tip_rotation: np.ndarray  # (3, 3), tip to base
+    tangents: np.ndarray  # contact tangents (n_c, 3)
+    points: np.ndarray  # contact points (n_c, 3) [m]
+
+
+class LinearizationReuse:
+    """The streaming shortcut, mixed into :class:`observer.ContactObserver`.
+
+    It keeps, per observer, the recent anchors (``_anchors``) and the check functions
+    (``_check_functions``, built on ``_symbolic``), and uses the observer's settings
+    (``chain``, ``catheter``, ``qp``, ``gravity``, ``merge_distance``, ``fixed_locations``,
+    ``linearization_tolerance``) and pieces of its fit: ``_linearize``, ``_axial_prior``,
+    ``_cone_constraints``, ``_link_span`` and ``_contacts_hold``.
+    """
+
+    def __init__(self) -> None:
+        self._anchors: list[Anchor] = []  # recent linearizations, most recently used first
+        self._symbolic: SymbolicChain | None = None  # for the check functions
+        self._check_functions: dict = {}
+
+    def _make_anchor(self, model: MeasurementModel, lin: dict, fit: Fit) -> Anchor:
+        """The affine model of the predictions around a linearization point."""
+        n_c = len(fit.arc_lengths)
+        C, ZG = lin["C"], lin["ZG"]
+        D = -C @ ZG
+        dq = -ZG
+        if self.fixed_locations:
+            D[:, 3 : 4 * n_c : 4] = 0.0
+            dq = dq.copy()
+            dq[:, 3 : 4 * n_c : 4] = 0.0
+        rates = np.einsum("cij,jp->cip", lin["contact_jacobians"], dq)
+        for c in range(n_c):
+            if not self.fixed_locations:
+                rates[c, :, 4 * c + 3] += lin["tangents"][c]
+        return Anchor(
+            structure=model.structure,
+            theta=pack(fit.forces, fit.arc_lengths, fit.tensions),
+            arc_lengths=np.array(fit.arc_lengths),
+            q=fit.q - lin["Zr"],
+            dq=dq,
+            h=lin["h"],
+            correction=-C @ lin["Zr"],
+            D=D,
+            tip_rotation=lin["configuration"].tip_rotation,
+            tangents=list(lin["tangents"]),
+            points=np.array(lin["points"]).reshape(n_c, 3),
+            point_rates=rates,
+            C=C,
+            factor=lin["factor"],
+            sensitivity_theta=pack(fit.forces, fit.arc_lengths, fit.tensions),
+        )
+
+    @staticmethod
+    def _anchor_predictions(anchor: Anchor, model: MeasurementModel) -> np.ndarray:
+        """Unweighted predictions at the anchor's point for this frame's measurement."""
+        h = anchor.h.copy()
+        rows = model.rotation_rows
+        if len(rows):
+            h[rows] = model.rotation_residual(anchor.tip_rotation)
+        return h + anchor.correction
+
+    def _reuse_linearization(self, context, state: State) -> tuple[Fit, int] | None:  # noqa: ANN001
+        """This frame's fit on a recent linearization, or ``None`` for a full fit.
+
+        The frame is fitted on the most recently used linearization of its contacts and sensor
+        layout, and the fit is checked a posteriori (:meth:`_check_affine`). If the check
+        fails, the frame is refitted on a secant model through the true predictions at the
+        fit, then relinearized at the fit (one equilibrium linearization, no iterations),
+        each fit checked again.
+        """
+        s = np.array(state.arc_lengths)
+        usable = [a for a in self._anchors if self._same_family(a, context.model.structure, s)]
+        if not usable:
+            return None
+        anchor = usable[0]
+        system = self._affine_system(context, anchor, state)
+        fit = self._linear_fit(context, anchor, system)
+        if fit is None:
+            return None
+        accepted, truth = self._check_affine(context, anchor, fit)
+        if accepted:
+            self._keep_anchor(anchor)
+            return (fit, 0) if self._contacts_hold(context, fit) else None
+        if truth is not None and self._sensitivities_hold(anchor, fit):
+            # Secant update: the check has just evaluated the true predictions at the fit;
+            # an affine model through them, with the same sensitivities, costs no
+            # linearization, and the frame's problem only changes its data residual.
+            theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
+            secant = self._secant_anchor(anchor, theta, truth)
+            self._keep_anchor(secant)
+            refit = self._linear_fit(context, secant, self._shifted_system(context, system, secant))
+            if refit is not None and self._check_affine(context, secant, refit)[0]:
+                return (refit, 0) if self._contacts_hold(context, refit) else None
+        lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+        if lin is None:
+            return None
+        renewed = self._make_anchor(context.model, lin, fit)
+        self._keep_anchor(renewed)
+        fit = self._linear_fit(context, renewed, self._affine_system(context, renewed, state))
+        if fit is None or not self._check_affine(context, renewed, fit)[0]:
+            return None
+        return (fit, 1) if self._contacts_hold(context, fit) else None
+
+    def _check_function(self, model: MeasurementModel, arc_lengths) -> BufferedFunction:  # noqa: ANN001
+        """CasADi function (q, T, forces, arc lengths) -> the true model's numbers, kept.
+
+        Its outputs: the equilibrium residual, the predictions (input of
+        :meth:`MeasurementModel.values_from`), and the contacts' tangents and points. One
+        function per contact links and measurement layout: the residual depends on the links
+        that carry the contacts, the predictions on the layout.
+        """
+        links = tuple(self.chain.link_index(np.asarray(arc_lengths, dtype=float)).tolist())
+        key = (links, model.structure)
+        function = self._check_functions.get(key)
+        if function is None:
+            if self._symbolic is None:
+                self._symbolic = SymbolicChain(self.chain)
+            sym = self._symbolic
+            q = ca.SX.sym("q", self.chain.nv)
+            tensions = ca.SX.sym("T", self.catheter.n_tendons)
+            forces = ca.SX.sym("f", 3, len(links))
+            s = ca.SX.sym("s", len(links))
+            residual = sym.residual_function(links, gravity=self.gravity)(q, tensions, forces, s)
+            predictions = model.prediction_function(sym)(q)
+            tangents = sym.tangent_function(links)(q)
+            points = sym.point_function(links)(q, s)
+            # One flat expression graph; common subexpressions (the link frames, shared by
+            # the residual and the predictions) are evaluated once.
+            function = BufferedFunction(
+                [q, tensions, forces, s], [residual, predictions, tangents, points], "check"
+            )
+            self._check_functions = bounded(self._check_functions, key, function)
+        return function
+
+    def _truth(self, context, anchor: Anchor, theta: np.ndarray, q: np.ndarray) -> Truth | None:  # noqa: ANN001
+        """The true model at parameters ``theta``, from the affine model's joint angles ``q``.
+
+        The equilibrium residual r of ``q`` gives the correction dq = -H^-1 r (the anchor's
+        factorization) and the predictions h(q) + C dq follow from the kinematics: the true
+        model to second order in the correction. ``None`` where it cannot be evaluated.
+        """
+        n_c = (len(theta) - self.catheter.n_tendons) // 4
+        forces, arc_lengths, tensions = unpack(theta, n_c)
+        function = self._check_function(context.model, arc_lengths)
+        out = function(q, tensions, np.ravel(forces), arc_lengths)
+        if out is None:
+            return None
+        r, raw, tangents, points = out
+        h_q = context.model.values_from(raw)
+        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
+        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
+            return None
+        rows = context.model.rotation_rows
+        rotation = raw[-9:].reshape(3, 3, order="F") if len(rows) else anchor.tip_rotation
+        return Truth(
+            h=h_q,
+            dq=dq,
+            q=q.copy(),
+            tip_rotation=rotation,
+            tangents=tangents.reshape(n_c, 3),
+            points=points.reshape(n_c, 3),
+        )
+
+    def _sensitivities_hold(self, anchor: Anchor, fit: Fit) -> bool:
+        """Are the anchor's sensitivities still good at this fit?
+
+        They change with the loads (the load and tendon stiffness are linear in them): a
+        relative change of the forces and tensions eps since they were computed shifts the
+        estimate by about eps standard deviations (the change of the sensitivities, against
+        the fit's residual). They are kept up to ``_SECANT_CHANGE``.
+        """
+        theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
+        loads = np.ones(len(theta), dtype=bool)
+        loads[3 : 4 * len(fit.arc_lengths) : 4] = False  # arc lengths are not loads
+        reference = anchor.sensitivity_theta[loads]
+        change = float(np.linalg.norm(theta[loads] - reference))
+        return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
+
+    def _secant_anchor(self, anchor: Anchor, theta: np.ndarray, truth: Truth) -> Anchor:
+        """An affine model through the true predictions at ``theta``, sensitivities kept.
+
+        Tangents and points are those of the affine model's joint angles (first order in the
+        equilibrium correction, which is small where the secant is used).
+        """
+        n_c = len(truth.points)
+        return replace(
+            anchor,
+            theta=theta.copy(),
+            arc_lengths=theta[3 : 4 * n_c : 4].copy(),
+            q=truth.q + truth.dq,
+            h=truth.h,
+            correction=anchor.C @ truth.dq,
+            tip_rotation=truth.tip_rotation,
+            tangents=list(truth.tangents),
+            points=truth.points,
+        )
+
+    def _same_family(self, anchor: Anchor, structure: bytes, arc_lengths: np.ndarray) -> bool:
+        """Is ``anchor`` made for this sensor layout and these contacts, in this order?
+
+        Each contact must lie within the merge distance of its counterpart (contacts are
+        farther apart than that).
+        """
+        return (
+            anchor.structure == structure
+            and len(anchor.arc_lengths) == len(arc_lengths)
+            and bool(np.all(np.abs(anchor.arc_lengths - arc_lengths) < self.merge_distance))
+        )
+
+    def _keep_anchor(self, anchor: Anchor) -> None:
+        """Put a linearization first among the recent ones (at most ``_ANCHORS``).
+
+        It replaces the one of its family (:meth:`_same_family`): the list keeps one per
+        contact set and sensor layout in use, so that a contact that comes and goes, or
+        sensors that alternate, find theirs again.
+        """
+        rest = [
+            a
+            for a in self._anchors
+            if not self._same_family(a, anchor.structure, anchor.arc_lengths)
+        ]
+        self._anchors = [anchor, *rest][:_ANCHORS]
+
+    def _check_affine(self, context, anchor: Anchor, fit: Fit) -> tuple[bool, Truth | None]:  # noqa: ANN001
+        """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
+
+        The true model at the fit's parameters (:meth:`_truth`) is evaluated by one CasADi
+        function of :class:`models.SymbolicChain` (the numeric model's numbers). The affine
+        model holds if its prediction error moves the estimate by at most the tolerance
+        (:meth:`_shift`). The fit then reports the corrected joint angles and the true chi^2.
+
+        Returns:
+            Whether it holds, and the true model at the fit, or ``None`` where it could not
+            be evaluated.
+        """
+        if fit.search_incomplete:  # a location reached a joint, where the affine model ends
+            return False, None
+        model = context.model
+        theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
+        truth = self._truth(context, anchor, theta, fit.q)
+        if truth is None:
+            return False, None
+        h = truth.h + anchor.C @ truth.dq
+        # fit.residual holds the affine predictions here.
+        shift = self._shift(model, h - fit.residual, fit.sensitivity, fit.normal_matrix)
+        if not shift <= self.linearization_tolerance:
+            return False, truth
+        prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
+        error = model.weights * (h - model.targets)
+        fit.q = fit.q + truth.dq
+        fit.chi_square = float(error @ error + prior @ prior)
+        fit.residual = fit.sensitivity = fit.augmented_residual = None
+        return True, truth
+
+    @staticmethod
+    def _shift(
+        model: MeasurementModel, mismatch: np.ndarray, S: np.ndarray, N: np.ndarray
+    ) -> float:
+        """Shift of a fit [standard deviations] that an error of its predictions causes.
+
+        An error m of the (unweighted) predictions moves the least-squares estimate by
+        N^-1 S^T W m, which is sqrt(m^T W S N^-1 S^T W m) standard deviations in the metric of
+        its covariance N^-1.
+        """
+        b = S[: model.size].T @ (model.weights * mismatch)
+        try:
+            return float(np.sqrt(max(b @ np.linalg.solve(N, b), 0.0)))
+        except np.linalg.LinAlgError:
+            return np.inf
+
+    def _affine_system(self, context, anchor: Anchor, state: State) -> System:  # noqa: ANN001
+        """The frame's least-squares problem on the affine model of ``anchor``, about ``state``.
+
+        The axial prior and the cones are linearized about the warm start's forces, with the
+        anchor's tangents; the locations are bounded to the anchor's links.
+        """
+        model = context.model
+        n_c, n_t = len(state.arc_lengths), self.catheter.n_tendons
+        n_p = 4 * n_c + n_t
+        theta = pack(state.forces, state.arc_lengths, state.tensions)
+        w = model.weights
+        h = self._anchor_predictions(anchor, model) + anchor.D @ (theta - anchor.theta)
+        prior = (state.tensions - context.tensions) / context.tension_std
+        S = np.zeros((model.size + n_t, n_p))
+        S[: model.size] = w[:, None] * anchor.D
+        S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
+        e0 = np.concatenate([w * (h - model.targets), prior])
+        rows, values = self._axial_prior(state.forces, anchor.tangents, anchor.points)
+        S = np.vstack([S, rows])
+        e0 = np.concatenate([e0, values])
+        N = S.T @ S
+        lb = np.full(n_p, -np.inf)
+        ub = np.full(n_p, np.inf)
+        k = np.arange(n_c) * 4 + 3
+        low = high = None
+        if self.fixed_locations:
+            N[k, :] = N[:, k] = 0.0
+            N[k, k] = 1.0
+            lb[k] = ub[k] = 0.0
+        else:
+            low, high = self._link_span(anchor.arc_lengths)
+            lb[k] = low - np.array(state.arc_lengths)
+            ub[k] = high - np.array(state.arc_lengths)
+        lb[4 * n_c :] = -state.tensions
+        G, g = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
+        return System(theta, h, S, e0, N, G, g, lb, ub, low, high)
+
+    def _shifted_system(self, context, system: System, anchor: Anchor) -> System:  # noqa: ANN001
+        """``system`` with the predictions of another affine model with the same sensitivities.
+
+        The priors, cones and bounds stay as they are: only the data residual moves.
+        """
+        model = context.model
+        h = self._anchor_predictions(anchor, model) + anchor.D @ (system.theta - anchor.theta)
+        e0 = system.e0.copy()
+        e0[: model.size] = model.weights * (h - model.targets)
+        return replace(system, h=h, e0=e0)
+
+    def _linear_fit(self, context, anchor: Anchor, system: System) -> Fit | None:  # noqa: ANN001
+        """One QP: the frame's fit on the affine model of ``anchor`` (exact for it)."""
+        model = context.model
+        n_c = len(anchor.arc_lengths)
+        n_t = self.catheter.n_tendons
+        lb, ub = system.lb, system.ub
+        result = self.qp.solve(system.N, system.S.T @ system.e0, system.G, system.g, lb, ub)
+        if not result.ok:
+            return None
+        step = np.clip(result.x, lb, ub)
+        residual = system.e0 + system.S @ step
+        theta = system.theta + step
+        forces, arc_lengths, tensions = unpack(theta, n_c)
+        # A location stopped at a joint: the affine model ends there (the backbone turns).
+        edge = False
+        if system.low is not None:
+            low, high = system.low, system.high
+            s_new = np.array(arc_lengths)
+            edge = bool(
+                np.any((s_new <= low + 1e-12) & (low > 0.0))
+                or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
+            )
+        delta = theta - anchor.theta
+        return Fit(
+            q=anchor.q + anchor.dq @ delta,
+            tensions=tensions,
+            arc_lengths=arc_lengths,
+            forces=forces,
+            chi_square=float(residual[: model.size + n_t] @ residual[: model.size + n_t]),
+            normal_matrix=system.N,
+            converged=True,
+            iterations=0,
+            search_incomplete=edge,
+            residual=system.h + anchor.D @ step,  # the affine predictions, for _check_affine
+            sensitivity=system.S,
+            augmented_residual=residual,
+            positions=anchor.points + anchor.point_rates @ delta,
+        )
