@@ -106,6 +106,16 @@ def accuracy(n_frames: int) -> None:
     row("  same, exact-cone NLP refinement", "lateral <= 3 mN", score(obs, frames))
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_prior=False)
     row("  same, no axial prior", "lateral <= 3 mN", score(obs, frames))
+    # The true axial part (-0.14 of the lateral above) decides how far the prior pulls: from
+    # positions alone the axial force is barely observed, and its error leaks into the lateral.
+    # (Their own noise draws: the rows below keep theirs.)
+    draws = np.random.default_rng(2027)
+    for axial in (0.0, 0.14, -0.27):
+        frames = [
+            f for _ in range(4) for f in scenarios.yaftian_tip_frames(n_frames, draws, axial=axial)
+        ]
+        obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
+        row(f"  same, axial part {axial:+.2f} of the lateral", "(physics)", score(obs, frames))
     frames = scenarios.yaftian_tip_frames(n_frames, rng, positions=False, curvatures=True)
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
     row("Yaftian tip, 32 FBG curvatures", "lateral <= 1 mN", score(obs, frames))

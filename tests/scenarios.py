@@ -183,11 +183,13 @@ def prb_stream(
     return frames
 
 
-def yaftian_tip_frames(n_frames: int, rng: np.random.Generator, **sensors) -> list[Frame]:
+def yaftian_tip_frames(
+    n_frames: int, rng: np.random.Generator, axial: float = -0.14, **sensors
+) -> list[Frame]:
     """Planar tip contact on Yaftian's catheter: 0.02-0.5 N, tension 0.2-1.2 N.
 
     In the loaded tip frame, the force pushes against the bend with a slight push back along
-    the tangent (axial part -0.14 of the lateral, inside a friction cone of 0.3).
+    the tangent (by default, axial part -0.14 of the lateral, inside a friction cone of 0.3).
     """
     catheter = presets.yaftian()
     solver = fine_solver(catheter)
@@ -196,7 +198,7 @@ def yaftian_tip_frames(n_frames: int, rng: np.random.Generator, **sensors) -> li
         phase = i / max(n_frames - 1, 1)
         magnitude = 0.02 + 0.48 * phase
         tensions = [0.2 + 1.0 * (0.5 - 0.5 * np.cos(2 * np.pi * phase)), 0.0]
-        force = tip_force(solver, tensions, np.array([-1.0, 0.0, -0.14]), magnitude)
+        force = tip_force(solver, tensions, np.array([-1.0, 0.0, axial]), magnitude)
         frames.append(simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors))
     return frames
 
