@@ -390,11 +390,17 @@ class ContactObserver(LinearizationReuse):
         iterations = fit.iterations
         restart = fit.failed
         if not fit.failed and not fit.converged:
-            # Slow convergence of an adequate fit is the sign of a contact that was released
-            # (its location wanders with a vanishing force): start over from no contact.
-            # An inadequate one means a contact was made: converging the old contacts would
-            # only drag them toward it, so the selection proposes one from this fit at once.
-            restart = fit.chi_square <= self._threshold(self._dof(context, len(fit.arc_lengths)))
+            # Slow convergence of an adequate fit with a force that is no longer significant
+            # is the sign of a contact that was released (its location wanders with a
+            # vanishing force): start over from no contact. If every force stays significant,
+            # a location is only hopping across a joint of the chain (where the backbone
+            # turns): the fit is converged further below. An inadequate fit means a contact
+            # was made: converging the old contacts would only drag them toward it, so the
+            # selection proposes one from this fit at once.
+            adequate = fit.chi_square <= self._threshold(self._dof(context, len(fit.arc_lengths)))
+            restart = adequate and (
+                not fit.arc_lengths or min(self._force_significance(fit)) < self._threshold(3)
+            )
         if restart and state.arc_lengths:
             fit = self._refine(context, state.q, tension, [], [])
             iterations += fit.iterations
