@@ -319,7 +319,10 @@ class LinearizationReuse:
         The true model at the fit's parameters (:meth:`_truth`) is evaluated by one CasADi
         function of :class:`models.SymbolicChain` (the numeric model's numbers). The affine
         model holds if its prediction error moves the estimate by at most the tolerance
-        (:meth:`_shift`). The fit then reports the corrected joint angles and the true chi^2.
+        (:meth:`_shift`) and its sensitivities are still those of the fit
+        (:meth:`_sensitivities_hold`): equal values at one point do not make the fit a
+        minimum of the true model if its slopes have changed since (a frame far from the
+        last). The fit then reports the corrected joint angles and the true chi^2.
 
         Returns:
             Whether it holds, and the true model at the fit, or ``None`` where it could not
@@ -335,7 +338,7 @@ class LinearizationReuse:
         h = truth.h + anchor.C @ truth.dq
         # fit.residual holds the affine predictions here.
         shift = self._shift(model, h - fit.residual, fit.sensitivity, fit.normal_matrix)
-        if not shift <= self.linearization_tolerance:
+        if not shift <= self.linearization_tolerance or not self._sensitivities_hold(anchor, fit):
             return False, truth
         prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
         error = model.weights * (h - model.targets)

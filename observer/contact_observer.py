@@ -231,11 +231,12 @@ class ContactObserver(LinearizationReuse):
             fit is checked: at its parameters, the equilibrium residual and the kinematics
             give the true predictions to second order, and the fit is kept if their
             difference from the affine ones would shift the estimate by at most this many
-            standard deviations (0.1 adds 1 % to its variance). Otherwise the frame is
-            refitted on an affine model through the true predictions just evaluated (same
-            sensitivities, while the loads stay within 5 % of where they were computed), then
-            relinearized at the fit; if that fails too, or the contact tests (chi-square,
-            Wald, merging) ask for a change, it gets the full Gauss-Newton fit.
+            standard deviations (0.1 adds 1 % to its variance), and if its loads are within
+            5 % of where the sensitivities were computed. Otherwise the frame is refitted on
+            an affine model through the true predictions just evaluated (same
+            sensitivities), then relinearized at the fit; if that fails too, or the contact
+            tests (chi-square, Wald, merging) ask for a change, it gets the full Gauss-Newton
+            fit.
             Such frames report ``linearized=True``. ``0`` fits every frame in full. The check
             evaluates a CasADi function built once per contact links and sensor layout (about
             0.1 s each).
@@ -714,9 +715,14 @@ class ContactObserver(LinearizationReuse):
         return bounds[index], bounds[index + 1]
 
     def _contacts_hold(self, context, fit: Fit) -> bool:  # noqa: ANN001
-        """Would the full fit keep this contact set? (chi-square, Wald and merge tests)."""
+        """Would the full fit keep this contact set? (chi-square, Wald and merge tests).
+
+        A fit that does not explain the data (chi-square beyond its threshold) never holds,
+        even with ``max_contacts`` contacts: its residual is not noise, and the sensitivities
+        of an earlier frame are no guide to where its minimum lies.
+        """
         n_c = len(fit.arc_lengths)
-        if n_c < self.max_contacts and fit.chi_square > self._threshold(self._dof(context, n_c)):
+        if fit.chi_square > self._threshold(self._dof(context, n_c)):
             return False
         s = np.sort(fit.arc_lengths)
         if n_c > 1 and np.min(np.diff(s)) < self.merge_distance:

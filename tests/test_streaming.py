@@ -57,6 +57,35 @@ def test_tip_stream_reuses_linearizations_and_matches_full_fits():
     assert any(fast.linearized and fast.iterations == 0 for fast, _ in pairs)
 
 
+@pytest.mark.parametrize("sensors", ["tip_pose", "positions"])
+def test_jumping_frames_match_full_fits(sensors):
+    # Frames far apart (the other tendon pulls, the force turns): an earlier frame's affine
+    # model may agree with the true one at its own fit and still not have its slopes; such
+    # fits must not be kept (they once were, with chi-square in the thousands).
+    from tests.scenarios import fine_solver, tip_force
+
+    catheter = frictionless(presets.yaftian())
+    solver = fine_solver(catheter)
+    tensions, contacts = [], []
+    for i in range(8):
+        tension = [0.8, 0.0] if i % 2 == 0 else [0.0, 0.5]
+        angle = 2.1 * i
+        direction = [np.cos(angle), np.sin(angle), 0.1 * np.cos(3 * angle)]
+        force = tip_force(solver, tension, np.array(direction), 0.1 + 0.04 * i)
+        tensions.append(tension)
+        contacts.append([(catheter.length, force)])
+    options = {"tip_pose": {"positions": False, "tip_pose": True}, "positions": {}}[sensors]
+    frames = prb_stream(catheter, tensions, contacts, np.random.default_rng(8), **options)
+
+    def make(**kwargs):  # noqa: ANN003, ANN202
+        return ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], **kwargs
+        )
+
+    for fast, exact in _compare(make, frames):
+        assert fast.residual <= 3 * exact.dof + 30, f"chi^2 {fast.residual:.0f}"
+
+
 def test_three_contact_stream_matches_full_fits():
     catheter = long_catheter()
     rng = np.random.default_rng(4)
