@@ -53,7 +53,8 @@ Honest outputs. The covariance of the parameters is the inverse of the Gauss-New
 matrix at the solution; directions the data do not determine (the axial force of a nearly
 straight catheter, two contacts too close to separate) show up as large variances, and a
 normal matrix whose condition number exceeds ``max_condition`` sets the status
-``ill_conditioned``.
+``ill_conditioned``. A residual that the contacts cannot explain (chi-square beyond its
+threshold with no further contact significant) sets ``poor_fit``.
 """
 
 from __future__ import annotations
@@ -104,13 +105,21 @@ __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "S
 
 
 class EstimateStatus(StrEnum):
-    """Outcome of one estimate."""
+    """Outcome of one estimate.
+
+    ``poor_fit``: the solve converged, but its residual is beyond what the stated noise
+    allows (chi-square above its ``confidence`` quantile) and no further contact explains it:
+    more contacts than ``max_contacts``, a load the model does not have (a distributed
+    load, a moment), or sensor noise above the stds given. The numbers are the best fit of
+    the model, and their covariance does not include the misfit.
+    """
 
     OK = "ok"
     NO_CONTACT = "no_contact"
     NOT_CONVERGED = "not_converged"
     ILL_CONDITIONED = "ill_conditioned"
     SOLVER_FAILED = "solver_failed"
+    POOR_FIT = "poor_fit"
 
 
 @dataclass(frozen=True)
@@ -955,9 +964,18 @@ class ContactObserver(LinearizationReuse):
             )
         else:
             condition = _condition(fit.normal_matrix)
+            threshold = self._threshold(dof)
             if not np.isfinite(condition) or condition > self.max_condition:
                 status = EstimateStatus.ILL_CONDITIONED
                 message = f"normal matrix condition number {condition:.2e}"
+            elif fit.chi_square > threshold:
+                status = EstimateStatus.POOR_FIT
+                message = (
+                    f"chi-square {fit.chi_square:.1f} on {dof} degrees of freedom is beyond "
+                    f"its {self.confidence} quantile {threshold:.1f}, with {n_c} of at most "
+                    f"{self.max_contacts} contacts: raise max_contacts, or check the sensor "
+                    "stds and the catheter model"
+                )
             elif n_c == 0:
                 status, message = EstimateStatus.NO_CONTACT, ""
             else:

@@ -167,6 +167,22 @@ def test_unconverged_fit_is_reported():
     assert "did not converge" in estimate.message
 
 
+def test_unexplained_residual_is_a_poor_fit():
+    # Two contacts seen by FBG, one allowed: the best single contact leaves a residual far
+    # beyond the noise, which the status says; with two allowed the same data fit.
+    from tests.scenarios import MULTI_CONTACTS, long_catheter
+
+    catheter = long_catheter()
+    contacts = list(MULTI_CONTACTS[:2])
+    shape = own_model_measurement(catheter, [0.5, 0.0], contacts, curvatures=True)
+    estimate = ContactObserver(catheter, max_contacts=1).estimate([0.5, 0.0], shape)
+    assert estimate.status is EstimateStatus.POOR_FIT, estimate.status
+    assert "max_contacts" in estimate.message
+    assert len(estimate.contacts) == 1
+    estimate = ContactObserver(catheter, max_contacts=2).estimate([0.5, 0.0], shape)
+    assert estimate.status is EstimateStatus.OK, estimate.message
+
+
 def test_known_surface_bounds_the_force():
     catheter = presets.yaftian()
     force = np.array([-0.1, 0.0, 0.0])
