@@ -201,6 +201,8 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
     with :math:`w_j` the friction attenuation.
     """
     n, d = chain.n_links, chain.dof_per_joint
+    if chain.catheter.n_tendons == 0:  # a passive catheter
+        return np.zeros((chain.nv, 0))
     psi, dpsi, _ = joint_strain(np.asarray(q).reshape(n, d), order=1)
     tendons = tendon_state(chain, psi, second_order=False)
     weighted = tendons.attenuation[..., None] * tendons.gradients

@@ -666,7 +666,7 @@ class ContactObserver(LinearizationReuse):
                 row[4 * c : 4 * c + 3] = tangent / sigma
                 rows.append(row)
                 values.append(axial / sigma)
-        return np.array(rows).reshape(-1, n_p), np.array(values)
+        return (np.array(rows) if rows else np.zeros((0, n_p))), np.array(values)
 
     def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""

@@ -167,6 +167,22 @@ def test_unconverged_fit_is_reported():
     assert "did not converge" in estimate.message
 
 
+def test_passive_catheter_without_tendons():
+    # Khan et al.'s catheter has no tendons: no tensions to fit, the same contact estimate.
+    catheter = presets.khan()
+    force = np.array([0.02, 0.005, -0.002])
+    shape = own_model_measurement(catheter, [], [(catheter.length, force)], curvatures=True)
+    observer = ContactObserver(catheter, max_contacts=1, axial_prior=False)
+    for _ in range(2):  # a full fit, then a streaming frame
+        estimate = observer.estimate([], shape)
+        assert estimate.status is EstimateStatus.OK, estimate.message
+        assert estimate.tensions.shape == (0,)
+        (contact,) = estimate.contacts
+        np.testing.assert_allclose(contact.force, force, atol=1e-6)
+        assert abs(contact.arc_length - catheter.length) < 1e-6
+    assert estimate.linearized
+
+
 def test_unexplained_residual_is_a_poor_fit():
     # Two contacts seen by FBG, one allowed: the best single contact leaves a residual far
     # beyond the noise, which the status says; with two allowed the same data fit.
