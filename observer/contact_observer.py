@@ -94,6 +94,10 @@ _DECREMENT_FLOOR = 1e-16
 #: ... and the linearized equilibrium correction is below this [rad] (a safety net: its effect
 #: on the predictions is already inside the chi^2 change).
 _EQUILIBRIUM_TOL = 1e-6
+#: Largest arc-length step of a contact per Gauss-Newton iteration, in link lengths [-]: the
+#: trust radius starts at one link (the position has a kink at every joint) and doubles while
+#: the location keeps moving the same way.
+_TRUST_LINKS = 8
 #: Gauss-Newton iterations for the previous frame's contacts before the contact set is
 #: questioned [-]: a streaming frame needs one or two; more means the contacts changed.
 _WARM_ITERATIONS = 6
@@ -515,6 +519,11 @@ class ContactObserver(LinearizationReuse):
                 return self._fit_from(lin, q, tensions, arc_lengths, forces, True, iteration)
             q = q - Zr - ZG @ step
             ds = step[3 : 4 * n_c : 4]
+            # A location that keeps moving the same way at its full radius is still far from
+            # its optimum: double the radius (up to _TRUST_LINKS links), so that it crosses
+            # the chain in a few iterations instead of one link per iteration.
+            pushing = (ds * last_ds > 0.0) & (np.abs(ds) >= trust * (1.0 - 1e-9))
+            trust[pushing] = np.minimum(2.0 * trust[pushing], _TRUST_LINKS * self._trust_arc_length)
             trust[ds * last_ds < 0.0] *= 0.5
             last_ds = ds
             for c in range(n_c):
