@@ -1024,6 +1024,8 @@ class ContactObserver(LinearizationReuse):
 
 def _condition(normal_matrix: np.ndarray) -> float:
     """2-norm condition number of a symmetric positive semidefinite matrix (inf if singular)."""
+    if normal_matrix.size == 0:  # nothing to estimate (no contact, no tendon)
+        return 1.0
     try:
         eigenvalues = np.linalg.eigvalsh(normal_matrix)
     except np.linalg.LinAlgError:

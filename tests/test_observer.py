@@ -181,6 +181,10 @@ def test_passive_catheter_without_tendons():
         np.testing.assert_allclose(contact.force, force, atol=1e-6)
         assert abs(contact.arc_length - catheter.length) < 1e-6
     assert estimate.linearized
+    # Free space: nothing to estimate at all (no contact, no tension).
+    free = own_model_measurement(catheter, [], [], curvatures=True)
+    estimate = ContactObserver(catheter, max_contacts=1).estimate([], free)
+    assert estimate.status is EstimateStatus.NO_CONTACT, estimate.message
 
 
 def test_unexplained_residual_is_a_poor_fit():
