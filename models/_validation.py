@@ -56,8 +56,8 @@ def finite_array(
     """
     try:
         array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise error(f"{name}: expected a numeric array, got {value!r}") from error
+    except (TypeError, ValueError) as failure:
+        raise error(f"{name}: expected a numeric array, got {value!r}") from failure
     expected = tuple(shape)
     if array.ndim != len(expected) or any(
         want is not None and got != want for got, want in zip(array.shape, expected, strict=True)

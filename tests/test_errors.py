@@ -60,6 +60,12 @@ def test_wrong_force_shape():
         PointLoad(0.02, force=[0.1, 0.0])
 
 
+def test_non_numeric_force():
+    # The error names the field (it once raised a TypeError from inside the check).
+    with pytest.raises(ParameterError, match="force: expected a numeric array"):
+        PointLoad(0.01, ["a", "b", "c"])
+
+
 def test_wrong_q0_shape(chain):
     with pytest.raises(ParameterError, match="q0: expected shape"):
         chain.solve_statics([0, 0], q0=np.zeros(3))
