@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -154,7 +155,8 @@ class PRBChain:
         self.tendon_angle_rates = np.zeros((n_t, n))
         self.tendon_friction = np.array([t.friction_coefficient for t in tendons], dtype=float)
         for j, tendon in enumerate(tendons):
-            self.tendon_crosses[j] = self.segment_bounds[1:] <= tendon.anchor + tol
+            anchor = self.catheter.length if tendon.anchor is None else tendon.anchor
+            self.tendon_crosses[j] = self.segment_bounds[1:] <= anchor + tol
             angle = tendon.angle_at(self.joint_arc_lengths)
             self.tendon_offsets[j, :, 0] = tendon.offset * np.cos(angle)
             self.tendon_offsets[j, :, 1] = tendon.offset * np.sin(angle)
@@ -222,22 +224,23 @@ class PRBChain:
         The result is read-only. Float arrays that passed before are recognised by content,
         so that a shape queried at the same points frame after frame is checked only once.
         """
-        known = isinstance(arc_lengths, np.ndarray) and arc_lengths.dtype == np.float64
-        if known:
+        key = None
+        if isinstance(arc_lengths, np.ndarray) and arc_lengths.dtype == np.float64:
             key = arc_lengths.tobytes() + bytes([arc_lengths.ndim])
             cached = self._arc_length_cache.get(key)
             if cached is not None:
                 return cached
         checked = self._check_arc_lengths(arc_lengths, name)
         checked.setflags(write=False)
-        if known:
+        if key is not None:
             if len(self._arc_length_cache) >= 64:
                 self._arc_length_cache.clear()
             self._arc_length_cache[key] = checked
         return checked
 
     def _check_arc_lengths(self, arc_lengths: object, name: str) -> np.ndarray:
-        s = np.atleast_1d(finite_array(arc_lengths, name, [None] * np.ndim(arc_lengths)))
+        ndim = np.ndim(arc_lengths)  # type: ignore[arg-type]  # any input; checked below
+        s = np.atleast_1d(finite_array(arc_lengths, name, [None] * ndim))
         if s.ndim != 1:
             raise ParameterError(f"{name}: expected a scalar or a 1-D array, got shape {s.shape}")
         length = self.catheter.length
@@ -325,7 +328,7 @@ class PRBChain:
         *,
         gravity: Sequence[float] | np.ndarray | None = None,
         q0: np.ndarray | None = None,
-        **options: float,
+        **options: Any,
     ):  # noqa: ANN201 - models.Equilibrium
         """Solve the large-deflection equilibrium; see :class:`models.StaticsSolver`.
 

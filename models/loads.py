@@ -64,11 +64,11 @@ def check_loads(chain: PRBChain, loads: object) -> tuple[tuple[PointLoad, ...], 
     """
     if isinstance(loads, PointLoad):
         loads = (loads,)
-    loads = tuple(loads)  # type: ignore[arg-type]
-    for i, load in enumerate(loads):
+    checked: tuple[PointLoad, ...] = tuple(loads)  # type: ignore[arg-type]
+    for i, load in enumerate(checked):
         if not isinstance(load, PointLoad):
             raise ParameterError(f"loads[{i}]: expected a PointLoad, got {load!r}")
     s = chain.check_arc_lengths(
-        np.array([load.arc_length for load in loads], dtype=float), "loads[].arc_length"
+        np.array([float(load.arc_length) for load in checked]), "loads[].arc_length"
     )
-    return loads, s
+    return checked, s

@@ -131,6 +131,7 @@ class _Assembler:
         chain = self.chain
         n, d = self._shape
         psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
+        assert dpsi is not None  # order >= 1
         tendons = tendon_state(chain, psi, second_order=tangent)
         tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
         elastic = chain.joint_stiffness * psi
@@ -139,15 +140,16 @@ class _Assembler:
         residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
         scale = float(np.max(np.abs(elastic), initial=0.0))
         scale = max(scale, float(np.max(np.abs(tendon_grad), initial=0.0)))
-        H = None
+        H: np.ndarray | None = None
         if tangent:
+            assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
             h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
             h_psi[:, [0, 1, 2], [0, 1, 2]] += chain.joint_stiffness
             blocks = np.einsum("kai,kab,kbj->kij", dpsi, h_psi, dpsi)
             blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
-            H = np.zeros((n, d, n, d))
-            H[np.arange(n), :, np.arange(n), :] = blocks
-            H = H.reshape(n * d, n * d)
+            full = np.zeros((n, d, n, d))
+            full[np.arange(n), :, np.arange(n), :] = blocks
+            H = full.reshape(n * d, n * d)
             if tendons.wrap_gradients is not None:
                 H += self._friction_tangent(problem, tendons, tension, dpsi)
         if len(problem.forces):
@@ -204,6 +206,7 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
     if chain.catheter.n_tendons == 0:  # a passive catheter
         return np.zeros((chain.nv, 0))
     psi, dpsi, _ = joint_strain(np.asarray(q).reshape(n, d), order=1)
+    assert dpsi is not None  # order 1 asked for
     tendons = tendon_state(chain, psi, second_order=False)
     weighted = tendons.attenuation[..., None] * tendons.gradients
     columns = np.einsum("kci,jkc->jki", dpsi, weighted)
@@ -373,6 +376,7 @@ class StaticsSolver:
                 current = evaluate(q, problem, tangent=True)
             if current.tangent is None:
                 current = evaluate(q, problem, tangent=True)
+            assert current.tangent is not None
             try:
                 factor = _lu_factor(current.tangent)
             except (ValueError, np.linalg.LinAlgError):

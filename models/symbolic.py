@@ -67,6 +67,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -82,6 +83,8 @@ __all__ = ["SymbolicChain"]
 
 #: Any CasADi matrix type a caller may pass for q (numeric DM is converted and validated).
 _Symbolic = ca.SX | ca.MX
+#: A link index per point (-1: the base stub), a sequence or an integer array.
+Links = Sequence[int] | np.ndarray
 
 
 class SymbolicChain:
@@ -173,7 +176,7 @@ class SymbolicChain:
         s = self.chain.check_arc_lengths(arc_lengths)
         return tuple(int(k) for k in self.chain.link_index(s))
 
-    def arc_length_bounds(self, links: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    def arc_length_bounds(self, links: Links) -> tuple[np.ndarray, np.ndarray]:
         """Arc-length interval covered by each assigned link (the bounds an optimizer needs).
 
         Args:
@@ -193,7 +196,7 @@ class SymbolicChain:
         return ends[index], ends[index + 1]
 
     # ------------------------------------------------------------------ kinematics
-    def point_function(self, links: Sequence[int]) -> ca.Function:
+    def point_function(self, links: Links) -> ca.Function:
         """Backbone positions for a fixed link assignment, continuous in the arc lengths.
 
         Args:
@@ -217,7 +220,7 @@ class SymbolicChain:
             ["positions"],
         )
 
-    def tangent_function(self, links: Sequence[int]) -> ca.Function:
+    def tangent_function(self, links: Links) -> ca.Function:
         """Unit backbone tangents of the given links (as :meth:`models.Configuration.tangents`).
 
         Args:
@@ -243,7 +246,7 @@ class SymbolicChain:
             ["tangents"],
         )
 
-    def link_frames(self, q: object) -> tuple[object, list]:
+    def link_frames(self, q: Any) -> tuple[object, list]:
         """World placements of all rigid links (what Pinocchio's forward kinematics gives).
 
         Args:
@@ -263,7 +266,7 @@ class SymbolicChain:
             return origins, blocks
         return np.array(origins), [np.array(block) for block in blocks]
 
-    def positions(self, q: object, arc_lengths: object) -> object:
+    def positions(self, q: Any, arc_lengths: object) -> object:
         """Backbone positions in the base frame at the given arc lengths.
 
         Args:
@@ -304,7 +307,7 @@ class SymbolicChain:
             "curvatures", [self._q], [per_segment @ ca.DM(weights.T)], ["q"], ["curvatures"]
         )
 
-    def curvatures(self, q: object, arc_lengths: object) -> object:
+    def curvatures(self, q: Any, arc_lengths: object) -> object:
         """Body-frame curvature (3, N) [1/m] at the arc lengths (:meth:`curvature_function`).
 
         Args:
@@ -318,13 +321,13 @@ class SymbolicChain:
         out = self.curvature_function(arc_lengths)(q)
         return out if symbolic else np.array(out)
 
-    def tip_position(self, q: object) -> object:
+    def tip_position(self, q: Any) -> object:
         """Tip position in the base frame, (3,) [m] (a CasADi column for symbolic ``q``)."""
         q, symbolic = self._check_q(q)
         out = self.tip(q)[0]
         return out if symbolic else np.array(out).reshape(3)
 
-    def tip_rotation(self, q: object) -> object:
+    def tip_rotation(self, q: Any) -> object:
         """Tip rotation, tip frame to base frame, (3, 3) (CasADi for symbolic ``q``)."""
         q, symbolic = self._check_q(q)
         out = self.tip(q)[1]
@@ -333,7 +336,7 @@ class SymbolicChain:
     # ------------------------------------------------------------------ statics
     def residual_function(
         self,
-        links: Sequence[int],
+        links: Links,
         *,
         gravity: object = None,
         moments: bool = False,
@@ -439,7 +442,7 @@ class SymbolicChain:
         return np.array(out[0]).reshape(-1), np.array(out[1])
 
     # ------------------------------------------------------------------ internals
-    def _point(self, link: int, arc_length: object) -> ca.SX:
+    def _point(self, link: int, arc_length: Any) -> ca.SX:
         """Backbone point at ``arc_length`` on ``link`` (extrapolated beyond the link's ends)."""
         if link < 0:
             return ca.vertcat(0.0, 0.0, arc_length)
@@ -495,7 +498,7 @@ class SymbolicChain:
             )
         return tuple(int(k) for k in values)
 
-    def _check_q(self, q: object) -> tuple[object, bool]:
+    def _check_q(self, q: Any) -> tuple[Any, bool]:
         """Return ``(q, symbolic)``: a CasADi column passes (shape checked), else validated."""
         if isinstance(q, _Symbolic):
             if q.shape != (self.nv, 1):

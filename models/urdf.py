@@ -117,9 +117,10 @@ def chain_to_urdf(chain: PRBChain) -> str:
     out.append(f'    <origin xyz="{_xyz(0.0, 0.0, chain.link_lengths[last])}" rpy="0 0 0"/>\n')
     out.append('  </joint>\n  <link name="tip"/>\n')
     for j, tendon in enumerate(catheter.tendons):
-        link = int(chain.link_index(tendon.anchor))
-        along = tendon.anchor - chain.joint_arc_lengths[link]
-        angle = float(tendon.angle_at(tendon.anchor))
+        anchor = catheter.length if tendon.anchor is None else tendon.anchor
+        link = int(chain.link_index(anchor))
+        along = anchor - chain.joint_arc_lengths[link]
+        angle = float(tendon.angle_at(anchor))
         out.append(f'  <joint name="tendon_{j}_anchor_joint" type="fixed">\n')
         out.append(f'    <parent link="link_{link}"/>\n    <child link="tendon_{j}_anchor"/>\n')
         x, y = tendon.offset * math.cos(angle), tendon.offset * math.sin(angle)

@@ -14,16 +14,18 @@ the true predictions (same sensitivities) for a second fit, then a relinearizati
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from models import SymbolicChain
+from models import Catheter, PRBChain, SymbolicChain
 
 from ._fit import Fit, State, bounded, pack, unpack
 from .buffered import BufferedFunction
 from .measurement import MeasurementModel
+from .qp import QPSolver
 
 #: Recent linearizations kept for reuse in streaming [-].
 _ANCHORS = 4
@@ -104,6 +106,23 @@ class LinearizationReuse:
     ``linearization_tolerance``) and pieces of its fit: ``_linearize``, ``_axial_prior``,
     ``_cone_constraints``, ``_link_span`` and ``_contacts_hold``.
     """
+
+    # The observer's, for the type checker.
+    chain: PRBChain
+    catheter: Catheter
+    qp: QPSolver
+    gravity: np.ndarray | None
+    merge_distance: float
+    fixed_locations: bool
+    linearization_tolerance: float
+
+    if TYPE_CHECKING:
+
+        def _linearize(self, context, q, tensions, arc_lengths, forces) -> dict | None: ...  # noqa: ANN001, D102
+        def _axial_prior(self, forces, tangents, points) -> tuple[np.ndarray, np.ndarray]: ...  # noqa: ANN001, D102
+        def _cone_constraints(self, forces, tangents, points, n_params) -> tuple: ...  # noqa: ANN001, D102
+        def _link_span(self, arc_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...  # noqa: D102
+        def _contacts_hold(self, context, fit: Fit) -> bool: ...  # noqa: ANN001, D102
 
     def __init__(self) -> None:
         self._anchors: list[Anchor] = []  # recent linearizations, most recently used first
@@ -330,6 +349,9 @@ class LinearizationReuse:
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False, None
+        # Set by _linear_fit: the affine predictions, sensitivities and residual.
+        assert fit.residual is not None and fit.sensitivity is not None
+        assert fit.augmented_residual is not None
         model = context.model
         theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
         truth = self._truth(context, anchor, theta, fit.q)
@@ -418,7 +440,7 @@ class LinearizationReuse:
         n_t = self.catheter.n_tendons
         lb, ub = system.lb, system.ub
         result = self.qp.solve(system.N, system.S.T @ system.e0, system.G, system.g, lb, ub)
-        if not result.ok:
+        if not result.ok or result.x is None:
             return None
         step = np.clip(result.x, lb, ub)
         residual = system.e0 + system.S @ step
@@ -426,7 +448,7 @@ class LinearizationReuse:
         forces, arc_lengths, tensions = unpack(theta, n_c)
         # A location stopped at a joint: the affine model ends there (the backbone turns).
         edge = False
-        if system.low is not None:
+        if system.low is not None and system.high is not None:
             low, high = system.low, system.high
             s_new = np.array(arc_lengths)
             edge = bool(

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["BufferedFunction"]
 
@@ -39,10 +40,11 @@ class BufferedFunction:
         self._input = np.zeros(self.function.nnz_in(0))
         self._output = np.zeros(self.function.nnz_out(0))
         self._buffer, self._evaluate = self.function.buffer()
-        self._buffer.set_arg(0, memoryview(self._input))
-        self._buffer.set_res(0, memoryview(self._output))
+        # (CasADi's type stubs ask for a size argument that its Python API does not take.)
+        self._buffer.set_arg(0, memoryview(self._input))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(0, memoryview(self._output))  # type: ignore[call-arg, arg-type]
 
-    def __call__(self, *values: np.ndarray) -> list[np.ndarray] | None:
+    def __call__(self, *values: ArrayLike) -> list[np.ndarray] | None:
         """Evaluate at numeric inputs (same order and sizes as the symbolic ones).
 
         Returns:

@@ -505,6 +505,7 @@ class ContactObserver(LinearizationReuse):
                 )
             # Backends meet bounds to their own tolerance: clip, so that q and theta move
             # consistently (a bound violated by 1e-9 would otherwise cycle).
+            assert result.x is not None  # ok
             step = np.clip(result.x, lb, ub)
             # Converged when the full step (parameters and the equilibrium correction) would
             # change chi^2 by a statistically irrelevant amount: the current point is then the
@@ -563,8 +564,13 @@ class ContactObserver(LinearizationReuse):
         The last one is cached: a streaming frame starts where the previous one ended, so its
         first linearization costs only the new data's residual.
         """
-        key = (q.tobytes(), tensions.tobytes(), np.array(arc_lengths).tobytes())
-        key += (np.array(forces).tobytes(), model.layout)
+        key = (
+            q.tobytes(),
+            tensions.tobytes(),
+            np.array(arc_lengths).tobytes(),
+            np.array(forces).tobytes(),
+            model.layout,
+        )
         cached = self._geometry_cache
         if cached is not None and cached[0] == key:
             return cached[1]
@@ -679,8 +685,9 @@ class ContactObserver(LinearizationReuse):
 
     def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
+        assert self._exact is not None and fit.configuration is not None  # a full fit
         positions = fit.configuration.positions(np.array(fit.arc_lengths))
-        cones = []
+        cones: list[tuple[np.ndarray | None, float]] = []
         for point in positions:
             surface = self._surface_of(point)
             if surface is None:
@@ -907,6 +914,10 @@ class ContactObserver(LinearizationReuse):
         """Best new contact by orthogonal matching pursuit on the linearized model."""
         chain = self.chain
         configuration = fit.configuration
+        # A full fit's linearization (set by _fit_from).
+        assert configuration is not None and fit.factor is not None
+        assert fit.jacobian is not None and fit.residual is not None
+        assert fit.sensitivity is not None and fit.augmented_residual is not None
         m = len(fit.residual)
         # X = H^{-T} C^T, so that the sensitivity of the measurements to a force at s is
         # -C H^{-1} J(s)^T = -(J(s) X)^T.

@@ -44,7 +44,7 @@ def statics_sweep(
     if tensions is None:
         tensions = np.linspace(0.0, 1.5, 7)
     free, loaded = StaticsSolver(chain), StaticsSolver(chain)
-    load = PointLoad(catheter.length, force=[-tip_load, 0.0, 0.0])
+    load = PointLoad(catheter.length, force=np.array([-tip_load, 0.0, 0.0]))
     observer = ContactObserver(catheter, n_links=n_links, max_contacts=2)
     rng = np.random.default_rng(0)
     s = np.linspace(catheter.length / 32, catheter.length, 32)
@@ -138,7 +138,7 @@ def _show_in_meshcat(n_links: int, tip_load: float) -> None:
     chain = catheter.discretize(n_links)
     viewer = Viewer(chain, open=True)
     solver = StaticsSolver(chain)
-    load = PointLoad(catheter.length, force=[-tip_load, 0.0, 0.0])
+    load = PointLoad(catheter.length, force=np.array([-tip_load, 0.0, 0.0]))
     for tension in np.linspace(0.0, 1.5, 61):
         viewer.show(solver.solve([tension, 0.0], loads=[load]))
         time.sleep(1 / 30)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -138,13 +139,13 @@ class ShapeMeasurement:
         """Number of observed scalar components (finite std)."""
         total = 0
         if self.arc_lengths is not None:
-            total += int(np.isfinite(self.position_std).sum())
+            total += int(np.isfinite(np.asarray(self.position_std)).sum())
         if self.curvature_arc_lengths is not None:
-            total += int(np.isfinite(self.curvature_std).sum())
+            total += int(np.isfinite(np.asarray(self.curvature_std)).sum())
         if self.tip_position is not None:
-            total += int(np.isfinite(self.tip_position_std).sum())
+            total += int(np.isfinite(np.asarray(self.tip_position_std, dtype=float)).sum())
         if self.tip_rotation is not None:
-            total += int(np.isfinite(self.tip_rotation_std).sum())
+            total += int(np.isfinite(np.asarray(self.tip_rotation_std, dtype=float)).sum())
         return total
 
     def check_range(self, length: float) -> None:
@@ -196,17 +197,18 @@ class MeasurementModel:
         self.measurement = m = measurement
         weights = []
         targets = []
+        # (After validation every std is an array, and each block has its values.)
         if m.arc_lengths is not None:
-            weights.append((1.0 / m.position_std).ravel())
-            targets.append(m.positions.ravel())
+            weights.append((1.0 / np.asarray(m.position_std)).ravel())
+            targets.append(np.asarray(m.positions).ravel())
         if m.curvature_arc_lengths is not None:
-            weights.append((1.0 / m.curvature_std).ravel())
-            targets.append(m.curvatures.ravel())
+            weights.append((1.0 / np.asarray(m.curvature_std)).ravel())
+            targets.append(np.asarray(m.curvatures).ravel())
         if m.tip_position is not None:
-            weights.append(1.0 / m.tip_position_std)
+            weights.append(1.0 / np.asarray(m.tip_position_std, dtype=float))
             targets.append(m.tip_position)
         if m.tip_rotation is not None:
-            weights.append(1.0 / m.tip_rotation_std)
+            weights.append(1.0 / np.asarray(m.tip_rotation_std, dtype=float))
             targets.append(np.zeros(3))
         weight = np.concatenate(weights)
         self._keep = weight > 0.0
@@ -254,7 +256,9 @@ class MeasurementModel:
 
     def rotation_residual(self, tip_rotation: np.ndarray) -> np.ndarray:
         """Observed orientation components for a predicted tip rotation (3, 3), unweighted [rad]."""
-        error = _rotation_log(tip_rotation @ self.measurement.tip_rotation.T)
+        measured = self.measurement.tip_rotation
+        assert measured is not None  # only called when the rotation is observed
+        error = _rotation_log(tip_rotation @ measured.T)
         return error[self._keep[-3:]]
 
     def evaluate(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
@@ -262,7 +266,7 @@ class MeasurementModel:
         h, C = self.predict(configuration)
         return self.weights * (h - self.targets), self.weights[:, None] * C
 
-    def symbolic_parts(self, symbolic: SymbolicChain, q: ca.SX) -> tuple[list, ca.SX | None]:
+    def symbolic_parts(self, symbolic: SymbolicChain, q: ca.SX) -> tuple[list, Any]:
         """CasADi expressions of the predictions before the orientation residual.
 
         Returns:

@@ -8,6 +8,7 @@ the preference order measured on such problems; the first installed one is the d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +85,7 @@ class QPSolver:
         self._solve_qp = qpsolvers.solve_qp
         # OSQP is a first-order method: ask for tight tolerances so that noise-free data
         # reproduce the truth; active-set and interior-point backends are exact anyway.
-        self._options = (
+        self._options: dict[str, Any] = (
             {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 20000} if name == "osqp" else {}
         )
 
