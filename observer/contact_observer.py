@@ -476,6 +476,9 @@ class ContactObserver(LinearizationReuse):
         # joint of the chain (the tangent turns there), so a contact whose optimum sits near a
         # joint would hop across it forever; each reversal of its step halves its radius.
         trust = np.full(n_c, self._trust_arc_length)
+        # A force on the base stub, proximal to the first joint, goes straight into the clamp:
+        # nothing measures it, so no location may go there.
+        first_joint = float(self.chain.joint_arc_lengths[0])
         last_ds = np.zeros(n_c)
         for iteration in range(1, max_iterations + 1):
             lin = self._linearize(context, q, tensions, arc_lengths, forces)
@@ -495,7 +498,7 @@ class ContactObserver(LinearizationReuse):
                 if self.fixed_locations:
                     lb[k] = ub[k] = 0.0
                 else:
-                    lb[k] = max(-arc_lengths[c], -trust[c])
+                    lb[k] = max(first_joint - arc_lengths[c], -trust[c])
                     ub[k] = min(length - arc_lengths[c], trust[c])
             lb[4 * n_c :] = -tensions
             result = self.qp.solve(P, g, G_rows, h_rows, lb, ub)
@@ -529,7 +532,9 @@ class ContactObserver(LinearizationReuse):
             last_ds = ds
             for c in range(n_c):
                 forces[c] = forces[c] + step[4 * c : 4 * c + 3]
-                arc_lengths[c] = float(np.clip(arc_lengths[c] + step[4 * c + 3], 0.0, length))
+                arc_lengths[c] = float(
+                    np.clip(arc_lengths[c] + step[4 * c + 3], first_joint, length)
+                )
             tensions = tensions + step[4 * n_c :]
         final = self._linearize(context, q, tensions, arc_lengths, forces)
         if final is None:
@@ -905,9 +910,12 @@ class ContactObserver(LinearizationReuse):
             if not self.fixed_locations and np.isfinite(A[k, k]) and A[k, k] > 0:
                 block = block - np.outer(A[f, k], A[k, f]) / A[k, k]
             try:
-                scores.append(float(fit.forces[c] @ np.linalg.solve(block, fit.forces[c])))
+                score = float(fit.forces[c] @ np.linalg.solve(block, fit.forces[c]))
             except np.linalg.LinAlgError:
-                scores.append(0.0)
+                score = 0.0
+            # A force without a finite covariance is not determined by the data: not
+            # significant (a NaN would never be dropped).
+            scores.append(score if np.isfinite(score) else 0.0)
         return scores
 
     def _propose(self, fit: Fit) -> tuple[float, np.ndarray] | None:

@@ -117,9 +117,15 @@ def fine_solver(catheter: Catheter) -> StaticsSolver:
 
 
 def tip_force(
-    solver: StaticsSolver, tensions: list[float], direction_in_tip: np.ndarray, magnitude: float
+    solver: StaticsSolver,
+    tensions: list[float],
+    direction_in_tip: np.ndarray,
+    magnitude: float,
+    arc_length: float | None = None,
 ) -> np.ndarray:
     """The base-frame tip force that is ``direction_in_tip`` in the *loaded* tip frame.
+
+    With ``arc_length`` [m], the same for a force at that point of the body, in its frame.
 
     Forces fixed relative to the unloaded shape would not do: a soft tip turns by a radian
     under load, and a force that entered through the wall before loading can end up mostly
@@ -127,7 +133,7 @@ def tip_force(
     chain of ``solver`` (:func:`fine_solver`); the data are then made by the rod, whose tip
     turns by at most about 1e-4 rad more, so the force stays inside the cone.
     """
-    length = solver.chain.catheter.length
+    length = solver.chain.catheter.length if arc_length is None else arc_length
     tip = np.array([length])
     direction = np.asarray(direction_in_tip, dtype=float)
     direction = magnitude * direction / np.linalg.norm(direction)

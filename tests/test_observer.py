@@ -187,6 +187,36 @@ def test_passive_catheter_without_tendons():
     assert estimate.status is EstimateStatus.NO_CONTACT, estimate.message
 
 
+def test_no_contact_on_the_base_stub():
+    # Jumping frames with one mid-body contact on Back's catheter, from positions: a proposed
+    # contact once slid onto the base stub (proximal to the first joint, where a force goes
+    # into the clamp unseen), took a force of 3.5 N that nothing determined and made every
+    # later frame ill-conditioned. Locations stay distal to the first joint, and a force
+    # without a finite covariance is not significant.
+    from tests.scenarios import fine_solver, frictionless, prb_stream, tip_force
+
+    catheter = frictionless(presets.back2016())
+    solver = fine_solver(catheter)
+    length, stiffness = catheter.length, catheter.sections[-1].bending_stiffness
+    rng = np.random.default_rng(4)
+    tensions, contacts = [], []
+    for i in range(6):
+        tension = np.zeros(4)
+        tension[i % 4] = rng.uniform(0.2, 1.0)
+        magnitude = 2 * min(rng.uniform(0.3, 1.5) * stiffness / length**2, 0.5)
+        s = rng.uniform(0.4, 0.8) * length
+        angle = rng.uniform(0, 2 * np.pi)
+        direction = np.array([np.cos(angle), np.sin(angle), 0.3 * rng.uniform(-0.8, 0.8)])
+        tensions.append(tension)
+        contacts.append([(s, tip_force(solver, tension, direction, magnitude, arc_length=s))])
+    observer = ContactObserver(catheter, max_contacts=2)
+    first_joint = observer.chain.joint_arc_lengths[0]
+    for tension, shape in prb_stream(catheter, tensions, contacts, rng):
+        estimate = observer.estimate(tension, shape)
+        assert estimate.status is not EstimateStatus.ILL_CONDITIONED, estimate.message
+        assert all(c.arc_length >= first_joint for c in estimate.contacts)
+
+
 def test_unexplained_residual_is_a_poor_fit():
     # Two contacts seen by FBG, one allowed: the best single contact leaves a residual far
     # beyond the noise, which the status says; with two allowed the same data fit.
