@@ -133,18 +133,29 @@ def tip_force(
     chain of ``solver`` (:func:`fine_solver`); the data are then made by the rod, whose tip
     turns by at most about 1e-4 rad more, so the force stays inside the cone.
     """
-    length = solver.chain.catheter.length if arc_length is None else arc_length
-    tip = np.array([length])
-    direction = np.asarray(direction_in_tip, dtype=float)
-    direction = magnitude * direction / np.linalg.norm(direction)
-    rotation = solver.solve(tensions).rotations(tip)[0]
-    for _ in range(50):
-        force = rotation @ direction
-        loaded = solver.solve(tensions, [PointLoad(length, force)]).rotations(tip)[0]
-        change, rotation = np.linalg.norm(loaded - rotation), loaded
+    s = solver.chain.catheter.length if arc_length is None else arc_length
+    return follower_forces(solver, tensions, [(s, direction_in_tip, magnitude)])[0][1]
+
+
+def follower_forces(
+    solver: StaticsSolver, tensions: list[float], loads: list[tuple[float, np.ndarray, float]]
+) -> list[tuple[float, np.ndarray]]:
+    """Base-frame forces of several points, each fixed in its point's *loaded* frame.
+
+    ``loads`` holds (arc length [m], direction in the point's frame, magnitude [N]); the
+    fixed point of all of them together is found as in :func:`tip_force`.
+    """
+    s = np.array([load[0] for load in loads], dtype=float)
+    directions = [m * np.asarray(d, dtype=float) / np.linalg.norm(d) for _, d, m in loads]
+    rotations = solver.solve(tensions).rotations(s)
+    for _ in range(60):
+        forces = [rotations[i] @ directions[i] for i in range(len(s))]
+        loaded = solver.solve(tensions, [PointLoad(x, f) for x, f in zip(s, forces, strict=True)])
+        change = float(np.max(np.abs(loaded.rotations(s) - rotations), initial=0.0))
+        rotations = loaded.rotations(s)
         if change < 1e-10:
-            return rotation @ direction
-    raise RuntimeError("tip_force: no follower-load equilibrium found; lower the magnitude")
+            return [(float(x), rotations[i] @ directions[i]) for i, x in enumerate(s)]
+    raise RuntimeError("follower_forces: no follower-load equilibrium found; lower the forces")
 
 
 def prb_stream(
