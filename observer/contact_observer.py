@@ -94,6 +94,9 @@ _DECREMENT_FLOOR = 1e-16
 #: ... and the linearized equilibrium correction is below this [rad] (a safety net: its effect
 #: on the predictions is already inside the chi^2 change).
 _EQUILIBRIUM_TOL = 1e-6
+#: Levenberg-Marquardt damping of the Gauss-Newton step, relative to the normal matrix's
+#: diagonal [-]: enough to keep the QP positive definite, too little to slow convergence.
+_STEP_DAMPING = 1e-6
 #: Largest arc-length step of a contact per Gauss-Newton iteration, in link lengths [-]: the
 #: trust radius starts at one link (the position has a kink at every joint) and doubles while
 #: the location keeps moving the same way.
@@ -487,6 +490,14 @@ class ContactObserver(LinearizationReuse):
                     q, tensions, arc_lengths, forces, np.inf, np.eye(1), False, iteration, True
                 )
             S, e0, Zr, ZG, P = lin["S"], lin["e0"], lin["Zr"], lin["ZG"], lin["N"]
+            # Damp the step (Levenberg-Marquardt): two contacts that meet while a proposal
+            # converges share one force, which makes the QP singular. A location moves nothing
+            # while its force is zero: its diagonal gets a floor, (1e-3 ds / L)^2. Acting on
+            # the step only, the damping leaves the solution where it is.
+            P = P + np.diag(_STEP_DAMPING * np.diag(P))
+            if n_c and not self.fixed_locations:
+                rows = np.arange(n_c) * 4 + 3
+                P[rows, rows] += 1e-6 / length**2
             g = S.T @ e0
             G_rows, h_rows = self._cone_constraints(
                 forces, lin["tangents"], lin["points"], 4 * n_c + n_t
