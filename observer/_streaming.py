@@ -7,8 +7,10 @@ solve. Each such fit is checked a posteriori against the true model at its param
 (the equilibrium residual and the kinematics, one CasADi function of
 :class:`models.SymbolicChain`, evaluated through :class:`observer.buffered.BufferedFunction`),
 and kept only if the affine model's error would move the estimate by at most
-``linearization_tolerance`` standard deviations. A failed check gives a secant model through
-the true predictions (same sensitivities) for a second fit, then a relinearization.
+``linearization_tolerance`` standard deviations, if its sensitivities are still those of the
+fit (the loads within ``_SECANT_CHANGE`` of where they were computed) and if the fit explains
+the data. A failed check gives a secant model through the true predictions (same
+sensitivities) for a second fit, then a relinearization, then the full Gauss-Newton fit.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from .qp import QPSolver
 #: Recent linearizations kept for reuse in streaming [-].
 _ANCHORS = 4
 #: Largest relative change of the loads (forces and tensions, Euclidean) over which a
-#: linearization's sensitivities are reused with updated predictions [-]: it shifts an
-#: estimate by about as many standard deviations.
+#: linearization's sensitivities are trusted [-]: it shifts an estimate by about as many
+#: standard deviations.
 _SECANT_CHANGE = 0.05
 #: ... relative to at least this load [N].
 _SECANT_FLOOR = 0.01
