@@ -465,8 +465,22 @@ class ContactObserver(LinearizationReuse):
 
     # ------------------------------------------------------------------ Gauss-Newton fit
     def _refine(  # noqa: ANN001
-        self, context, q, tensions, arc_lengths, forces, max_iterations: int | None = None
+        self,
+        context,
+        q,
+        tensions,
+        arc_lengths,
+        forces,
+        max_iterations: int | None = None,
+        travel: bool = False,
     ) -> Fit:
+        """Gauss-Newton fit of a fixed number of contacts from the given start.
+
+        ``travel``: a contact was just proposed, possibly far from its place, and the others
+        may have to make room: the locations' trust radii may grow (see ``_TRUST_LINKS``).
+        Otherwise locations start near their optimum, and a contact whose force vanishes
+        must not wander off fast.
+        """
         max_iterations = self.max_iterations if max_iterations is None else max_iterations
         q = np.array(q, dtype=float)
         tensions = np.array(tensions, dtype=float)
@@ -534,11 +548,13 @@ class ContactObserver(LinearizationReuse):
                 return self._fit_from(lin, q, tensions, arc_lengths, forces, True, iteration)
             q = q - Zr - ZG @ step
             ds = step[3 : 4 * n_c : 4]
-            # A location that keeps moving the same way at its full radius is still far from
-            # its optimum: double the radius (up to _TRUST_LINKS links), so that it crosses
-            # the chain in a few iterations instead of one link per iteration.
-            pushing = (ds * last_ds > 0.0) & (np.abs(ds) >= trust * (1.0 - 1e-9))
-            trust[pushing] = np.minimum(2.0 * trust[pushing], _TRUST_LINKS * self._trust_arc_length)
+            # A proposed contact's location that keeps moving the same way at its full radius
+            # is still far from its optimum: double the radius (up to _TRUST_LINKS links), so
+            # that it crosses the chain in a few iterations instead of one link per iteration.
+            if travel:
+                pushing = (ds * last_ds > 0.0) & (np.abs(ds) >= trust * (1.0 - 1e-9))
+                limit = _TRUST_LINKS * self._trust_arc_length
+                trust[pushing] = np.minimum(2.0 * trust[pushing], limit)
             trust[ds * last_ds < 0.0] *= 0.5
             last_ds = ds
             for c in range(n_c):
@@ -853,6 +869,7 @@ class ContactObserver(LinearizationReuse):
                 fit.tensions,
                 [*fit.arc_lengths, s_new],
                 [*fit.forces, f_new],
+                travel=True,
             )
             extra += trial.iterations
             gain = fit.chi_square - trial.chi_square
