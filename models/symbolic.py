@@ -398,6 +398,77 @@ class SymbolicChain:
             output_names.append("dr_dq")
         return ca.Function("equilibrium_residual", inputs, outputs, names, output_names)
 
+    def selected_residual_function(self, count: int, *, gravity: object = None) -> ca.Function:
+        """Equilibrium residual for ``count`` base-frame point forces on links given as inputs.
+
+        The same numbers as :meth:`residual_function` (base-frame forces, no moments), but
+        each contact's link is an input instead of being fixed when the function is built:
+        one function serves every link assignment, so nothing is rebuilt when a contact moves
+        to another link.
+
+        Args:
+            count: Number of point forces.
+            gravity: Gravity acceleration in the base frame, (3,) [m/s^2], or ``None``.
+
+        Returns:
+            ``Function`` with inputs ``q`` (nv,) [rad], ``tensions`` (n_tendons,) [N],
+            ``forces`` (3, C) [N], ``arc_lengths`` (C,) [m] and ``links`` (n_links + 1, C):
+            each column one-hot, a 1 in row ``k + 1`` for link ``k`` (row 0: the base
+            stub), see :meth:`link_selection`; outputs ``residual`` (nv,) [N*m] and the
+            contacts' ``points`` (3, C) [m] and ``tangents`` (3, C).
+
+        Raises:
+            ParameterError: If ``count`` is negative or gravity is not a 3-vector.
+        """
+        if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
+            raise ParameterError(f"count: expected an integer >= 0, got {count!r}")
+        g = None if gravity is None else finite_array(gravity, "gravity", [3])
+        chain, q, n = self.chain, self._q, self.n_links
+        forces = ca.SX.sym("forces", 3, count)
+        s = ca.SX.sym("arc_lengths", count)
+        weights = ca.SX.sym("links", n + 1, count)
+        origins = ca.horzcat(*self._origins)  # (3, n)
+        axes = ca.horzcat(*[rotation[:, 2] for rotation in self._rotations])  # (3, n)
+        starts = ca.DM(chain.joint_arc_lengths).T  # (1, n)
+        stub = ca.DM([0.0, 0.0, 1.0])
+        points, tangents = [], []
+        work = ca.SX(0.0)
+        for i in range(count):
+            w = weights[1:, i]
+            along = s[i] - starts @ w  # distance from the link's joint [m]
+            point = origins @ w + along * (axes @ w) + weights[0, i] * s[i] * stub
+            points.append(point)
+            tangents.append(axes @ w + weights[0, i] * stub)
+            work += ca.dot(point, forces[:, i])
+        if g is not None and np.any(g):
+            for k in range(n):  # each link's weight at its centre, as in StaticsSolver
+                centre = chain.joint_arc_lengths[k] + 0.5 * chain.link_lengths[k]
+                work += chain.link_masses[k] * ca.dot(self._point(k, centre), ca.DM(g))
+        residual = self._joint_torques - ca.densify(ca.gradient(work, q))
+        empty = ca.SX(3, 0)
+        return ca.Function(
+            "selected_residual",
+            [q, self._tensions, forces, s, weights],
+            [
+                residual,
+                ca.horzcat(*points) if count else empty,
+                ca.horzcat(*tangents) if count else empty,
+            ],
+            ["q", "tensions", "forces", "arc_lengths", "links"],
+            ["residual", "points", "tangents"],
+        )
+
+    def link_selection(self, arc_lengths: object) -> np.ndarray:
+        """The ``links`` input of :meth:`selected_residual_function`, (n_links + 1, C).
+
+        Args:
+            arc_lengths: Arc lengths in [0, L] [m]; each selects its link as in :meth:`links_at`.
+        """
+        links = np.array(self.links_at(arc_lengths), dtype=int)
+        selection = np.zeros((self.n_links + 1, len(links)))
+        selection[links + 1, np.arange(len(links))] = 1.0
+        return selection
+
     def residual(
         self,
         q: object,

@@ -214,16 +214,16 @@ class LinearizationReuse:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
 
-    def _check_function(self, model: MeasurementModel, arc_lengths) -> BufferedFunction:  # noqa: ANN001
-        """CasADi function (q, T, forces, arc lengths) -> the true model's numbers, kept.
+    def _check_function(self, model: MeasurementModel, n_contacts: int) -> BufferedFunction:
+        """CasADi function (q, T, forces, arc lengths, links) -> the true model's numbers, kept.
 
         Its outputs: the equilibrium residual, the predictions (input of
-        :meth:`MeasurementModel.values_from`), and the contacts' tangents and points. One
-        function per contact links and measurement layout: the residual depends on the links
-        that carry the contacts, the predictions on the layout.
+        :meth:`MeasurementModel.values_from`), and the contacts' points and tangents. The
+        contacts' links are an input (:meth:`models.SymbolicChain.selected_residual_function`),
+        so there is one function per number of contacts and measurement layout: a contact
+        that moves to another link needs no new one (a build takes about 0.1 s).
         """
-        links = tuple(self.chain.link_index(np.asarray(arc_lengths, dtype=float)).tolist())
-        key = (links, model.structure)
+        key = (n_contacts, model.structure)
         function = self._check_functions.get(key)
         if function is None:
             if self._symbolic is None:
@@ -231,16 +231,16 @@ class LinearizationReuse:
             sym = self._symbolic
             q = ca.SX.sym("q", self.chain.nv)
             tensions = ca.SX.sym("T", self.catheter.n_tendons)
-            forces = ca.SX.sym("f", 3, len(links))
-            s = ca.SX.sym("s", len(links))
-            residual = sym.residual_function(links, gravity=self.gravity)(q, tensions, forces, s)
+            forces = ca.SX.sym("f", 3, n_contacts)
+            s = ca.SX.sym("s", n_contacts)
+            links = ca.SX.sym("links", self.chain.n_links + 1, n_contacts)
+            selected = sym.selected_residual_function(n_contacts, gravity=self.gravity)
+            residual, points, tangents = selected(q, tensions, forces, s, links)
             predictions = model.prediction_function(sym)(q)
-            tangents = sym.tangent_function(links)(q)
-            points = sym.point_function(links)(q, s)
             # One flat expression graph; common subexpressions (the link frames, shared by
             # the residual and the predictions) are evaluated once.
             function = BufferedFunction(
-                [q, tensions, forces, s], [residual, predictions, tangents, points], "check"
+                [q, tensions, forces, s, links], [residual, predictions, tangents, points], "check"
             )
             self._check_functions = bounded(self._check_functions, key, function)
         return function
@@ -254,8 +254,11 @@ class LinearizationReuse:
         """
         n_c = (len(theta) - self.catheter.n_tendons) // 4
         forces, arc_lengths, tensions = unpack(theta, n_c)
-        function = self._check_function(context.model, arc_lengths)
-        out = function(q, tensions, np.ravel(forces), arc_lengths)
+        function = self._check_function(context.model, n_c)
+        # The links carrying the contacts, one-hot (row 0: the base stub).
+        links = np.zeros((self.chain.n_links + 1, n_c))
+        links[self.chain.link_index(np.asarray(arc_lengths)) + 1, np.arange(n_c)] = 1.0
+        out = function(q, tensions, np.ravel(forces), arc_lengths, links)
         if out is None:
             return None
         r, raw, tangents, points = out

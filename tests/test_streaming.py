@@ -212,8 +212,9 @@ def test_casadi_predictions_equal_the_numeric_ones(sensors):
 
 def test_check_function_equals_the_numeric_model():
     # The check's one CasADi function (residual, predictions, contact tangents and points,
-    # common subexpressions shared) against the numeric statics and kinematics, with two
-    # contacts (one on the base stub) and gravity.
+    # common subexpressions shared; the contacts' links an input) against the numeric
+    # statics and kinematics, with two contacts (one on the base stub, then on two other
+    # links: the same function) and gravity.
     from models import Configuration, StaticsSolver
     from observer.measurement import MeasurementModel
 
@@ -228,8 +229,9 @@ def test_check_function_equals_the_numeric_model():
         rng = np.random.default_rng(seed)
         q = rng.normal(scale=0.05, size=observer.chain.nv)
         tensions = np.array([0.4, 0.1])
-        function = observer._check_function(model, s)
-        residual, raw, tangents, points = function(q, tensions, forces.ravel(), s)
+        function = observer._check_function(model, len(s))  # any links: they are an input
+        links = observer._symbolic.link_selection(s)
+        residual, raw, tangents, points = function(q, tensions, forces.ravel(), s, links)
         problem = solver.point_force_problem(tensions, s, forces, gravity)
         expected = solver.residual(q, problem, tangent=False)
         scale = np.max(np.abs(expected[0]))

@@ -243,6 +243,29 @@ def test_residual_matches_statics(chain, symbolic, rng, gravity):
         assert relative_error(none, both) > 1e3 * RTOL
 
 
+@pytest.mark.parametrize("gravity", list(GRAVITY.values()), ids=list(GRAVITY))
+def test_selected_residual_matches_fixed_links(chain, symbolic, rng, gravity):
+    # Links as an input (one function for every assignment) against links fixed at build
+    # time, on random points including the base stub; points and tangents against Pinocchio.
+    function = symbolic.selected_residual_function(3, gravity=gravity)
+    for q in configurations(chain, rng):
+        s = np.sort(rng.uniform(0.0, chain.catheter.length, 3))
+        s[0] = 0.5 * chain.joint_arc_lengths[0]  # on the base stub
+        forces = rng.normal(scale=0.1, size=(3, 3))
+        tensions = tensions_for(chain, rng)
+        fixed = symbolic.residual_function(symbolic.links_at(s), gravity=gravity)
+        expected = np.array(fixed(q, tensions, forces, s)).ravel()
+        residual, points, tangents = function(q, tensions, forces, s, symbolic.link_selection(s))
+        assert relative_error(np.array(residual).ravel(), expected) < RTOL
+        configuration = Configuration(chain, q)
+        np.testing.assert_allclose(
+            np.array(points).T, configuration.positions(s), atol=POSITION_ATOL
+        )
+        np.testing.assert_allclose(
+            np.array(tangents).T, configuration.tangents(s), atol=ROTATION_ATOL
+        )
+
+
 def test_gravity_is_not_negligible(chain):
     """Guard for the gravity cases above: the weights change the residual far beyond RTOL."""
     solver = StaticsSolver(chain)
@@ -335,6 +358,7 @@ def test_friction_helix_and_follower_loads(two_section_catheter, rng):
 #: name -> (call on (chain, symbolic), expected message). The chain is yaftian with 10 links:
 #: nv = 30, two tendons, length 0.04 m.
 BAD_INPUTS = {
+    "negative_count": (lambda c, s: s.selected_residual_function(-1), "count: expected an integer"),
     "not_a_chain": (lambda c, s: SymbolicChain(c.catheter), "chain: expected a PRBChain"),
     "beyond_tip": (lambda c, s: s.positions(np.zeros(30), [0.05]), r"must lie in \[0, 0.04\]"),
     "before_base": (lambda c, s: s.positions(np.zeros(30), [-1e-3]), r"must lie in \[0, 0.04\]"),
