@@ -254,7 +254,7 @@ class ContactObserver(LinearizationReuse):
             tests (chi-square, Wald, merging) ask for a change, it gets the full Gauss-Newton
             fit.
             Such frames report ``linearized=True``. ``0`` fits every frame in full. The check
-            evaluates a CasADi function built once per contact links and sensor layout (about
+            evaluates a CasADi function built once per number of contacts and sensor layout (about
             0.1 s each).
         axial_prior: Give the axial part of each wall contact's force a prior spread over its
             friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
