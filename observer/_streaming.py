@@ -204,13 +204,31 @@ class LinearizationReuse:
             refit = self._linear_fit(context, secant, self._shifted_system(context, system, secant))
             if refit is not None and self._check_affine(context, secant, refit)[0]:
                 return (refit, 0) if self._contacts_hold(context, refit) else None
-        lin = self._linearize(context, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+        # Relinearize at the fit; a location that stopped at a joint goes onto the link
+        # beyond it (a point exactly at a joint belongs to the distal link).
+        first = self._stops(system, fit.arc_lengths)
+        at = [
+            float(np.nextafter(s, -np.inf)) if stop < 0 else s
+            for s, stop in zip(fit.arc_lengths, first, strict=True)
+        ]
+        fit.arc_lengths = at
+        lin = self._linearize(context, fit.q, fit.tensions, at, fit.forces)
         if lin is None:
             return None
         renewed = self._make_anchor(context.model, lin, fit)
         self._keep_anchor(renewed)
-        fit = self._linear_fit(context, renewed, self._affine_system(context, renewed, state))
-        if fit is None or not self._check_affine(context, renewed, fit)[0]:
+        system = self._affine_system(context, renewed, state)
+        fit = self._linear_fit(context, renewed, system)
+        if fit is None:
+            return None
+        if fit.search_incomplete:
+            # A location that stopped at a joint from one side and stops there again from the
+            # other sits at a kink of the backbone: both links push it into the joint, which
+            # is its optimum.
+            second = self._stops(system, fit.arc_lengths)
+            kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
+            fit.search_incomplete = bool(np.any(second[~kinks]))
+        if not self._check_affine(context, renewed, fit)[0]:
             return None
         return (fit, 1) if self._contacts_hold(context, fit) else None
 
@@ -438,6 +456,18 @@ class LinearizationReuse:
         e0[: model.size] = model.weights * (h - model.targets)
         return replace(system, h=h, e0=e0)
 
+    def _stops(self, system: System, arc_lengths: list[float]) -> np.ndarray:
+        """Where each location stopped: +1 at its link's distal joint, -1 at its proximal one.
+
+        0 if it is free, or if its link ends at the tip or the base stub there.
+        """
+        stops = np.zeros(len(arc_lengths), dtype=int)
+        if system.low is not None and system.high is not None and len(arc_lengths):
+            s = np.array(arc_lengths)
+            stops[(s >= system.high - 1e-12) & (system.high < self.catheter.length)] = 1
+            stops[(s <= system.low + 1e-12) & (system.low > 0.0)] = -1
+        return stops
+
     def _linear_fit(self, context, anchor: Anchor, system: System) -> Fit | None:  # noqa: ANN001
         """One QP: the frame's fit on the affine model of ``anchor`` (exact for it)."""
         model = context.model
@@ -452,14 +482,7 @@ class LinearizationReuse:
         theta = system.theta + step
         forces, arc_lengths, tensions = unpack(theta, n_c)
         # A location stopped at a joint: the affine model ends there (the backbone turns).
-        edge = False
-        if system.low is not None and system.high is not None:
-            low, high = system.low, system.high
-            s_new = np.array(arc_lengths)
-            edge = bool(
-                np.any((s_new <= low + 1e-12) & (low > 0.0))
-                or np.any((s_new >= high - 1e-12) & (high < self.catheter.length))
-            )
+        edge = bool(np.any(self._stops(system, arc_lengths)))
         delta = theta - anchor.theta
         return Fit(
             q=anchor.q + anchor.dq @ delta,

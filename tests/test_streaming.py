@@ -100,6 +100,27 @@ def test_three_contact_stream_matches_full_fits():
     assert sum(fast.linearized for fast, _ in pairs) >= 3
 
 
+def test_contact_at_a_joint_is_accepted_there():
+    # In this stream the first contact's optimum sits on a joint of the observer's chain (its
+    # data come from a finer chain): a fit on either link stops at the joint from its side.
+    # The reused fit keeps it there, and it agrees with the full fit of the same frame.
+    catheter = long_catheter()
+    rng = np.random.default_rng(7)
+    t = np.arange(50) * 1e-3
+    contacts = [[(s, (1 + 0.5 * x) * f) for s, f in MULTI_CONTACTS] for x in t]
+    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    frames = prb_stream(catheter, tensions, contacts, rng, curvatures=True)
+    pairs = _compare(lambda **kw: ContactObserver(catheter, max_contacts=3, **kw), frames)
+    joints = ContactObserver(catheter, max_contacts=3).chain.joint_arc_lengths
+    at_joint = [
+        fast
+        for fast, _ in pairs
+        if fast.linearized
+        and any(np.min(np.abs(joints - c.arc_length)) < 1e-9 for c in fast.contacts)
+    ]
+    assert at_joint, "no reused frame with a contact on a joint: the test lost its case"
+
+
 def test_tip_pose_stream_matches_full_fits():
     # The measured tip rotation changes every frame; the reused linearization re-evaluates the
     # orientation residual for it.
