@@ -459,13 +459,15 @@ class LinearizationReuse:
     def _stops(self, system: System, arc_lengths: list[float]) -> np.ndarray:
         """Where each location stopped: +1 at its link's distal joint, -1 at its proximal one.
 
-        0 if it is free, or if its link ends at the tip or the base stub there.
+        0 if it is free, or stopped at the tip or at the first joint (the ends of the range).
         """
         stops = np.zeros(len(arc_lengths), dtype=int)
         if system.low is not None and system.high is not None and len(arc_lengths):
             s = np.array(arc_lengths)
             stops[(s >= system.high - 1e-12) & (system.high < self.catheter.length)] = 1
-            stops[(s <= system.low + 1e-12) & (system.low > 0.0)] = -1
+            # (The first joint bounds the locations, like the tip: the base stub is not a link.)
+            first_joint = self.chain.joint_arc_lengths[0]
+            stops[(s <= system.low + 1e-12) & (system.low > first_joint)] = -1
         return stops
 
     def _linear_fit(self, context, anchor: Anchor, system: System) -> Fit | None:  # noqa: ANN001
