@@ -224,9 +224,7 @@ def streaming(n_frames: int = 200) -> None:
         name = "Yaftian tip contact, 32 positions" + (", full fits" if tolerance == 0 else "")
         _time_stream(name, obs, frames, ">= 2000/s")
     catheter = scenarios.long_catheter()
-    loads = [[(s, (1 + 0.5 * x) * f) for s, f in scenarios.MULTI_CONTACTS] for x in t]
-    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
-    frames = scenarios.prb_stream(catheter, tensions, loads, rng, curvatures=True)
+    frames = scenarios.multi_contact_stream(n_frames, rng)
     for tolerance in (0.1, 0.0):
         obs = ContactObserver(catheter, max_contacts=3, linearization_tolerance=tolerance)
         name = "3 unknown contacts, FBG + positions" + (", full fits" if tolerance == 0 else "")

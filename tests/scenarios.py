@@ -200,6 +200,20 @@ def prb_stream(
     return frames
 
 
+def multi_contact_stream(
+    n_frames: int, rng: np.random.Generator
+) -> list[tuple[np.ndarray, ShapeMeasurement]]:
+    """The three contacts of :data:`MULTI_CONTACTS` growing slowly, 1 ms apart, FBG + positions.
+
+    Forces grow by 50 % per second and the tension swings at 1 Hz, from a 64-link PRB
+    (:func:`prb_stream`): the smooth stream of the streaming tests and benchmark.
+    """
+    t = np.arange(n_frames) * 1e-3  # [s]
+    contacts = [[(s, (1 + 0.5 * x) * f) for s, f in MULTI_CONTACTS] for x in t]
+    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
+    return prb_stream(long_catheter(), tensions, contacts, rng, curvatures=True)
+
+
 def yaftian_tip_frames(
     n_frames: int, rng: np.random.Generator, axial: float = -0.14, **sensors
 ) -> list[Frame]:

@@ -7,7 +7,13 @@ import pytest
 
 from models import presets
 from observer import ContactObserver, EstimateStatus, InputError, Surface
-from tests.scenarios import MULTI_CONTACTS, WALL_NORMAL, frictionless, long_catheter, prb_stream
+from tests.scenarios import (
+    WALL_NORMAL,
+    frictionless,
+    long_catheter,
+    multi_contact_stream,
+    prb_stream,
+)
 
 TRUSTWORTHY = (EstimateStatus.OK, EstimateStatus.NO_CONTACT)
 
@@ -88,11 +94,7 @@ def test_jumping_frames_match_full_fits(sensors):
 
 def test_three_contact_stream_matches_full_fits():
     catheter = long_catheter()
-    rng = np.random.default_rng(4)
-    t = np.arange(10) * 1e-3
-    contacts = [[(s, (1 + 0.5 * x) * f) for s, f in MULTI_CONTACTS] for x in t]
-    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
-    frames = prb_stream(catheter, tensions, contacts, rng, curvatures=True)
+    frames = multi_contact_stream(10, np.random.default_rng(4))
     pairs = _compare(lambda **kw: ContactObserver(catheter, max_contacts=3, **kw), frames)
     assert all(len(fast.contacts) == 3 for fast, _ in pairs)
     # With FBG data the affine model rarely holds over a frame's noise: most reused frames
@@ -105,11 +107,7 @@ def test_contact_at_a_joint_is_accepted_there():
     # data come from a finer chain): a fit on either link stops at the joint from its side.
     # The reused fit keeps it there, and it agrees with the full fit of the same frame.
     catheter = long_catheter()
-    rng = np.random.default_rng(7)
-    t = np.arange(50) * 1e-3
-    contacts = [[(s, (1 + 0.5 * x) * f) for s, f in MULTI_CONTACTS] for x in t]
-    tensions = [[0.5 + 0.2 * np.sin(2 * np.pi * x), 0.0] for x in t]
-    frames = prb_stream(catheter, tensions, contacts, rng, curvatures=True)
+    frames = multi_contact_stream(50, np.random.default_rng(7))
     pairs = _compare(lambda **kw: ContactObserver(catheter, max_contacts=3, **kw), frames)
     joints = ContactObserver(catheter, max_contacts=3).chain.joint_arc_lengths
     at_joint = [
