@@ -91,6 +91,7 @@ class System:
 class Truth:
     """The true model at a parameter vector, evaluated about an anchor (see ``_truth``)."""
 
+    theta: np.ndarray  # the parameters (p,)
     h: np.ndarray  # predictions h(q) at the affine model's joint angles, unweighted (size,)
     dq: np.ndarray  # equilibrium correction -H^-1 r [rad] (nv,)
     q: np.ndarray  # the affine model's joint angles [rad] (nv,)
@@ -145,9 +146,10 @@ class LinearizationReuse:
         for c in range(n_c):
             if not self.fixed_locations:
                 rates[c, :, 4 * c + 3] += lin["tangents"][c]
+        theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
         return Anchor(
             structure=model.structure,
-            theta=pack(fit.forces, fit.arc_lengths, fit.tensions),
+            theta=theta,
             arc_lengths=np.array(fit.arc_lengths),
             q=fit.q - lin["Zr"],
             dq=dq,
@@ -160,7 +162,7 @@ class LinearizationReuse:
             point_rates=rates,
             C=C,
             factor=lin["factor"],
-            sensitivity_theta=pack(fit.forces, fit.arc_lengths, fit.tensions),
+            sensitivity_theta=theta,
         )
 
     @staticmethod
@@ -178,8 +180,9 @@ class LinearizationReuse:
         The frame is fitted on the most recently used linearization of its contacts and sensor
         layout, and the fit is checked a posteriori (:meth:`_check_affine`). If the check
         fails, the frame is refitted on a secant model through the true predictions at the
-        fit, then relinearized at the fit (one equilibrium linearization, no iterations),
-        each fit checked again.
+        fit, then relinearized at the fit (one equilibrium linearization, no iterations; a
+        location stopped at a joint goes onto the link beyond it, and one stopped there from
+        both sides is at its optimum), each fit checked again.
         """
         s = np.array(state.arc_lengths)
         usable = [a for a in self._anchors if self._same_family(a, context.model.structure, s)]
@@ -194,12 +197,11 @@ class LinearizationReuse:
         if accepted:
             self._keep_anchor(anchor)
             return (fit, 0) if self._contacts_hold(context, fit) else None
-        if truth is not None and self._sensitivities_hold(anchor, fit):
+        if truth is not None and self._sensitivities_hold(anchor, truth.theta):
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
             # linearization, and the frame's problem only changes its data residual.
-            theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
-            secant = self._secant_anchor(anchor, theta, truth)
+            secant = self._secant_anchor(anchor, truth)
             self._keep_anchor(secant)
             refit = self._linear_fit(context, secant, self._shifted_system(context, system, secant))
             if refit is not None and self._check_affine(context, secant, refit)[0]:
@@ -287,6 +289,7 @@ class LinearizationReuse:
         rows = context.model.rotation_rows
         rotation = raw[-9:].reshape(3, 3, order="F") if len(rows) else anchor.tip_rotation
         return Truth(
+            theta=theta,
             h=h_q,
             dq=dq,
             q=q.copy(),
@@ -295,23 +298,22 @@ class LinearizationReuse:
             points=points.reshape(n_c, 3),
         )
 
-    def _sensitivities_hold(self, anchor: Anchor, fit: Fit) -> bool:
-        """Are the anchor's sensitivities still good at this fit?
+    def _sensitivities_hold(self, anchor: Anchor, theta: np.ndarray) -> bool:
+        """Are the anchor's sensitivities still good at parameters ``theta``?
 
         They change with the loads (the load and tendon stiffness are linear in them): a
         relative change of the forces and tensions eps since they were computed shifts the
         estimate by about eps standard deviations (the change of the sensitivities, against
         the fit's residual). They are kept up to ``_SECANT_CHANGE``.
         """
-        theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
         loads = np.ones(len(theta), dtype=bool)
-        loads[3 : 4 * len(fit.arc_lengths) : 4] = False  # arc lengths are not loads
+        loads[3 : 4 * len(anchor.arc_lengths) : 4] = False  # arc lengths are not loads
         reference = anchor.sensitivity_theta[loads]
         change = float(np.linalg.norm(theta[loads] - reference))
         return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
 
-    def _secant_anchor(self, anchor: Anchor, theta: np.ndarray, truth: Truth) -> Anchor:
-        """An affine model through the true predictions at ``theta``, sensitivities kept.
+    def _secant_anchor(self, anchor: Anchor, truth: Truth) -> Anchor:
+        """An affine model through the true predictions ``truth``, sensitivities kept.
 
         Tangents and points are those of the affine model's joint angles (first order in the
         equilibrium correction, which is small where the secant is used).
@@ -319,8 +321,8 @@ class LinearizationReuse:
         n_c = len(truth.points)
         return replace(
             anchor,
-            theta=theta.copy(),
-            arc_lengths=theta[3 : 4 * n_c : 4].copy(),
+            theta=truth.theta,
+            arc_lengths=truth.theta[3 : 4 * n_c : 4].copy(),
             q=truth.q + truth.dq,
             h=truth.h,
             correction=anchor.C @ truth.dq,
@@ -383,7 +385,7 @@ class LinearizationReuse:
         h = truth.h + anchor.C @ truth.dq
         # fit.residual holds the affine predictions here.
         shift = self._shift(model, h - fit.residual, fit.sensitivity, fit.normal_matrix)
-        if not shift <= self.linearization_tolerance or not self._sensitivities_hold(anchor, fit):
+        if not shift <= self.linearization_tolerance or not self._sensitivities_hold(anchor, theta):
             return False, truth
         prior = fit.augmented_residual[model.size : model.size + self.catheter.n_tendons]
         error = model.weights * (h - model.targets)

@@ -362,17 +362,22 @@ def test_invalid_refinement():
         ContactObserver(presets.yaftian(), refinement="sqp")
 
 
-def test_nlp_refinement_is_exact_on_noise_free_data():
-    catheter = presets.yaftian()
-    force = np.array([-0.2, 0.0, -0.02])
-    shape = own_model_measurement(catheter, [0.6, 0.0], [(catheter.length, force)])
-    observer = ContactObserver(
+def _tip_nlp_observer(catheter):  # noqa: ANN001, ANN202
+    """A known tip contact, the exact-cone NLP, no axial prior (exact on noise-free data)."""
+    return ContactObserver(
         catheter,
         max_contacts=1,
         contact_locations=[catheter.length],
         refinement="nlp",
         axial_prior=False,
     )
+
+
+def test_nlp_refinement_is_exact_on_noise_free_data():
+    catheter = presets.yaftian()
+    force = np.array([-0.2, 0.0, -0.02])
+    shape = own_model_measurement(catheter, [0.6, 0.0], [(catheter.length, force)])
+    observer = _tip_nlp_observer(catheter)
     estimate = observer.estimate([0.6, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
     # IPOPT's tolerance 1e-10 on the scaled KKT conditions: forces to a few 1e-9 N.
@@ -395,13 +400,7 @@ def test_nlp_refinement_meets_the_exact_wall_cone():
     shape = own_model_measurement(
         catheter, [0.6, 0.0], [(catheter.length, 0.2 * normal + 0.12 * tangent)]
     )
-    observer = ContactObserver(
-        catheter,
-        max_contacts=1,
-        contact_locations=[catheter.length],
-        refinement="nlp",
-        axial_prior=False,
-    )
+    observer = _tip_nlp_observer(catheter)
     estimate = observer.estimate([0.6, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
     force = estimate.contacts[0].force
