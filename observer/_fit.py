@@ -10,6 +10,10 @@ from models import Configuration
 
 from .measurement import MeasurementModel
 
+#: Smallest lateral force that scales the axial-force prior [N] (a new contact's force may
+#: start near zero; the prior's standard deviation must not).
+AXIAL_PRIOR_FLOOR = 1e-3
+
 
 @dataclass
 class State:

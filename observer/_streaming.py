@@ -24,7 +24,7 @@ import scipy.linalg
 
 from models import Catheter, PRBChain, SymbolicChain
 
-from ._fit import Fit, State, bounded, pack, unpack
+from ._fit import AXIAL_PRIOR_FLOOR, Fit, State, bounded, pack, unpack
 from .buffered import BufferedFunction
 from .measurement import MeasurementModel
 from .qp import QPSolver
@@ -37,6 +37,11 @@ _ANCHORS = 4
 _SECANT_CHANGE = 0.05
 #: ... relative to at least this load [N].
 _SECANT_FLOOR = 0.01
+#: Largest relative change of a contact's lateral force (which scales its axial prior) between
+#: the point the prior is linearized about and the fit [-] ...
+_PRIOR_TOLERANCE = 0.05
+#: ... enforced by this many affine fits at most, each about the previous one's forces [-].
+_PRIOR_REPEATS = 3
 
 
 @dataclass
@@ -189,10 +194,10 @@ class LinearizationReuse:
         if not usable:
             return None
         anchor = usable[0]
-        system = self._affine_system(context, anchor, state)
-        fit = self._linear_fit(context, anchor, system)
-        if fit is None:
+        fitted = self._consistent_fit(context, anchor, state)
+        if fitted is None:
             return None
+        fit, system = fitted
         accepted, truth = self._check_affine(context, anchor, fit)
         if accepted:
             self._keep_anchor(anchor)
@@ -219,10 +224,10 @@ class LinearizationReuse:
             return None
         renewed = self._make_anchor(context.model, lin, fit)
         self._keep_anchor(renewed)
-        system = self._affine_system(context, renewed, state)
-        fit = self._linear_fit(context, renewed, system)
-        if fit is None:
+        fitted = self._consistent_fit(context, renewed, state)
+        if fitted is None:
             return None
+        fit, system = fitted
         if fit.search_incomplete:
             # A location that stopped at a joint from one side and stops there again from the
             # other sits at a kink of the backbone: both links push it into the joint, which
@@ -447,6 +452,31 @@ class LinearizationReuse:
         G, g = self._cone_constraints(state.forces, anchor.tangents, anchor.points, n_p)
         return System(theta, h, S, e0, N, G, g, lb, ub, low, high)
 
+    def _consistent_fit(self, context, anchor: Anchor, state: State) -> tuple[Fit, System] | None:  # noqa: ANN001
+        """The frame's affine fit, with the axial prior and the cones at its own forces.
+
+        They are linearized about the warm start's forces, but the prior's width scales with
+        the lateral force, which may jump between frames (tripled from 20 to 60 mN, the
+        prior would be three times too tight, in the fit and in its covariance). While a
+        contact's lateral force at the fit differs from the warm start's by more than
+        ``_PRIOR_TOLERANCE``, the system is expanded about the fit and solved again.
+        """
+        system = self._affine_system(context, anchor, state)
+        for _ in range(_PRIOR_REPEATS):
+            fit = self._linear_fit(context, anchor, system)
+            if fit is None:
+                return None
+            before, _, _ = unpack(system.theta, len(fit.forces))
+            if all(
+                _prior_holds(old, new, tangent)
+                for old, new, tangent in zip(before, fit.forces, anchor.tangents, strict=True)
+            ):
+                return fit, system
+            system = self._affine_system(
+                context, anchor, State(fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+            )
+        return None
+
     def _shifted_system(self, context, system: System, anchor: Anchor) -> System:  # noqa: ANN001
         """``system`` with the predictions of another affine model with the same sensitivities.
 
@@ -503,3 +533,10 @@ class LinearizationReuse:
             augmented_residual=residual,
             positions=anchor.points + anchor.point_rates @ delta,
         )
+
+
+def _prior_holds(old: np.ndarray, new: np.ndarray, tangent: np.ndarray) -> bool:
+    """Whether a prior linearized at force ``old`` holds at ``new`` (same lateral, nearly)."""
+    lateral_old = max(float(np.linalg.norm(old - (old @ tangent) * tangent)), AXIAL_PRIOR_FLOOR)
+    lateral_new = max(float(np.linalg.norm(new - (new @ tangent) * tangent)), AXIAL_PRIOR_FLOOR)
+    return abs(lateral_new / lateral_old - 1.0) <= _PRIOR_TOLERANCE

@@ -77,7 +77,7 @@ from models import (
     tension_jacobian,
 )
 
-from ._fit import Context, Fit, State
+from ._fit import AXIAL_PRIOR_FLOOR, Context, Fit, State
 from ._streaming import LinearizationReuse
 from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
@@ -104,9 +104,6 @@ _TRUST_LINKS = 8
 #: Gauss-Newton iterations for the previous frame's contacts before the contact set is
 #: questioned [-]: a streaming frame needs one or two; more means the contacts changed.
 _WARM_ITERATIONS = 6
-#: Smallest lateral force that scales the axial-force prior [N] (a new contact's force may
-#: start near zero; the prior's standard deviation must not).
-_AXIAL_PRIOR_FLOOR = 1e-3
 
 __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "Surface"]
 
@@ -696,7 +693,7 @@ class ContactObserver(LinearizationReuse):
         instead (uniform: mean 0, standard deviation mu |f_perp| / sqrt(3)), so that such an
         estimate sits at the cone's centre, the minimum mean-square error choice, and its
         covariance says how wide the cone is. Informative data outweigh it. The standard
-        deviation uses the current lateral force (at least ``_AXIAL_PRIOR_FLOOR``).
+        deviation uses the current lateral force (at least ``AXIAL_PRIOR_FLOOR``).
         """
         n_c = len(forces)
         n_p = 4 * n_c + self.catheter.n_tendons
@@ -708,7 +705,7 @@ class ContactObserver(LinearizationReuse):
                     continue  # a known surface has its own cone, about its normal
                 axial = force @ tangent
                 lateral = float(np.linalg.norm(force - axial * tangent))
-                sigma = mu / np.sqrt(3.0) * max(lateral, _AXIAL_PRIOR_FLOOR)
+                sigma = mu / np.sqrt(3.0) * max(lateral, AXIAL_PRIOR_FLOOR)
                 row = np.zeros(n_p)
                 row[4 * c : 4 * c + 3] = tangent / sigma
                 rows.append(row)

@@ -260,3 +260,38 @@ def test_check_function_equals_the_numeric_model():
         np.testing.assert_allclose(model.values_from(raw), predictions, rtol=0, atol=1e-14)
         np.testing.assert_allclose(tangents.reshape(2, 3), configuration.tangents(s), atol=1e-14)
         np.testing.assert_allclose(points.reshape(2, 3), configuration.positions(s), atol=1e-14)
+
+
+def test_reused_frames_scale_the_axial_prior_with_their_own_force():
+    # The axial prior's width is mu / sqrt(3) of the lateral force. A reused linearization
+    # starts from the previous frame's force; when the force triples between frames, a prior
+    # kept at that width was three times too tight: the axial part was pulled to zero and its
+    # claimed standard deviation a third of the cone's.
+    from tests.scenarios import fine_solver, tip_force
+
+    catheter = presets.yaftian()
+    solver = fine_solver(catheter)
+    magnitudes = [0.02, 0.064, 0.107, 0.151, 0.195]
+    tensions = [[0.3 + 0.1 * i, 0.0] for i in range(len(magnitudes))]
+    contacts = [
+        [(catheter.length, tip_force(solver, t, np.array([-1.0, 0.0, -0.14]), m))]
+        for t, m in zip(tensions, magnitudes, strict=True)
+    ]
+    frames = prb_stream(catheter, tensions, contacts, np.random.default_rng(12))
+
+    def make(**kwargs):  # noqa: ANN003, ANN202
+        return ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], **kwargs
+        )
+
+    pairs = _compare(make, frames)
+    assert sum(fast.linearized for fast, _ in pairs) >= 3
+    for fast, exact in pairs:
+        (a,), (b,) = fast.contacts, exact.contacts
+        tangent = b.force / np.linalg.norm(b.force)  # any direction: both covariances agree
+        for direction in (tangent, *np.eye(3)):
+            ratio = np.sqrt(
+                (direction @ a.force_covariance @ direction)
+                / (direction @ b.force_covariance @ direction)
+            )
+            assert abs(ratio - 1.0) < 0.1, f"reused frame's sd is {ratio:.2f} of the full fit's"
