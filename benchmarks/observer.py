@@ -104,6 +104,8 @@ def accuracy(n_frames: int) -> None:
     row(f"Yaftian tip, 32 positions ({len(frames)} frames)", "lateral <= 3 mN", score(obs, frames))
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, refinement="nlp")
     row("  same, exact-cone NLP refinement", "lateral <= 3 mN", score(obs, frames))
+    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_memory=0)
+    row("  same, no temporal prior (axial_memory=0)", "lateral <= 3 mN", score(obs, frames))
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_prior=False)
     row("  same, no axial prior", "lateral <= 3 mN", score(obs, frames))
     # The true axial part (-0.14 of the lateral above) decides how far the prior pulls: from
@@ -116,6 +118,21 @@ def accuracy(n_frames: int) -> None:
         ]
         obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
         row(f"  same, axial part {axial:+.2f} of the lateral", "(physics)", score(obs, frames))
+    # The temporal prior's worst case: a friction state that changes at random every frame.
+    frames = [
+        f
+        for _ in range(4)
+        for f in scenarios.yaftian_tip_frames(
+            n_frames, draws, axial=draws.uniform(-0.28, 0.28, n_frames)
+        )
+    ]
+    for memory in (10.0, 0.0):
+        obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_memory=memory)
+        row(
+            f"  same, axial part random each frame, memory {memory:g}",
+            "(physics)",
+            score(obs, frames),
+        )
     frames = scenarios.yaftian_tip_frames(n_frames, rng, positions=False, curvatures=True)
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip)
     row("Yaftian tip, 32 FBG curvatures", "lateral <= 1 mN", score(obs, frames))

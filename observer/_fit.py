@@ -49,6 +49,7 @@ class Fit:
     configuration: Configuration | None = None
     linearization: dict | None = None  # the geometry at the solution
     positions: np.ndarray | None = None  # contact positions, when there is no configuration
+    tangents: np.ndarray | None = None  # backbone tangents at the contacts (n_c, 3)
     covariance: np.ndarray | None = None  # inverse of normal_matrix, once computed
 
 

@@ -127,7 +127,9 @@ class LinearizationReuse:
     if TYPE_CHECKING:
 
         def _linearize(self, context, q, tensions, arc_lengths, forces) -> dict | None: ...  # noqa: ANN001, D102
-        def _axial_prior(self, forces, tangents, points) -> tuple[np.ndarray, np.ndarray]: ...  # noqa: ANN001, D102
+        def _axial_prior(
+            self, forces, tangents, points, arc_lengths
+        ) -> tuple[np.ndarray, np.ndarray]: ...  # noqa: ANN001, D102
         def _cone_constraints(self, forces, tangents, points, n_params) -> tuple: ...  # noqa: ANN001, D102
         def _link_span(self, arc_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...  # noqa: D102
         def _contacts_hold(self, context, fit: Fit) -> bool: ...  # noqa: ANN001, D102
@@ -432,7 +434,9 @@ class LinearizationReuse:
         S[: model.size] = w[:, None] * anchor.D
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([w * (h - model.targets), prior])
-        rows, values = self._axial_prior(state.forces, anchor.tangents, anchor.points)
+        rows, values = self._axial_prior(
+            state.forces, anchor.tangents, anchor.points, state.arc_lengths
+        )
         S = np.vstack([S, rows])
         e0 = np.concatenate([e0, values])
         N = S.T @ S
@@ -532,6 +536,7 @@ class LinearizationReuse:
             sensitivity=system.S,
             augmented_residual=residual,
             positions=anchor.points + anchor.point_rates @ delta,
+            tangents=np.array(anchor.tangents).reshape(n_c, 3),
         )
 
 

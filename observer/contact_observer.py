@@ -40,7 +40,11 @@ Axial prior. With positions only, the axial force of a wall contact is nearly un
 constrained least squares puts it on an edge of the cone chosen by the noise, and its error
 leaks into the lateral force through the small angle between the unobservable direction and
 the tangent. By default the axial part carries a prior spread over the cone (``axial_prior``),
-which puts such an estimate at the cone's centre, the minimum mean-square error choice.
+which puts such an estimate at the cone's centre, the minimum mean-square error choice. In a
+stream, the prior of a persisting contact is the previous frame's estimate of its
+axial-to-lateral ratio, widened by a random walk back toward the cone's spread
+(``axial_memory``): a contact keeps its friction state over a few frames, and what each frame
+sees of its axial force accumulates.
 
 Streaming. Each frame warm-starts from the previous one. Recent linearizations are kept: a
 frame whose parameters stay close is fitted on one of them (predictions affine in the
@@ -260,6 +264,17 @@ class ContactObserver(LinearizationReuse):
             of on an edge picked by the noise, and its covariance is the cone's width; the
             price is a pull toward the centre on noise-free data. ``False``: plain
             constrained least squares.
+        axial_memory: Temporal prior on the axial part [frames]: how long a contact keeps
+            its friction state (the ratio of its axial to its lateral force), as the
+            correlation time of a random walk that reverts to the cone's spread. A frame's
+            estimate of the ratio, with its variance, becomes the next frame's prior for
+            the contact within ``merge_distance`` of it, widened toward the cone's spread:
+            mean ``a r``, variance ``a^2 var(r) + (1 - a^2) mu^2 / 3``,
+            ``a = exp(-1 / axial_memory)``. Frames that each barely see the axial force
+            (positions only) accumulate what they see, as long as the contact lasts. Choose
+            it from the frame rate and how long a contact holds still or slides one way (10
+            frames at 30 Hz is a third of a second); ``0``: each frame on its own. Only
+            ``ok`` frames are remembered; :meth:`reset` forgets.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -283,6 +298,7 @@ class ContactObserver(LinearizationReuse):
         refinement: str = "qp",
         linearization_tolerance: float = 0.1,
         axial_prior: bool = True,
+        axial_memory: float = 10.0,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -340,6 +356,12 @@ class ContactObserver(LinearizationReuse):
             )
         self.linearization_tolerance = float(linearization_tolerance)
         self.axial_prior = bool(axial_prior)
+        if not np.isfinite(axial_memory) or axial_memory < 0:
+            raise InputError(
+                f"axial_memory: must be >= 0 frames (0: no temporal prior), got {axial_memory!r}"
+            )
+        self.axial_memory = float(axial_memory)
+        self._axial_memory: list[tuple[float, float, float]] = []
         self._state: State | None = None
         self._geometry_cache: tuple | None = None
         LinearizationReuse.__init__(self)
@@ -349,6 +371,7 @@ class ContactObserver(LinearizationReuse):
         """Forget the streaming state (previous contacts and shape)."""
         self._state = None
         self._geometry_cache = None
+        self._axial_memory = []
         self._anchors = []  # the check functions stay: they depend on the chain only
 
     # ------------------------------------------------------------------ public entry point
@@ -391,6 +414,7 @@ class ContactObserver(LinearizationReuse):
             fit, iterations = fast
             self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
             estimate = self._report(context, fit, iterations, time.perf_counter() - start)
+            self._remember_axial(fit, estimate.status)
             estimate.linearized = True
             return estimate
         fit = self._refine(
@@ -429,6 +453,7 @@ class ContactObserver(LinearizationReuse):
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._refine_exact(context, fit)
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
+        self._remember_axial(fit, estimate.status)
         if not fit.failed and fit.converged:
             self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
             if self._reuse_allowed and fit.linearization is not None:
@@ -585,6 +610,7 @@ class ContactObserver(LinearizationReuse):
             augmented_residual=lin["e0"],
             configuration=lin["configuration"],
             linearization=lin,
+            tangents=np.array(lin["tangents"]).reshape(len(arc_lengths), 3),
         )
 
     def _geometry(self, q, tensions, arc_lengths, forces, model) -> dict | None:  # noqa: ANN001
@@ -661,7 +687,9 @@ class ContactObserver(LinearizationReuse):
         S[: model.size] = -C @ ZG
         S[model.size :, 4 * n_c :] = np.diag(1.0 / context.tension_std)
         e0 = np.concatenate([e - C @ Zr, prior])
-        rows, values = self._axial_prior(forces, geometry["tangents"], geometry["points"])
+        rows, values = self._axial_prior(
+            forces, geometry["tangents"], geometry["points"], arc_lengths
+        )
         S = np.vstack([S, rows])
         e0 = np.concatenate([e0, values])
         N = S.T @ S
@@ -683,7 +711,7 @@ class ContactObserver(LinearizationReuse):
             "chi2_data": float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
         }
 
-    def _axial_prior(self, forces, tangents, points) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    def _axial_prior(self, forces, tangents, points, arc_lengths) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
         """Rows (k, p) and residuals (k,) of the axial-force prior of wall contacts.
 
         A contact of unknown environment may carry any axial part within its friction cone,
@@ -692,8 +720,10 @@ class ContactObserver(LinearizationReuse):
         cone chosen by the noise; the prior takes the axial part as spread over the cone
         instead (uniform: mean 0, standard deviation mu |f_perp| / sqrt(3)), so that such an
         estimate sits at the cone's centre, the minimum mean-square error choice, and its
-        covariance says how wide the cone is. Informative data outweigh it. The standard
-        deviation uses the current lateral force (at least ``AXIAL_PRIOR_FLOOR``).
+        covariance says how wide the cone is. Informative data outweigh it. In a stream the
+        ratio's mean m and standard deviation come from the previous frame
+        (:meth:`_ratio_prior`); the residual is (f . t - m |f_perp|) / sigma. The standard
+        deviation sigma uses the current lateral force (at least ``AXIAL_PRIOR_FLOOR``).
         """
         n_c = len(forces)
         n_p = 4 * n_c + self.catheter.n_tendons
@@ -704,13 +734,54 @@ class ContactObserver(LinearizationReuse):
                 if self._surface_of(points[c]) is not None:
                     continue  # a known surface has its own cone, about its normal
                 axial = force @ tangent
-                lateral = float(np.linalg.norm(force - axial * tangent))
-                sigma = mu / np.sqrt(3.0) * max(lateral, AXIAL_PRIOR_FLOOR)
+                across = force - axial * tangent
+                lateral = float(np.linalg.norm(across))
+                mean, sd = self._ratio_prior(arc_lengths[c])
+                sigma = sd * max(lateral, AXIAL_PRIOR_FLOOR)
                 row = np.zeros(n_p)
-                row[4 * c : 4 * c + 3] = tangent / sigma
+                direction = tangent
+                if mean != 0.0 and lateral > 0.0:
+                    direction = tangent - mean * across / lateral
+                row[4 * c : 4 * c + 3] = direction / sigma
                 rows.append(row)
-                values.append(axial / sigma)
+                values.append((axial - mean * lateral) / sigma)
         return (np.array(rows) if rows else np.zeros((0, n_p))), np.array(values)
+
+    def _ratio_prior(self, arc_length: float) -> tuple[float, float]:
+        """Mean and standard deviation of the axial-to-lateral force ratio of a contact [-]."""
+        spread = self.friction_coefficient / np.sqrt(3.0)
+        near = [m for m in self._axial_memory if abs(m[0] - arc_length) < self.merge_distance]
+        if not near:
+            return 0.0, spread
+        _, mean, sd = min(near, key=lambda m: abs(m[0] - arc_length))
+        return mean, sd
+
+    def _remember_axial(self, fit: Fit, status: EstimateStatus) -> None:
+        """The next frame's axial prior from this frame's estimate (see ``axial_memory``).
+
+        The ratio r = f . t / |f_perp| and its variance, by the delta method with the force
+        covariance (dr/df = (t - r n) / |f_perp|, n the lateral direction), then one step of
+        the random walk.
+        """
+        self._axial_memory = []
+        if status != EstimateStatus.OK or not self.axial_memory or fit.tangents is None:
+            return
+        mu = self.friction_coefficient
+        spread = mu / np.sqrt(3.0)
+        keep = np.exp(-1.0 / self.axial_memory)
+        covariance = self._fit_covariance(fit)
+        for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
+            axial = force @ tangent
+            across = force - axial * tangent
+            lateral = float(np.linalg.norm(across))
+            if lateral < AXIAL_PRIOR_FLOOR:
+                continue
+            ratio = float(np.clip(axial / lateral, -mu, mu))
+            gradient = (tangent - ratio * across / lateral) / lateral
+            block = covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
+            variance = min(float(gradient @ block @ gradient), spread**2)
+            sd = np.sqrt(keep**2 * variance + (1.0 - keep**2) * spread**2)
+            self._axial_memory.append((fit.arc_lengths[c], keep * ratio, float(sd)))
 
     def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
@@ -729,10 +800,19 @@ class ContactObserver(LinearizationReuse):
         # minimize the same objective.
         weights = np.zeros(len(cones))
         tangents = fit.configuration.tangents(np.array(fit.arc_lengths))
-        rows, _ = self._axial_prior(fit.forces, tangents, positions)
+        rows, _ = self._axial_prior(fit.forces, tangents, positions, fit.arc_lengths)
         prior_contacts = [c for c, (normal, _) in enumerate(cones) if normal is None]
+        means = np.zeros(len(cones))
         if len(rows):
-            weights[prior_contacts] = [np.linalg.norm(row) for row in rows]
+            # Each row is (t - m n) / sigma with n the unit lateral direction, so its norm is
+            # sqrt(1 + m^2) / sigma.
+            means[prior_contacts] = [
+                self._ratio_prior(fit.arc_lengths[c])[0] for c in prior_contacts
+            ]
+            weights[prior_contacts] = [
+                np.linalg.norm(row) / np.hypot(1.0, m)
+                for row, m in zip(rows, means[prior_contacts], strict=True)
+            ]
         result = self._exact.solve(
             context.model,
             context.tensions,
@@ -741,6 +821,7 @@ class ContactObserver(LinearizationReuse):
             cones,
             self.fixed_locations,
             weights,
+            means,
         )
         if not result.success:
             fit.refinement_failure = f"NLP refinement failed: IPOPT {result.message}"

@@ -215,13 +215,15 @@ def multi_contact_stream(
 
 
 def yaftian_tip_frames(
-    n_frames: int, rng: np.random.Generator, axial: float = -0.14, **sensors
+    n_frames: int, rng: np.random.Generator, axial: float | np.ndarray = -0.14, **sensors
 ) -> list[Frame]:
     """Planar tip contact on Yaftian's catheter: 0.02-0.5 N, tension 0.2-1.2 N.
 
     In the loaded tip frame, the force pushes against the bend with a slight push back along
-    the tangent (by default, axial part -0.14 of the lateral, inside a friction cone of 0.3).
+    the tangent (by default, axial part -0.14 of the lateral, inside a friction cone of 0.3;
+    ``axial`` may also give one ratio per frame).
     """
+    ratios = np.broadcast_to(np.asarray(axial, dtype=float), (n_frames,))
     catheter = presets.yaftian()
     solver = fine_solver(catheter)
     frames = []
@@ -229,7 +231,7 @@ def yaftian_tip_frames(
         phase = i / max(n_frames - 1, 1)
         magnitude = 0.02 + 0.48 * phase
         tensions = [0.2 + 1.0 * (0.5 - 0.5 * np.cos(2 * np.pi * phase)), 0.0]
-        force = tip_force(solver, tensions, np.array([-1.0, 0.0, axial]), magnitude)
+        force = tip_force(solver, tensions, np.array([-1.0, 0.0, ratios[i]]), magnitude)
         frames.append(simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors))
     return frames
 

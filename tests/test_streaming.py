@@ -295,3 +295,85 @@ def test_reused_frames_scale_the_axial_prior_with_their_own_force():
                 / (direction @ b.force_covariance @ direction)
             )
             assert abs(ratio - 1.0) < 0.1, f"reused frame's sd is {ratio:.2f} of the full fit's"
+
+
+def _persistent_axial_stream(ratio: float, n_frames: int = 12) -> list:
+    """Yaftian's tip pushed with a growing force of fixed axial-to-lateral ratio, positions."""
+    from tests.scenarios import fine_solver, tip_force
+
+    catheter = presets.yaftian()
+    solver = fine_solver(catheter)
+    tensions = [[0.2 + 0.01 * i, 0.0] for i in range(n_frames)]
+    contacts = [
+        [(catheter.length, tip_force(solver, t, np.array([-1.0, 0.0, ratio]), 0.5 - 0.005 * i))]
+        for i, t in enumerate(tensions)
+    ]
+    return prb_stream(catheter, tensions, contacts, np.random.default_rng(21))
+
+
+def _axial_ratios(observer: ContactObserver, frames: list) -> tuple[np.ndarray, np.ndarray]:
+    """Estimated axial-to-lateral ratio per frame, and its claimed standard deviation."""
+    from models import Configuration
+
+    ratios, sds = [], []
+    for tensions, shape in frames:
+        estimate = observer.estimate(tensions, shape)
+        assert estimate.status is EstimateStatus.OK, estimate.message
+        (contact,) = estimate.contacts
+        t = Configuration(observer.chain, estimate.q).tangents([observer.catheter.length])[0]
+        lateral = np.linalg.norm(contact.force - (contact.force @ t) * t)
+        ratios.append(contact.force @ t / lateral)
+        sds.append(np.sqrt(t @ contact.force_covariance @ t) / lateral)
+    return np.array(ratios), np.array(sds)
+
+
+def test_axial_memory_learns_a_persistent_axial_force():
+    # From positions one frame barely sees the axial force: the cone's prior holds it near
+    # zero. A contact keeps its friction state from frame to frame, and the temporal prior
+    # accumulates what the frames see: the estimate moves toward the true ratio, and its
+    # claimed standard deviation narrows, without claiming more than it achieves.
+    catheter = presets.yaftian()
+    frames = _persistent_axial_stream(-0.25)
+
+    def run(memory: float) -> tuple[np.ndarray, np.ndarray]:
+        observer = ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], axial_memory=memory
+        )
+        return _axial_ratios(observer, frames)
+
+    static, static_sd = run(0.0)
+    learned, learned_sd = run(10.0)
+    late = slice(6, None)
+    assert np.mean(np.abs(learned[late] + 0.25)) < 0.75 * np.mean(np.abs(static[late] + 0.25))
+    assert np.all(learned_sd[late] < static_sd[late])
+    assert np.mean(((learned + 0.25) / learned_sd) ** 2) < 2.0
+
+
+def test_axial_memory_is_forgotten():
+    # reset() and a frame without contact forget the friction state: the next frame's
+    # estimate is that of a fresh observer.
+    catheter = presets.yaftian()
+    frames = _persistent_axial_stream(-0.25, n_frames=4)
+
+    def make() -> ContactObserver:
+        return ContactObserver(catheter, max_contacts=1, contact_locations=[catheter.length])
+
+    observer = make()
+    for tensions, shape in frames[:3]:
+        observer.estimate(tensions, shape)
+    assert observer._axial_memory  # noqa: SLF001 (the state under test)
+    observer.reset()
+    tensions, shape = frames[3]
+    again, fresh = observer.estimate(tensions, shape), make().estimate(tensions, shape)
+    np.testing.assert_allclose(again.contacts[0].force, fresh.contacts[0].force, atol=1e-9)
+    free = make()
+    free.estimate(*frames[2])
+    free_space = prb_stream(catheter, [[0.5, 0.0]], [[]], np.random.default_rng(5))[0]
+    assert free.estimate(*free_space).status is EstimateStatus.NO_CONTACT
+    assert not free._axial_memory  # noqa: SLF001
+
+
+@pytest.mark.parametrize("value", [-1.0, np.nan, np.inf])
+def test_invalid_axial_memory(value):
+    with pytest.raises(InputError, match="axial_memory"):
+        ContactObserver(presets.yaftian(), axial_memory=value)
