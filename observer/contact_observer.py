@@ -802,17 +802,13 @@ class ContactObserver(LinearizationReuse):
         tangents = fit.configuration.tangents(np.array(fit.arc_lengths))
         rows, _ = self._axial_prior(fit.forces, tangents, positions, fit.arc_lengths)
         prior_contacts = [c for c, (normal, _) in enumerate(cones) if normal is None]
-        means = np.zeros(len(cones))
-        if len(rows):
-            # Each row is (t - m n) / sigma with n the unit lateral direction, so its norm is
-            # sqrt(1 + m^2) / sigma.
-            means[prior_contacts] = [
-                self._ratio_prior(fit.arc_lengths[c])[0] for c in prior_contacts
-            ]
-            weights[prior_contacts] = [
-                np.linalg.norm(row) / np.hypot(1.0, m)
-                for row, m in zip(rows, means[prior_contacts], strict=True)
-            ]
+        offsets = np.zeros((len(cones), 3))
+        # Each row is (t - m n) / sigma, n the unit lateral direction: the NLP has its own t
+        # (the tangent moves with q) and takes m n as the offset.
+        for row, c in zip(rows, prior_contacts if len(rows) else [], strict=True):
+            block = row[4 * c : 4 * c + 3]
+            weights[c] = block @ tangents[c]
+            offsets[c] = tangents[c] - block / weights[c]
         result = self._exact.solve(
             context.model,
             context.tensions,
@@ -821,7 +817,7 @@ class ContactObserver(LinearizationReuse):
             cones,
             self.fixed_locations,
             weights,
-            means,
+            offsets,
         )
         if not result.success:
             fit.refinement_failure = f"NLP refinement failed: IPOPT {result.message}"

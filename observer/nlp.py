@@ -7,14 +7,15 @@ keeping its contacts on the links where it found them:
 .. math::
 
     \min_{q, T, f_c, s_c} \|W (h(q) - y)\|^2 + \|(T - T_{meas}) / \sigma_T\|^2
-    + \sum_c w_c^2 (f_c \cdot t_c - m_c |f_{c\perp}|)^2
+    + \sum_c w_c^2 (f_c \cdot t_c - f_c \cdot v_c)^2
     \quad \text{s.t.} \quad r(q; T, \{s_c, f_c\}) = 0, \quad f_c \in \mathcal{K}_c,
 
 with :math:`h` and :math:`r` from :class:`models.SymbolicChain` (CasADi expressions that equal
 Pinocchio's kinematics and the numeric statics) and :math:`w_c` the weight of the axial-force
-prior of a wall contact (``axial_weights``) and :math:`m_c` its mean axial-to-lateral ratio
-(``axial_means``; the observer passes those of its Gauss-Newton fit, so both minimize the
-same objective). Cones:
+prior of a wall contact (``axial_weights``) and :math:`v_c` its mean axial-to-lateral ratio
+times the lateral direction of the start (``axial_offsets``: the prior's mean
+:math:`m |f_\perp|` is :math:`f \cdot v` to first order about the start). The observer passes
+those of its Gauss-Newton fit, so both minimize the same objective. Cones:
 
 - unknown environment (the force enters through the wall):
   :math:`(f \cdot t)^2 \le \mu^2 (|f|^2 - (f \cdot t)^2)`, :math:`t` the contact's tangent;
@@ -50,9 +51,6 @@ _IPOPT_TOLERANCE = 1e-10
 _IPOPT_ITERATIONS = 100
 #: Structures kept built [-] (each holds a compiled NLP).
 _CACHE_SIZE = 8
-#: Smoothing of the lateral force in the axial prior's mean term [N]: far below the forces
-#: estimated, it keeps the term differentiable where the lateral force vanishes.
-_LATERAL_SMOOTHING = 1e-6
 
 
 @dataclass
@@ -100,7 +98,7 @@ class ExactConeRefinement:
         cones: list[tuple[np.ndarray | None, float]],
         fixed_locations: bool,
         axial_weights: np.ndarray | None = None,
-        axial_means: np.ndarray | None = None,
+        axial_offsets: np.ndarray | None = None,
     ) -> RefinementResult:
         """Refine a fit.
 
@@ -115,8 +113,9 @@ class ExactConeRefinement:
             axial_weights: Per contact, 1 / standard deviation of the axial-force prior
                 [1/N] (see ``ContactObserver``'s ``axial_prior``; 0 for none); only wall
                 cones use it. Default: no prior.
-            axial_means: Per contact, the prior's mean axial-to-lateral force ratio [-]
-                (the observer's temporal prior, ``axial_memory``). Default: 0.
+            axial_offsets: Per contact (C, 3), the prior's mean axial-to-lateral force ratio
+                times the start's unit lateral direction [-] (the observer's temporal prior,
+                ``axial_memory``). Default: 0.
 
         Returns:
             The refined point and IPOPT's verdict.
@@ -148,7 +147,7 @@ class ExactConeRefinement:
                 s0 if not n_s else [],
                 rotation.ravel(order="F"),
                 np.zeros(n_c) if axial_weights is None else axial_weights,
-                np.zeros(n_c) if axial_means is None else axial_means,
+                np.zeros(3 * n_c) if axial_offsets is None else np.ravel(axial_offsets),
             ]
         )
         lower, upper = np.array(lbx, dtype=float), np.array(ubx, dtype=float)
@@ -188,7 +187,7 @@ class ExactConeRefinement:
         s_fixed = ca.SX.sym("s_fixed", n_c - n_s)
         rotation_meas = ca.SX.sym("R_meas", 3, 3)
         axial_weights = ca.SX.sym("w_axial", n_c)
-        axial_means = ca.SX.sym("m_axial", n_c)
+        axial_offsets = ca.SX.sym("v_axial", 3, n_c)
         s_contacts = s_var if n_s else s_fixed
 
         predicted = ca.vertcat(*self._predictions(model, q, rotation_meas))
@@ -213,9 +212,8 @@ class ExactConeRefinement:
                 link = links[c]
                 tangent = rotations[link][:, 2] if link >= 0 else ca.DM([0.0, 0.0, 1.0])
                 axial = ca.dot(f, tangent)
-                # (The lateral force, smoothed at zero, where its direction is undefined.)
-                lateral = ca.sqrt(ca.fmax(ca.dot(f, f) - axial**2, 0.0) + _LATERAL_SMOOTHING**2)
-                objective += (axial_weights[c] * (axial - axial_means[c] * lateral)) ** 2
+                offset = ca.dot(f, axial_offsets[:, c])
+                objective += (axial_weights[c] * (axial - offset)) ** 2
                 constraints.append(axial**2 - mu**2 * (ca.dot(f, f) - axial**2))
                 lbg.append(-ca.inf)
                 ubg.append(0.0)
@@ -234,7 +232,7 @@ class ExactConeRefinement:
             s_fixed,
             ca.vec(rotation_meas),
             axial_weights,
-            axial_means,
+            ca.vec(axial_offsets),
         )
         nlp = {"x": x, "p": p, "f": objective, "g": ca.vertcat(*constraints)}
         options = {
