@@ -377,3 +377,18 @@ def test_axial_memory_is_forgotten():
 def test_invalid_axial_memory(value):
     with pytest.raises(InputError, match="axial_memory"):
         ContactObserver(presets.yaftian(), axial_memory=value)
+
+
+def test_nlp_refinement_keeps_the_temporal_prior():
+    # With the friction state remembered, the prior's mean is no longer zero; the exact-cone
+    # NLP minimizes the same objective and lands on the Gauss-Newton estimate.
+    catheter = presets.yaftian()
+    tip = [catheter.length]
+    qp = ContactObserver(catheter, max_contacts=1, contact_locations=tip)
+    nlp = ContactObserver(catheter, max_contacts=1, contact_locations=tip, refinement="nlp")
+    for tensions, shape in _persistent_axial_stream(-0.25, n_frames=6):
+        a, b = qp.estimate(tensions, shape), nlp.estimate(tensions, shape)
+        assert a.status is b.status is EstimateStatus.OK, (a.message, b.message)
+        difference = a.contacts[0].force - b.contacts[0].force
+        assert difference @ np.linalg.solve(a.contacts[0].force_covariance, difference) <= 0.01
+    assert abs(qp._ratio_prior(catheter.length)[0]) > 0.05  # noqa: SLF001 (a real offset)
