@@ -233,9 +233,16 @@ class LinearizationReuse:
         if fit.search_incomplete:
             # A location that stopped at a joint from one side and stops there again from the
             # other sits at a kink of the backbone: both links push it into the joint, which
-            # is its optimum.
+            # is a local optimum. It is taken only in a smooth stream (loads close to the
+            # warm start's): after a jump, a better place may lie links away (positions
+            # alone leave a body contact's location with several local optima), and the full
+            # fit, whose locations travel, decides.
             second = self._stops(system, fit.arc_lengths)
             kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
+            warm = pack(state.forces, state.arc_lengths, state.tensions)
+            theta = pack(fit.forces, fit.arc_lengths, fit.tensions)
+            if not _loads_close(theta, warm, len(fit.arc_lengths)):
+                kinks[:] = False
             fit.search_incomplete = bool(np.any(second[~kinks]))
         if not self._check_affine(context, renewed, fit)[0]:
             return None
@@ -313,11 +320,7 @@ class LinearizationReuse:
         estimate by about eps standard deviations (the change of the sensitivities, against
         the fit's residual). They are kept up to ``_SECANT_CHANGE``.
         """
-        loads = np.ones(len(theta), dtype=bool)
-        loads[3 : 4 * len(anchor.arc_lengths) : 4] = False  # arc lengths are not loads
-        reference = anchor.sensitivity_theta[loads]
-        change = float(np.linalg.norm(theta[loads] - reference))
-        return change <= _SECANT_CHANGE * max(float(np.linalg.norm(reference)), _SECANT_FLOOR)
+        return _loads_close(theta, anchor.sensitivity_theta, len(anchor.arc_lengths))
 
     def _secant_anchor(self, anchor: Anchor, truth: Truth) -> Anchor:
         """An affine model through the true predictions ``truth``, sensitivities kept.
@@ -538,6 +541,18 @@ class LinearizationReuse:
             positions=anchor.points + anchor.point_rates @ delta,
             tangents=np.array(anchor.tangents).reshape(n_c, 3),
         )
+
+
+def _loads_close(theta: np.ndarray, reference: np.ndarray, n_contacts: int) -> bool:
+    """Whether the loads of ``theta`` (forces, tensions) are close to those of ``reference``.
+
+    Within ``_SECANT_CHANGE`` of them, relative and Euclidean, at least ``_SECANT_FLOOR``.
+    """
+    loads = np.ones(len(theta), dtype=bool)
+    loads[3 : 4 * n_contacts : 4] = False  # arc lengths are not loads
+    change = float(np.linalg.norm(theta[loads] - reference[loads]))
+    scale = max(float(np.linalg.norm(reference[loads])), _SECANT_FLOOR)
+    return change <= _SECANT_CHANGE * scale
 
 
 def _prior_holds(old: np.ndarray, new: np.ndarray, tangent: np.ndarray) -> bool:

@@ -392,3 +392,26 @@ def test_nlp_refinement_keeps_the_temporal_prior():
         difference = a.contacts[0].force - b.contacts[0].force
         assert difference @ np.linalg.solve(a.contacts[0].force_covariance, difference) <= 0.01
     assert abs(qp._ratio_prior(catheter.length)[0]) > 0.05  # noqa: SLF001 (a real offset)
+
+
+@pytest.mark.parametrize("seed", [1, 3, 4])
+def test_kink_is_not_taken_after_a_jump(seed):
+    # A body contact seen by positions has local optima in its location. After a jump (the
+    # tendon and the force change, the contact moves 7 mm), the reused linearization found a
+    # joint that both neighbouring links push the location into, a local optimum 10 mm from
+    # the contact, and took it: status ok, force errors of 20-30 sd. Kinks are now accepted
+    # only in smooth streams; after a jump the full fit moves the contact where it belongs.
+    catheter = frictionless(presets.yu_ablation())
+    tensions = [[0.9422], [0.4518], [0.7283]]
+    contacts = [
+        [(0.11017, np.array([-0.03253, 0.05015, -0.01583]))],
+        [(0.11959, np.array([-0.00618, 0.01499, -0.00069]))],
+        [(0.11242, np.array([-0.02526, -0.02458, -0.01016]))],
+    ]
+    frames = prb_stream(catheter, tensions, contacts, np.random.default_rng(seed))
+    observer = ContactObserver(catheter, max_contacts=2)
+    for tension, shape in frames:
+        estimate = observer.estimate(tension, shape)
+        assert estimate.status is EstimateStatus.OK, estimate.message
+    (contact,) = estimate.contacts
+    assert abs(contact.arc_length - 0.11242) < 5e-3, f"contact at {1e3 * contact.arc_length} mm"
