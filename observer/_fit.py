@@ -48,7 +48,7 @@ class Fit:
     augmented_residual: np.ndarray | None = None
     configuration: Configuration | None = None
     linearization: dict | None = None  # the geometry at the solution
-    positions: np.ndarray | None = None  # contact positions, when there is no configuration
+    positions: np.ndarray | None = None  # contact positions (n_c, 3), cached [m]
     tangents: np.ndarray | None = None  # backbone tangents at the contacts (n_c, 3)
     covariance: np.ndarray | None = None  # inverse of normal_matrix, once computed
 

@@ -63,6 +63,7 @@ threshold with no further contact significant) sets ``poor_fit``.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from enum import StrEnum
@@ -268,13 +269,17 @@ class ContactObserver(LinearizationReuse):
             its friction state (the ratio of its axial to its lateral force), as the
             correlation time of a random walk that reverts to the cone's spread. A frame's
             estimate of the ratio, with its variance, becomes the next frame's prior for
-            the contact within ``merge_distance`` of it, widened toward the cone's spread:
+            the contact at the same place (blended into the cone's spread over about
+            ``merge_distance``), widened toward the cone's spread:
             mean ``a r``, variance ``a^2 var(r) + (1 - a^2) mu^2 / 3``,
             ``a = exp(-1 / axial_memory)``. Frames that each barely see the axial force
             (positions only) accumulate what they see, as long as the contact lasts. Choose
             it from the frame rate and how long a contact holds still or slides one way (10
             frames at 30 Hz is a third of a second); ``0``: each frame on its own. Only
-            ``ok`` frames are remembered; :meth:`reset` forgets.
+            ``ok`` frames are remembered; :meth:`reset` forgets. A remembered ratio that
+            the frame's data contradict (innovation test at ``confidence``: the contact
+            started to slide, or another one took its place) is dropped and the frame fitted
+            again without it.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -409,14 +414,32 @@ class ContactObserver(LinearizationReuse):
             )
         state = self._state or State(self.chain.neutral(), tension.copy())
         context = Context(model, tension, sigma_t)
+        fit, iterations, linearized = self._fit_frame(context, state)
+        stale = self._stale_memory(fit)
+        if stale:
+            # A contact's friction state changed (it started to slide, or it is another
+            # contact): the data contradict the remembered ratio. Forget it and fit again.
+            self._axial_memory = [m for k, m in enumerate(self._axial_memory) if k not in stale]
+            fit, more, linearized = self._fit_frame(context, state)
+            iterations += more
+        estimate = self._report(context, fit, iterations, time.perf_counter() - start)
+        estimate.linearized = linearized
+        self._remember_axial(fit, estimate.status)
+        if linearized:
+            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+        elif not fit.failed and fit.converged:
+            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            if self._reuse_allowed and fit.linearization is not None:
+                self._keep_anchor(self._make_anchor(context.model, fit.linearization, fit))
+        else:
+            self._state = None  # do not warm-start from a failed frame
+        return estimate
+
+    def _fit_frame(self, context, state: State) -> tuple[Fit, int, bool]:  # noqa: ANN001
+        """The frame's fit from the warm start: its linearizations, and whether it reused one."""
         fast = self._reuse_linearization(context, state)
         if fast is not None:
-            fit, iterations = fast
-            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
-            estimate = self._report(context, fit, iterations, time.perf_counter() - start)
-            self._remember_axial(fit, estimate.status)
-            estimate.linearized = True
-            return estimate
+            return fast[0], fast[1], True
         fit = self._refine(
             context,
             state.q,
@@ -440,7 +463,7 @@ class ContactObserver(LinearizationReuse):
                 not fit.arc_lengths or min(self._force_significance(fit)) < self._threshold(3)
             )
         if restart and state.arc_lengths:
-            fit = self._refine(context, state.q, tension, [], [])
+            fit = self._refine(context, state.q, context.tensions, [], [])
             iterations += fit.iterations
         if not fit.failed:
             fit, extra = self._select_contacts(context, fit)
@@ -452,15 +475,7 @@ class ContactObserver(LinearizationReuse):
             iterations += fit.iterations
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._refine_exact(context, fit)
-        estimate = self._report(context, fit, iterations, time.perf_counter() - start)
-        self._remember_axial(fit, estimate.status)
-        if not fit.failed and fit.converged:
-            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
-            if self._reuse_allowed and fit.linearization is not None:
-                self._keep_anchor(self._make_anchor(context.model, fit.linearization, fit))
-        else:
-            self._state = None  # do not warm-start from a failed frame
-        return estimate
+        return fit, iterations, False
 
     # ------------------------------------------------------------------ inputs
     def _check_tensions(self, tensions, tension_std):  # noqa: ANN001, ANN202
@@ -747,14 +762,78 @@ class ContactObserver(LinearizationReuse):
                 values.append((axial - mean * lateral) / sigma)
         return (np.array(rows) if rows else np.zeros((0, n_p))), np.array(values)
 
+    def _memory_of(self, arc_length: float) -> tuple[int | None, float]:
+        """The remembered contact nearest to ``arc_length`` (index), and how much it counts.
+
+        A contact is the remembered one if it stayed put: the weight w falls from 1 with the
+        distance d as exp(-2 (d / merge_distance)^2), and is cut to 0 beyond twice the merge
+        distance (w = 3e-4 there). Smooth in the location, the prior does not jump while a
+        location moves in a Gauss-Newton fit.
+        """
+        best, nearest = 2.0 * self.merge_distance, None
+        for k, (s, _, _) in enumerate(self._axial_memory):
+            if abs(s - arc_length) < best:
+                best, nearest = abs(s - arc_length), k
+        if nearest is None:
+            return None, 0.0
+        return nearest, math.exp(-2.0 * (best / self.merge_distance) ** 2)
+
     def _ratio_prior(self, arc_length: float) -> tuple[float, float]:
-        """Mean and standard deviation of the axial-to-lateral force ratio of a contact [-]."""
-        spread = self.friction_coefficient / np.sqrt(3.0)
-        near = [m for m in self._axial_memory if abs(m[0] - arc_length) < self.merge_distance]
-        if not near:
+        """Mean and standard deviation of the axial-to-lateral force ratio of a contact [-].
+
+        The remembered ones (``axial_memory``), blended by :meth:`_memory_of`'s weight with
+        the cone's spread (mean 0, standard deviation mu / sqrt(3)).
+        """
+        spread = self.friction_coefficient / math.sqrt(3.0)
+        k, weight = self._memory_of(arc_length)
+        if k is None:
             return 0.0, spread
-        _, mean, sd = min(near, key=lambda m: abs(m[0] - arc_length))
-        return mean, sd
+        _, mean, sd = self._axial_memory[k]
+        return weight * mean, math.sqrt(weight * sd**2 + (1.0 - weight) * spread**2)
+
+    def _stale_memory(self, fit: Fit) -> set[int]:
+        """Remembered friction states that this frame's data contradict (indices).
+
+        The innovation test of a Kalman filter, in the axial-to-lateral ratio r of each
+        contact with a remembered prior (mean m, precision P_0): the data alone have
+        precision P_d = P - P_0 (P the fit's, by the delta method) and put r at
+        m + (r_fit - m) P / P_d, so that z^2 = (r_fit - m)^2 P P_0 / P_d. A state is stale
+        when z^2 exceeds the chi-square quantile of 1 degree of freedom at ``confidence``.
+        """
+        stale: set[int] = set()
+        if not self._axial_memory or fit.failed or fit.tangents is None or not fit.arc_lengths:
+            return stale
+        covariance = self._fit_covariance(fit)
+        points = self._contact_points(fit) if self.surfaces else None
+        for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
+            k, _ = self._memory_of(fit.arc_lengths[c])
+            if k is None or (points is not None and self._surface_of(points[c]) is not None):
+                continue  # nothing remembered, or a known surface's cone (no axial prior)
+            mean, sd = self._ratio_prior(fit.arc_lengths[c])
+            ratio, variance = self._axial_ratio(
+                force, tangent, covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
+            )
+            if ratio is None or not variance > 0.0:
+                continue
+            precision, prior = 1.0 / variance, 1.0 / sd**2
+            data = precision - prior
+            if data <= 1e-3 * prior:
+                continue  # the data do not see the axial force: nothing to contradict
+            if (ratio - mean) ** 2 * precision * prior / data > self._threshold(1):
+                stale.add(k)
+        return stale
+
+    @staticmethod
+    def _axial_ratio(force, tangent, block) -> tuple[float | None, float]:  # noqa: ANN001
+        """Axial-to-lateral ratio of a force and its variance (delta method) [-], [-]."""
+        axial = float(force @ tangent)
+        across = force - axial * tangent
+        lateral = math.sqrt(float(across @ across))
+        if lateral < AXIAL_PRIOR_FLOOR:
+            return None, math.inf
+        ratio = axial / lateral
+        gradient = (tangent - (ratio / lateral) * across) / lateral
+        return ratio, float(gradient @ block @ gradient)
 
     def _remember_axial(self, fit: Fit, status: EstimateStatus) -> None:
         """The next frame's axial prior from this frame's estimate (see ``axial_memory``).
@@ -767,21 +846,21 @@ class ContactObserver(LinearizationReuse):
         if status != EstimateStatus.OK or not self.axial_memory or fit.tangents is None:
             return
         mu = self.friction_coefficient
-        spread = mu / np.sqrt(3.0)
-        keep = np.exp(-1.0 / self.axial_memory)
+        spread = mu / math.sqrt(3.0)
+        keep = math.exp(-1.0 / self.axial_memory)
         covariance = self._fit_covariance(fit)
+        points = self._contact_points(fit)
         for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
-            axial = force @ tangent
-            across = force - axial * tangent
-            lateral = float(np.linalg.norm(across))
-            if lateral < AXIAL_PRIOR_FLOOR:
-                continue
-            ratio = float(np.clip(axial / lateral, -mu, mu))
-            gradient = (tangent - ratio * across / lateral) / lateral
+            if points is None or self._surface_of(points[c]) is not None:
+                continue  # a known surface has its own cone: no axial prior to carry
             block = covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
-            variance = min(float(gradient @ block @ gradient), spread**2)
-            sd = np.sqrt(keep**2 * variance + (1.0 - keep**2) * spread**2)
-            self._axial_memory.append((fit.arc_lengths[c], keep * ratio, float(sd)))
+            ratio, variance = self._axial_ratio(force, tangent, block)
+            if ratio is None or not math.isfinite(variance):
+                continue
+            ratio = min(max(ratio, -mu), mu)
+            variance = min(variance, spread**2)
+            sd = math.sqrt(keep**2 * variance + (1.0 - keep**2) * spread**2)
+            self._axial_memory.append((fit.arc_lengths[c], keep * ratio, sd))
 
     def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
@@ -1076,6 +1155,13 @@ class ContactObserver(LinearizationReuse):
         except np.linalg.LinAlgError:
             return np.full_like(normal_matrix, np.inf)
 
+    @staticmethod
+    def _contact_points(fit: Fit) -> np.ndarray | None:
+        """The fit's contact positions (n_c, 3) [m], if it has them."""
+        if fit.positions is None and fit.configuration is not None and fit.arc_lengths:
+            fit.positions = fit.configuration.positions(np.array(fit.arc_lengths))
+        return fit.positions
+
     def _report(self, context, fit: Fit, iterations: int, elapsed: float) -> ContactEstimate:  # noqa: ANN001
         n_c = len(fit.arc_lengths)
         dof = self._dof(context, n_c)
@@ -1112,9 +1198,7 @@ class ContactObserver(LinearizationReuse):
                 status, message = EstimateStatus.OK, ""
         covariance = self._fit_covariance(fit)
         contacts = []
-        positions = fit.positions
-        if positions is None and fit.configuration is not None and n_c:
-            positions = fit.configuration.positions(np.array(fit.arc_lengths))
+        positions = self._contact_points(fit)
         if positions is not None and n_c:
             for c in range(n_c):
                 contacts.append(

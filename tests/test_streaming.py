@@ -415,3 +415,46 @@ def test_kink_is_not_taken_after_a_jump(seed):
         assert estimate.status is EstimateStatus.OK, estimate.message
     (contact,) = estimate.contacts
     assert abs(contact.arc_length - 0.11242) < 5e-3, f"contact at {1e3 * contact.arc_length} mm"
+
+
+def test_changed_friction_state_is_forgotten():
+    # A contact that starts to slide the other way flips its axial part. Where the data see
+    # it (FBG), the remembered ratio fails the innovation test and is dropped: the frame is
+    # estimated as if nothing were remembered (without the test, half the flip was lost).
+    catheter = presets.yaftian()
+    from tests.scenarios import fine_solver, tip_force
+
+    solver = fine_solver(catheter)
+    ratios = [0.2, 0.2, 0.2, 0.2, -0.25]
+    tensions = [[0.5, 0.0]] * len(ratios)
+    contacts = [
+        [(catheter.length, tip_force(solver, t, np.array([-1.0, 0.0, r]), 0.3))]
+        for t, r in zip(tensions, ratios, strict=True)
+    ]
+    frames = prb_stream(
+        catheter, tensions, contacts, np.random.default_rng(2), positions=False, curvatures=True
+    )
+
+    def run(memory: float) -> tuple[np.ndarray, np.ndarray]:
+        observer = ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], axial_memory=memory
+        )
+        return _axial_ratios(observer, frames)
+
+    (static, static_sd), (remembered, remembered_sd) = run(0.0), run(10.0)
+    assert remembered_sd[3] < static_sd[3]  # the memory was in use before the flip
+    assert abs(static[4] + 0.25) < 3 * static_sd[4]
+    assert abs(remembered[4] - static[4]) < 0.25 * static_sd[4]
+
+
+def test_remembered_prior_is_continuous_in_the_location():
+    # A location moves during a Gauss-Newton fit: a prior that jumped where it leaves the
+    # remembered contact made a body-contact fit oscillate until it ran out of iterations.
+    observer = ContactObserver(long_catheter(), max_contacts=2)
+    observer._axial_memory = [(0.06, 0.2, 0.05)]  # noqa: SLF001 (the state under test)
+    spread = observer.friction_coefficient / np.sqrt(3.0)
+    places = 0.06 + np.linspace(0.0, 3.0 * observer.merge_distance, 3001)
+    priors = np.array([observer._ratio_prior(s) for s in places])  # noqa: SLF001
+    np.testing.assert_allclose(priors[0], [0.2, 0.05])
+    np.testing.assert_allclose(priors[-1], [0.0, spread])
+    assert np.max(np.abs(np.diff(priors, axis=0))) < 2e-3
