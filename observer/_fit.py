@@ -51,6 +51,7 @@ class Fit:
     positions: np.ndarray | None = None  # contact positions (n_c, 3), cached [m]
     tangents: np.ndarray | None = None  # backbone tangents at the contacts (n_c, 3)
     covariance: np.ndarray | None = None  # inverse of normal_matrix, once computed
+    axial_ratios: list | None = None  # per contact (axial/lateral, its variance), once computed
 
 
 @dataclass

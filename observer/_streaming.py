@@ -15,6 +15,7 @@ sensitivities) for a second fit, then a relinearization, then the full Gauss-New
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -557,6 +558,7 @@ def _loads_close(theta: np.ndarray, reference: np.ndarray, n_contacts: int) -> b
 
 def _prior_holds(old: np.ndarray, new: np.ndarray, tangent: np.ndarray) -> bool:
     """Whether a prior linearized at force ``old`` holds at ``new`` (same lateral, nearly)."""
-    lateral_old = max(float(np.linalg.norm(old - (old @ tangent) * tangent)), AXIAL_PRIOR_FLOOR)
-    lateral_new = max(float(np.linalg.norm(new - (new @ tangent) * tangent)), AXIAL_PRIOR_FLOOR)
+    old_axial, new_axial = float(old @ tangent), float(new @ tangent)
+    lateral_old = max(math.sqrt(max(float(old @ old) - old_axial**2, 0.0)), AXIAL_PRIOR_FLOOR)
+    lateral_new = max(math.sqrt(max(float(new @ new) - new_axial**2, 0.0)), AXIAL_PRIOR_FLOOR)
     return abs(lateral_new / lateral_old - 1.0) <= _PRIOR_TOLERANCE

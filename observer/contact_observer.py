@@ -801,66 +801,68 @@ class ContactObserver(LinearizationReuse):
         when z^2 exceeds the chi-square quantile of 1 degree of freedom at ``confidence``.
         """
         stale: set[int] = set()
-        if not self._axial_memory or fit.failed or fit.tangents is None or not fit.arc_lengths:
+        if not self._axial_memory or fit.failed:
             return stale
-        covariance = self._fit_covariance(fit)
-        points = self._contact_points(fit) if self.surfaces else None
-        for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
-            k, _ = self._memory_of(fit.arc_lengths[c])
-            if k is None or (points is not None and self._surface_of(points[c]) is not None):
-                continue  # nothing remembered, or a known surface's cone (no axial prior)
-            mean, sd = self._ratio_prior(fit.arc_lengths[c])
-            ratio, variance = self._axial_ratio(
-                force, tangent, covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
-            )
-            if ratio is None or not variance > 0.0:
-                continue
-            precision, prior = 1.0 / variance, 1.0 / sd**2
+        for s, ratio in zip(fit.arc_lengths, self._axial_ratios(fit), strict=True):
+            k, _ = self._memory_of(s)
+            if k is None or ratio is None or not ratio[1] > 0.0:
+                continue  # nothing remembered, no axial prior, or nothing known
+            mean, sd = self._ratio_prior(s)
+            precision, prior = 1.0 / ratio[1], 1.0 / sd**2
             data = precision - prior
             if data <= 1e-3 * prior:
                 continue  # the data do not see the axial force: nothing to contradict
-            if (ratio - mean) ** 2 * precision * prior / data > self._threshold(1):
+            if (ratio[0] - mean) ** 2 * precision * prior / data > self._threshold(1):
                 stale.add(k)
         return stale
 
-    @staticmethod
-    def _axial_ratio(force, tangent, block) -> tuple[float | None, float]:  # noqa: ANN001
-        """Axial-to-lateral ratio of a force and its variance (delta method) [-], [-]."""
-        axial = float(force @ tangent)
-        across = force - axial * tangent
-        lateral = math.sqrt(float(across @ across))
-        if lateral < AXIAL_PRIOR_FLOOR:
-            return None, math.inf
-        ratio = axial / lateral
-        gradient = (tangent - (ratio / lateral) * across) / lateral
-        return ratio, float(gradient @ block @ gradient)
+    def _axial_ratios(self, fit: Fit) -> list[tuple[float, float] | None]:
+        """Per contact, the axial-to-lateral force ratio and its variance [-], [-].
+
+        The ratio r = f . t / |f_perp|; its variance by the delta method with the force
+        covariance (dr/df = (t - r n) / |f_perp|, n the lateral direction). ``None`` for a
+        contact on a known surface (no axial prior) or with a vanishing lateral force.
+        Computed once per fit.
+        """
+        if fit.axial_ratios is not None:
+            return fit.axial_ratios
+        ratios: list[tuple[float, float] | None] = [None] * len(fit.arc_lengths)
+        points = self._contact_points(fit)
+        if fit.tangents is not None and points is not None:
+            covariance = self._fit_covariance(fit)
+            for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
+                if self._surface_of(points[c]) is not None:
+                    continue  # a known surface has its own cone, and no axial prior
+                axial = float(force @ tangent)
+                across = force - axial * tangent
+                lateral = math.sqrt(float(across @ across))
+                if lateral < AXIAL_PRIOR_FLOOR:
+                    continue
+                ratio = axial / lateral
+                gradient = (tangent - (ratio / lateral) * across) / lateral
+                block = covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
+                ratios[c] = (ratio, float(gradient @ block @ gradient))
+        fit.axial_ratios = ratios
+        return ratios
 
     def _remember_axial(self, fit: Fit, status: EstimateStatus) -> None:
         """The next frame's axial prior from this frame's estimate (see ``axial_memory``).
 
-        The ratio r = f . t / |f_perp| and its variance, by the delta method with the force
-        covariance (dr/df = (t - r n) / |f_perp|, n the lateral direction), then one step of
-        the random walk.
+        Each contact's ratio and its variance (:meth:`_axial_ratios`), one step of the random
+        walk on.
         """
         self._axial_memory = []
-        if status != EstimateStatus.OK or not self.axial_memory or fit.tangents is None:
+        if status != EstimateStatus.OK or not self.axial_memory:
             return
         mu = self.friction_coefficient
         spread = mu / math.sqrt(3.0)
         keep = math.exp(-1.0 / self.axial_memory)
-        covariance = self._fit_covariance(fit)
-        points = self._contact_points(fit)
-        for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
-            if points is None or self._surface_of(points[c]) is not None:
-                continue  # a known surface has its own cone: no axial prior to carry
-            block = covariance[4 * c : 4 * c + 3, 4 * c : 4 * c + 3]
-            ratio, variance = self._axial_ratio(force, tangent, block)
-            if ratio is None or not math.isfinite(variance):
+        for s, ratio in zip(fit.arc_lengths, self._axial_ratios(fit), strict=True):
+            if ratio is None or not math.isfinite(ratio[1]):
                 continue
-            ratio = min(max(ratio, -mu), mu)
-            variance = min(variance, spread**2)
+            variance = min(ratio[1], spread**2)
             sd = math.sqrt(keep**2 * variance + (1.0 - keep**2) * spread**2)
-            self._axial_memory.append((fit.arc_lengths[c], keep * ratio, sd))
+            self._axial_memory.append((s, keep * min(max(ratio[0], -mu), mu), sd))
 
     def _refine_exact(self, context, fit: Fit) -> Fit:  # noqa: ANN001
         """The exact-cone NLP from a converged Gauss-Newton fit; covariance at its solution."""
