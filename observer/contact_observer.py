@@ -425,11 +425,10 @@ class ContactObserver(LinearizationReuse):
         estimate = self._report(context, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
         self._remember_axial(fit, estimate.status)
-        if linearized:
+        if linearized or (not fit.failed and fit.converged):
             self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
-        elif not fit.failed and fit.converged:
-            self._state = State(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
-            if self._reuse_allowed and fit.linearization is not None:
+            # (A reused linearization has kept its anchors already.)
+            if not linearized and self._reuse_allowed and fit.linearization is not None:
                 self._keep_anchor(self._make_anchor(context.model, fit.linearization, fit))
         else:
             self._state = None  # do not warm-start from a failed frame
