@@ -12,7 +12,7 @@ Printed per row: the statuses, how often the number of contacts is right, and ov
 where it is: the lateral force error relative to the force (median and largest), the median
 location error relative to the length, and the NEES per degree of freedom of the forces.
 
-Usage: ``python benchmarks/robustness.py [--frames 6] [--seed 9]`` (about 10 minutes).
+Usage: ``python benchmarks/robustness.py [--frames 6] [--seed 9]`` (about 3 minutes on one core).
 """
 
 from __future__ import annotations
