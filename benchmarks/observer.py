@@ -7,9 +7,10 @@ the observer's PRB chain) read through simulated sensors (``tests/scenarios.py``
 RMS over contacts and frames. NEES = normalized squared force error per degree of freedom.
 "lat sd" = the lateral standard deviation the estimate claims (RMS of its covariance across
 the tangent): where it exceeds the goal, the data cannot do better. The observer runs with
-its defaults (axial prior on); rows marked "no axial prior" show plain constrained least
-squares, and the noise-free rows show the estimator exact without the prior and the prior's
-pull with it.
+its defaults (axial prior on, carried from frame to frame by ``axial_memory``); rows marked
+"no temporal prior" fit each frame on its own, rows marked "no axial prior" show plain
+constrained least squares, and the noise-free rows show the estimator exact without the prior
+and the prior's pull with it.
 
 Streaming speed is measured with the default reuse of linearizations and with full fits of
 every frame ("reused%": frames fitted on a reused linearization; "iter": Gauss-Newton
