@@ -761,34 +761,31 @@ class ContactObserver(LinearizationReuse):
                 values.append((axial - mean * lateral) / sigma)
         return (np.array(rows) if rows else np.zeros((0, n_p))), np.array(values)
 
-    def _memory_of(self, arc_length: float) -> tuple[int | None, float]:
-        """The remembered contact nearest to ``arc_length`` (index), and how much it counts.
+    def _remembered(self, arc_length: float) -> tuple[int | None, float, float]:
+        """The remembered contact nearest to ``arc_length`` (index), and the prior it gives.
 
-        A contact is the remembered one if it stayed put: the weight w falls from 1 with the
-        distance d as exp(-2 (d / merge_distance)^2), and is cut to 0 beyond twice the merge
-        distance (w = 3e-4 there). Smooth in the location, the prior does not jump while a
-        location moves in a Gauss-Newton fit.
+        A contact is the remembered one if it stayed put: the remembered mean and standard
+        deviation of its ratio are blended with the cone's spread (mean 0, standard deviation
+        mu / sqrt(3)) by a weight w that falls from 1 with the distance d as
+        exp(-2 (d / merge_distance)^2), cut to 0 beyond twice the merge distance (w = 3e-4
+        there). Smooth in the location, the prior does not jump while a location moves in a
+        Gauss-Newton fit. Index ``None``: nothing remembered there, the cone's spread.
         """
+        spread = self.friction_coefficient / math.sqrt(3.0)
         best, nearest = 2.0 * self.merge_distance, None
         for k, (s, _, _) in enumerate(self._axial_memory):
             if abs(s - arc_length) < best:
                 best, nearest = abs(s - arc_length), k
         if nearest is None:
-            return None, 0.0
-        return nearest, math.exp(-2.0 * (best / self.merge_distance) ** 2)
+            return None, 0.0, spread
+        weight = math.exp(-2.0 * (best / self.merge_distance) ** 2)
+        _, mean, sd = self._axial_memory[nearest]
+        return nearest, weight * mean, math.sqrt(weight * sd**2 + (1.0 - weight) * spread**2)
 
     def _ratio_prior(self, arc_length: float) -> tuple[float, float]:
-        """Mean and standard deviation of the axial-to-lateral force ratio of a contact [-].
-
-        The remembered ones (``axial_memory``), blended by :meth:`_memory_of`'s weight with
-        the cone's spread (mean 0, standard deviation mu / sqrt(3)).
-        """
-        spread = self.friction_coefficient / math.sqrt(3.0)
-        k, weight = self._memory_of(arc_length)
-        if k is None:
-            return 0.0, spread
-        _, mean, sd = self._axial_memory[k]
-        return weight * mean, math.sqrt(weight * sd**2 + (1.0 - weight) * spread**2)
+        """Mean and sd of a contact's axial-to-lateral ratio prior [-] (:meth:`_remembered`)."""
+        _, mean, sd = self._remembered(arc_length)
+        return mean, sd
 
     def _stale_memory(self, fit: Fit) -> set[int]:
         """Remembered friction states that this frame's data contradict (indices).
@@ -803,10 +800,9 @@ class ContactObserver(LinearizationReuse):
         if not self._axial_memory or fit.failed:
             return stale
         for s, ratio in zip(fit.arc_lengths, self._axial_ratios(fit), strict=True):
-            k, _ = self._memory_of(s)
+            k, mean, sd = self._remembered(s)
             if k is None or ratio is None or not ratio[1] > 0.0:
                 continue  # nothing remembered, no axial prior, or nothing known
-            mean, sd = self._ratio_prior(s)
             precision, prior = 1.0 / ratio[1], 1.0 / sd**2
             data = precision - prior
             if data <= 1e-3 * prior:
