@@ -155,8 +155,8 @@ class PRBChain:
         self.tendon_angle_rates = np.zeros((n_t, n))
         self.tendon_friction = np.array([t.friction_coefficient for t in tendons], dtype=float)
         for j, tendon in enumerate(tendons):
-            anchor = self.catheter.length if tendon.anchor is None else tendon.anchor
-            self.tendon_crosses[j] = self.segment_bounds[1:] <= anchor + tol
+            assert tendon.anchor is not None  # Catheter resolves it to an arc length
+            self.tendon_crosses[j] = self.segment_bounds[1:] <= tendon.anchor + tol
             angle = tendon.angle_at(self.joint_arc_lengths)
             self.tendon_offsets[j, :, 0] = tendon.offset * np.cos(angle)
             self.tendon_offsets[j, :, 1] = tendon.offset * np.sin(angle)

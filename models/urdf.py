@@ -117,7 +117,8 @@ def chain_to_urdf(chain: PRBChain) -> str:
     out.append(f'    <origin xyz="{_xyz(0.0, 0.0, chain.link_lengths[last])}" rpy="0 0 0"/>\n')
     out.append('  </joint>\n  <link name="tip"/>\n')
     for j, tendon in enumerate(catheter.tendons):
-        anchor = catheter.length if tendon.anchor is None else tendon.anchor
+        anchor = tendon.anchor
+        assert anchor is not None  # Catheter resolves it to an arc length
         link = int(chain.link_index(anchor))
         along = anchor - chain.joint_arc_lengths[link]
         angle = float(tendon.angle_at(anchor))
