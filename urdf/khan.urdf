@@ -16,7 +16,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_0_x"/>
+  <link name="link_0_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_0_y" type="revolute">
     <parent link="link_0_x"/>
     <child link="link_0_y"/>
@@ -24,7 +30,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_0_y"/>
+  <link name="link_0_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_0_z" type="revolute">
     <parent link="link_0_y"/>
     <child link="link_0"/>
@@ -51,7 +63,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_1_x"/>
+  <link name="link_1_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_1_y" type="revolute">
     <parent link="link_1_x"/>
     <child link="link_1_y"/>
@@ -59,7 +77,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_1_y"/>
+  <link name="link_1_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_1_z" type="revolute">
     <parent link="link_1_y"/>
     <child link="link_1"/>
@@ -86,7 +110,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_2_x"/>
+  <link name="link_2_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_2_y" type="revolute">
     <parent link="link_2_x"/>
     <child link="link_2_y"/>
@@ -94,7 +124,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_2_y"/>
+  <link name="link_2_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_2_z" type="revolute">
     <parent link="link_2_y"/>
     <child link="link_2"/>
@@ -121,7 +157,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_3_x"/>
+  <link name="link_3_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_3_y" type="revolute">
     <parent link="link_3_x"/>
     <child link="link_3_y"/>
@@ -129,7 +171,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_3_y"/>
+  <link name="link_3_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_3_z" type="revolute">
     <parent link="link_3_y"/>
     <child link="link_3"/>
@@ -156,7 +204,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_4_x"/>
+  <link name="link_4_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_4_y" type="revolute">
     <parent link="link_4_x"/>
     <child link="link_4_y"/>
@@ -164,7 +218,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_4_y"/>
+  <link name="link_4_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_4_z" type="revolute">
     <parent link="link_4_y"/>
     <child link="link_4"/>
@@ -191,7 +251,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_5_x"/>
+  <link name="link_5_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_5_y" type="revolute">
     <parent link="link_5_x"/>
     <child link="link_5_y"/>
@@ -199,7 +265,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_5_y"/>
+  <link name="link_5_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_5_z" type="revolute">
     <parent link="link_5_y"/>
     <child link="link_5"/>
@@ -226,7 +298,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_6_x"/>
+  <link name="link_6_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_6_y" type="revolute">
     <parent link="link_6_x"/>
     <child link="link_6_y"/>
@@ -234,7 +312,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_6_y"/>
+  <link name="link_6_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_6_z" type="revolute">
     <parent link="link_6_y"/>
     <child link="link_6"/>
@@ -261,7 +345,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_7_x"/>
+  <link name="link_7_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_7_y" type="revolute">
     <parent link="link_7_x"/>
     <child link="link_7_y"/>
@@ -269,7 +359,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_7_y"/>
+  <link name="link_7_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_7_z" type="revolute">
     <parent link="link_7_y"/>
     <child link="link_7"/>
@@ -296,7 +392,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_8_x"/>
+  <link name="link_8_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_8_y" type="revolute">
     <parent link="link_8_x"/>
     <child link="link_8_y"/>
@@ -304,7 +406,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_8_y"/>
+  <link name="link_8_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_8_z" type="revolute">
     <parent link="link_8_y"/>
     <child link="link_8"/>
@@ -331,7 +439,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_9_x"/>
+  <link name="link_9_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_9_y" type="revolute">
     <parent link="link_9_x"/>
     <child link="link_9_y"/>
@@ -339,7 +453,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_9_y"/>
+  <link name="link_9_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_9_z" type="revolute">
     <parent link="link_9_y"/>
     <child link="link_9"/>
@@ -366,7 +486,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_10_x"/>
+  <link name="link_10_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_10_y" type="revolute">
     <parent link="link_10_x"/>
     <child link="link_10_y"/>
@@ -374,7 +500,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_10_y"/>
+  <link name="link_10_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_10_z" type="revolute">
     <parent link="link_10_y"/>
     <child link="link_10"/>
@@ -401,7 +533,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_11_x"/>
+  <link name="link_11_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_11_y" type="revolute">
     <parent link="link_11_x"/>
     <child link="link_11_y"/>
@@ -409,7 +547,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_11_y"/>
+  <link name="link_11_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_11_z" type="revolute">
     <parent link="link_11_y"/>
     <child link="link_11"/>
@@ -436,7 +580,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_12_x"/>
+  <link name="link_12_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_12_y" type="revolute">
     <parent link="link_12_x"/>
     <child link="link_12_y"/>
@@ -444,7 +594,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_12_y"/>
+  <link name="link_12_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_12_z" type="revolute">
     <parent link="link_12_y"/>
     <child link="link_12"/>
@@ -471,7 +627,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_13_x"/>
+  <link name="link_13_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_13_y" type="revolute">
     <parent link="link_13_x"/>
     <child link="link_13_y"/>
@@ -479,7 +641,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_13_y"/>
+  <link name="link_13_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_13_z" type="revolute">
     <parent link="link_13_y"/>
     <child link="link_13"/>
@@ -506,7 +674,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_14_x"/>
+  <link name="link_14_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_14_y" type="revolute">
     <parent link="link_14_x"/>
     <child link="link_14_y"/>
@@ -514,7 +688,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_14_y"/>
+  <link name="link_14_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_14_z" type="revolute">
     <parent link="link_14_y"/>
     <child link="link_14"/>
@@ -541,7 +721,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_15_x"/>
+  <link name="link_15_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_15_y" type="revolute">
     <parent link="link_15_x"/>
     <child link="link_15_y"/>
@@ -549,7 +735,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_15_y"/>
+  <link name="link_15_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_15_z" type="revolute">
     <parent link="link_15_y"/>
     <child link="link_15"/>
@@ -576,7 +768,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_16_x"/>
+  <link name="link_16_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_16_y" type="revolute">
     <parent link="link_16_x"/>
     <child link="link_16_y"/>
@@ -584,7 +782,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_16_y"/>
+  <link name="link_16_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_16_z" type="revolute">
     <parent link="link_16_y"/>
     <child link="link_16"/>
@@ -611,7 +815,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_17_x"/>
+  <link name="link_17_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_17_y" type="revolute">
     <parent link="link_17_x"/>
     <child link="link_17_y"/>
@@ -619,7 +829,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_17_y"/>
+  <link name="link_17_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_17_z" type="revolute">
     <parent link="link_17_y"/>
     <child link="link_17"/>
@@ -646,7 +862,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_18_x"/>
+  <link name="link_18_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_18_y" type="revolute">
     <parent link="link_18_x"/>
     <child link="link_18_y"/>
@@ -654,7 +876,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_18_y"/>
+  <link name="link_18_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_18_z" type="revolute">
     <parent link="link_18_y"/>
     <child link="link_18"/>
@@ -681,7 +909,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_19_x"/>
+  <link name="link_19_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_19_y" type="revolute">
     <parent link="link_19_x"/>
     <child link="link_19_y"/>
@@ -689,7 +923,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_19_y"/>
+  <link name="link_19_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_19_z" type="revolute">
     <parent link="link_19_y"/>
     <child link="link_19"/>
@@ -716,7 +956,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_20_x"/>
+  <link name="link_20_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_20_y" type="revolute">
     <parent link="link_20_x"/>
     <child link="link_20_y"/>
@@ -724,7 +970,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_20_y"/>
+  <link name="link_20_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_20_z" type="revolute">
     <parent link="link_20_y"/>
     <child link="link_20"/>
@@ -751,7 +1003,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_21_x"/>
+  <link name="link_21_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_21_y" type="revolute">
     <parent link="link_21_x"/>
     <child link="link_21_y"/>
@@ -759,7 +1017,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_21_y"/>
+  <link name="link_21_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_21_z" type="revolute">
     <parent link="link_21_y"/>
     <child link="link_21"/>
@@ -786,7 +1050,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_22_x"/>
+  <link name="link_22_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_22_y" type="revolute">
     <parent link="link_22_x"/>
     <child link="link_22_y"/>
@@ -794,7 +1064,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_22_y"/>
+  <link name="link_22_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_22_z" type="revolute">
     <parent link="link_22_y"/>
     <child link="link_22"/>
@@ -821,7 +1097,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_23_x"/>
+  <link name="link_23_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_23_y" type="revolute">
     <parent link="link_23_x"/>
     <child link="link_23_y"/>
@@ -829,7 +1111,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_23_y"/>
+  <link name="link_23_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_23_z" type="revolute">
     <parent link="link_23_y"/>
     <child link="link_23"/>
@@ -856,7 +1144,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_24_x"/>
+  <link name="link_24_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_24_y" type="revolute">
     <parent link="link_24_x"/>
     <child link="link_24_y"/>
@@ -864,7 +1158,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_24_y"/>
+  <link name="link_24_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_24_z" type="revolute">
     <parent link="link_24_y"/>
     <child link="link_24"/>
@@ -891,7 +1191,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_25_x"/>
+  <link name="link_25_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_25_y" type="revolute">
     <parent link="link_25_x"/>
     <child link="link_25_y"/>
@@ -899,7 +1205,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_25_y"/>
+  <link name="link_25_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_25_z" type="revolute">
     <parent link="link_25_y"/>
     <child link="link_25"/>
@@ -926,7 +1238,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_26_x"/>
+  <link name="link_26_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_26_y" type="revolute">
     <parent link="link_26_x"/>
     <child link="link_26_y"/>
@@ -934,7 +1252,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_26_y"/>
+  <link name="link_26_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_26_z" type="revolute">
     <parent link="link_26_y"/>
     <child link="link_26"/>
@@ -961,7 +1285,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_27_x"/>
+  <link name="link_27_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_27_y" type="revolute">
     <parent link="link_27_x"/>
     <child link="link_27_y"/>
@@ -969,7 +1299,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_27_y"/>
+  <link name="link_27_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_27_z" type="revolute">
     <parent link="link_27_y"/>
     <child link="link_27"/>
@@ -996,7 +1332,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_28_x"/>
+  <link name="link_28_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_28_y" type="revolute">
     <parent link="link_28_x"/>
     <child link="link_28_y"/>
@@ -1004,7 +1346,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_28_y"/>
+  <link name="link_28_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_28_z" type="revolute">
     <parent link="link_28_y"/>
     <child link="link_28"/>
@@ -1031,7 +1379,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_29_x"/>
+  <link name="link_29_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_29_y" type="revolute">
     <parent link="link_29_x"/>
     <child link="link_29_y"/>
@@ -1039,7 +1393,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_29_y"/>
+  <link name="link_29_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_29_z" type="revolute">
     <parent link="link_29_y"/>
     <child link="link_29"/>
@@ -1066,7 +1426,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_30_x"/>
+  <link name="link_30_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_30_y" type="revolute">
     <parent link="link_30_x"/>
     <child link="link_30_y"/>
@@ -1074,7 +1440,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_30_y"/>
+  <link name="link_30_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_30_z" type="revolute">
     <parent link="link_30_y"/>
     <child link="link_30"/>
@@ -1101,7 +1473,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_31_x"/>
+  <link name="link_31_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_31_y" type="revolute">
     <parent link="link_31_x"/>
     <child link="link_31_y"/>
@@ -1109,7 +1487,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_31_y"/>
+  <link name="link_31_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_31_z" type="revolute">
     <parent link="link_31_y"/>
     <child link="link_31"/>
@@ -1136,7 +1520,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_32_x"/>
+  <link name="link_32_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_32_y" type="revolute">
     <parent link="link_32_x"/>
     <child link="link_32_y"/>
@@ -1144,7 +1534,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_32_y"/>
+  <link name="link_32_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_32_z" type="revolute">
     <parent link="link_32_y"/>
     <child link="link_32"/>
@@ -1171,7 +1567,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_33_x"/>
+  <link name="link_33_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_33_y" type="revolute">
     <parent link="link_33_x"/>
     <child link="link_33_y"/>
@@ -1179,7 +1581,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_33_y"/>
+  <link name="link_33_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_33_z" type="revolute">
     <parent link="link_33_y"/>
     <child link="link_33"/>
@@ -1206,7 +1614,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_34_x"/>
+  <link name="link_34_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_34_y" type="revolute">
     <parent link="link_34_x"/>
     <child link="link_34_y"/>
@@ -1214,7 +1628,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_34_y"/>
+  <link name="link_34_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_34_z" type="revolute">
     <parent link="link_34_y"/>
     <child link="link_34"/>
@@ -1241,7 +1661,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_35_x"/>
+  <link name="link_35_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_35_y" type="revolute">
     <parent link="link_35_x"/>
     <child link="link_35_y"/>
@@ -1249,7 +1675,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_35_y"/>
+  <link name="link_35_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_35_z" type="revolute">
     <parent link="link_35_y"/>
     <child link="link_35"/>
@@ -1276,7 +1708,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_36_x"/>
+  <link name="link_36_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_36_y" type="revolute">
     <parent link="link_36_x"/>
     <child link="link_36_y"/>
@@ -1284,7 +1722,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_36_y"/>
+  <link name="link_36_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_36_z" type="revolute">
     <parent link="link_36_y"/>
     <child link="link_36"/>
@@ -1311,7 +1755,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_37_x"/>
+  <link name="link_37_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_37_y" type="revolute">
     <parent link="link_37_x"/>
     <child link="link_37_y"/>
@@ -1319,7 +1769,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_37_y"/>
+  <link name="link_37_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_37_z" type="revolute">
     <parent link="link_37_y"/>
     <child link="link_37"/>
@@ -1346,7 +1802,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_38_x"/>
+  <link name="link_38_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_38_y" type="revolute">
     <parent link="link_38_x"/>
     <child link="link_38_y"/>
@@ -1354,7 +1816,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_38_y"/>
+  <link name="link_38_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_38_z" type="revolute">
     <parent link="link_38_y"/>
     <child link="link_38"/>
@@ -1381,7 +1849,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_39_x"/>
+  <link name="link_39_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_39_y" type="revolute">
     <parent link="link_39_x"/>
     <child link="link_39_y"/>
@@ -1389,7 +1863,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_39_y"/>
+  <link name="link_39_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_39_z" type="revolute">
     <parent link="link_39_y"/>
     <child link="link_39"/>
@@ -1416,7 +1896,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_40_x"/>
+  <link name="link_40_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_40_y" type="revolute">
     <parent link="link_40_x"/>
     <child link="link_40_y"/>
@@ -1424,7 +1910,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_40_y"/>
+  <link name="link_40_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_40_z" type="revolute">
     <parent link="link_40_y"/>
     <child link="link_40"/>
@@ -1451,7 +1943,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_41_x"/>
+  <link name="link_41_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_41_y" type="revolute">
     <parent link="link_41_x"/>
     <child link="link_41_y"/>
@@ -1459,7 +1957,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_41_y"/>
+  <link name="link_41_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_41_z" type="revolute">
     <parent link="link_41_y"/>
     <child link="link_41"/>
@@ -1486,7 +1990,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_42_x"/>
+  <link name="link_42_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_42_y" type="revolute">
     <parent link="link_42_x"/>
     <child link="link_42_y"/>
@@ -1494,7 +2004,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_42_y"/>
+  <link name="link_42_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_42_z" type="revolute">
     <parent link="link_42_y"/>
     <child link="link_42"/>
@@ -1521,7 +2037,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_43_x"/>
+  <link name="link_43_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_43_y" type="revolute">
     <parent link="link_43_x"/>
     <child link="link_43_y"/>
@@ -1529,7 +2051,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_43_y"/>
+  <link name="link_43_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_43_z" type="revolute">
     <parent link="link_43_y"/>
     <child link="link_43"/>
@@ -1556,7 +2084,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_44_x"/>
+  <link name="link_44_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_44_y" type="revolute">
     <parent link="link_44_x"/>
     <child link="link_44_y"/>
@@ -1564,7 +2098,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_44_y"/>
+  <link name="link_44_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_44_z" type="revolute">
     <parent link="link_44_y"/>
     <child link="link_44"/>
@@ -1591,7 +2131,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_45_x"/>
+  <link name="link_45_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_45_y" type="revolute">
     <parent link="link_45_x"/>
     <child link="link_45_y"/>
@@ -1599,7 +2145,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_45_y"/>
+  <link name="link_45_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_45_z" type="revolute">
     <parent link="link_45_y"/>
     <child link="link_45"/>
@@ -1626,7 +2178,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_46_x"/>
+  <link name="link_46_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_46_y" type="revolute">
     <parent link="link_46_x"/>
     <child link="link_46_y"/>
@@ -1634,7 +2192,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_46_y"/>
+  <link name="link_46_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_46_z" type="revolute">
     <parent link="link_46_y"/>
     <child link="link_46"/>
@@ -1661,7 +2225,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_47_x"/>
+  <link name="link_47_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_47_y" type="revolute">
     <parent link="link_47_x"/>
     <child link="link_47_y"/>
@@ -1669,7 +2239,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_47_y"/>
+  <link name="link_47_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_47_z" type="revolute">
     <parent link="link_47_y"/>
     <child link="link_47"/>
@@ -1696,7 +2272,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_48_x"/>
+  <link name="link_48_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_48_y" type="revolute">
     <parent link="link_48_x"/>
     <child link="link_48_y"/>
@@ -1704,7 +2286,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_48_y"/>
+  <link name="link_48_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_48_z" type="revolute">
     <parent link="link_48_y"/>
     <child link="link_48"/>
@@ -1731,7 +2319,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_49_x"/>
+  <link name="link_49_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_49_y" type="revolute">
     <parent link="link_49_x"/>
     <child link="link_49_y"/>
@@ -1739,7 +2333,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_49_y"/>
+  <link name="link_49_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_49_z" type="revolute">
     <parent link="link_49_y"/>
     <child link="link_49"/>

@@ -17,7 +17,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_0_x"/>
+  <link name="link_0_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_0_y" type="revolute">
     <parent link="link_0_x"/>
     <child link="link_0_y"/>
@@ -25,7 +31,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_0_y"/>
+  <link name="link_0_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_0_z" type="revolute">
     <parent link="link_0_y"/>
     <child link="link_0"/>
@@ -52,7 +64,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_1_x"/>
+  <link name="link_1_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_1_y" type="revolute">
     <parent link="link_1_x"/>
     <child link="link_1_y"/>
@@ -60,7 +78,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_1_y"/>
+  <link name="link_1_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_1_z" type="revolute">
     <parent link="link_1_y"/>
     <child link="link_1"/>
@@ -87,7 +111,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_2_x"/>
+  <link name="link_2_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_2_y" type="revolute">
     <parent link="link_2_x"/>
     <child link="link_2_y"/>
@@ -95,7 +125,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_2_y"/>
+  <link name="link_2_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_2_z" type="revolute">
     <parent link="link_2_y"/>
     <child link="link_2"/>
@@ -122,7 +158,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_3_x"/>
+  <link name="link_3_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_3_y" type="revolute">
     <parent link="link_3_x"/>
     <child link="link_3_y"/>
@@ -130,7 +172,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_3_y"/>
+  <link name="link_3_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_3_z" type="revolute">
     <parent link="link_3_y"/>
     <child link="link_3"/>
@@ -157,7 +205,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_4_x"/>
+  <link name="link_4_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_4_y" type="revolute">
     <parent link="link_4_x"/>
     <child link="link_4_y"/>
@@ -165,7 +219,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_4_y"/>
+  <link name="link_4_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_4_z" type="revolute">
     <parent link="link_4_y"/>
     <child link="link_4"/>
@@ -192,7 +252,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_5_x"/>
+  <link name="link_5_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_5_y" type="revolute">
     <parent link="link_5_x"/>
     <child link="link_5_y"/>
@@ -200,7 +266,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_5_y"/>
+  <link name="link_5_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_5_z" type="revolute">
     <parent link="link_5_y"/>
     <child link="link_5"/>
@@ -227,7 +299,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_6_x"/>
+  <link name="link_6_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_6_y" type="revolute">
     <parent link="link_6_x"/>
     <child link="link_6_y"/>
@@ -235,7 +313,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_6_y"/>
+  <link name="link_6_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_6_z" type="revolute">
     <parent link="link_6_y"/>
     <child link="link_6"/>
@@ -262,7 +346,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_7_x"/>
+  <link name="link_7_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_7_y" type="revolute">
     <parent link="link_7_x"/>
     <child link="link_7_y"/>
@@ -270,7 +360,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_7_y"/>
+  <link name="link_7_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_7_z" type="revolute">
     <parent link="link_7_y"/>
     <child link="link_7"/>
@@ -297,7 +393,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_8_x"/>
+  <link name="link_8_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_8_y" type="revolute">
     <parent link="link_8_x"/>
     <child link="link_8_y"/>
@@ -305,7 +407,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_8_y"/>
+  <link name="link_8_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_8_z" type="revolute">
     <parent link="link_8_y"/>
     <child link="link_8"/>
@@ -332,7 +440,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_9_x"/>
+  <link name="link_9_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_9_y" type="revolute">
     <parent link="link_9_x"/>
     <child link="link_9_y"/>
@@ -340,7 +454,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_9_y"/>
+  <link name="link_9_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_9_z" type="revolute">
     <parent link="link_9_y"/>
     <child link="link_9"/>
@@ -367,7 +487,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_10_x"/>
+  <link name="link_10_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_10_y" type="revolute">
     <parent link="link_10_x"/>
     <child link="link_10_y"/>
@@ -375,7 +501,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_10_y"/>
+  <link name="link_10_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_10_z" type="revolute">
     <parent link="link_10_y"/>
     <child link="link_10"/>
@@ -402,7 +534,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_11_x"/>
+  <link name="link_11_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_11_y" type="revolute">
     <parent link="link_11_x"/>
     <child link="link_11_y"/>
@@ -410,7 +548,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_11_y"/>
+  <link name="link_11_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_11_z" type="revolute">
     <parent link="link_11_y"/>
     <child link="link_11"/>
@@ -437,7 +581,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_12_x"/>
+  <link name="link_12_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_12_y" type="revolute">
     <parent link="link_12_x"/>
     <child link="link_12_y"/>
@@ -445,7 +595,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_12_y"/>
+  <link name="link_12_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_12_z" type="revolute">
     <parent link="link_12_y"/>
     <child link="link_12"/>
@@ -472,7 +628,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_13_x"/>
+  <link name="link_13_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_13_y" type="revolute">
     <parent link="link_13_x"/>
     <child link="link_13_y"/>
@@ -480,7 +642,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_13_y"/>
+  <link name="link_13_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_13_z" type="revolute">
     <parent link="link_13_y"/>
     <child link="link_13"/>
@@ -507,7 +675,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_14_x"/>
+  <link name="link_14_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_14_y" type="revolute">
     <parent link="link_14_x"/>
     <child link="link_14_y"/>
@@ -515,7 +689,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_14_y"/>
+  <link name="link_14_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_14_z" type="revolute">
     <parent link="link_14_y"/>
     <child link="link_14"/>
@@ -542,7 +722,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_15_x"/>
+  <link name="link_15_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_15_y" type="revolute">
     <parent link="link_15_x"/>
     <child link="link_15_y"/>
@@ -550,7 +736,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_15_y"/>
+  <link name="link_15_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_15_z" type="revolute">
     <parent link="link_15_y"/>
     <child link="link_15"/>
@@ -577,7 +769,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_16_x"/>
+  <link name="link_16_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_16_y" type="revolute">
     <parent link="link_16_x"/>
     <child link="link_16_y"/>
@@ -585,7 +783,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_16_y"/>
+  <link name="link_16_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_16_z" type="revolute">
     <parent link="link_16_y"/>
     <child link="link_16"/>
@@ -612,7 +816,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_17_x"/>
+  <link name="link_17_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_17_y" type="revolute">
     <parent link="link_17_x"/>
     <child link="link_17_y"/>
@@ -620,7 +830,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_17_y"/>
+  <link name="link_17_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_17_z" type="revolute">
     <parent link="link_17_y"/>
     <child link="link_17"/>
@@ -647,7 +863,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_18_x"/>
+  <link name="link_18_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_18_y" type="revolute">
     <parent link="link_18_x"/>
     <child link="link_18_y"/>
@@ -655,7 +877,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_18_y"/>
+  <link name="link_18_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_18_z" type="revolute">
     <parent link="link_18_y"/>
     <child link="link_18"/>
@@ -682,7 +910,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_19_x"/>
+  <link name="link_19_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_19_y" type="revolute">
     <parent link="link_19_x"/>
     <child link="link_19_y"/>
@@ -690,7 +924,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_19_y"/>
+  <link name="link_19_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_19_z" type="revolute">
     <parent link="link_19_y"/>
     <child link="link_19"/>
@@ -717,7 +957,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_20_x"/>
+  <link name="link_20_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_20_y" type="revolute">
     <parent link="link_20_x"/>
     <child link="link_20_y"/>
@@ -725,7 +971,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_20_y"/>
+  <link name="link_20_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_20_z" type="revolute">
     <parent link="link_20_y"/>
     <child link="link_20"/>
@@ -752,7 +1004,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_21_x"/>
+  <link name="link_21_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_21_y" type="revolute">
     <parent link="link_21_x"/>
     <child link="link_21_y"/>
@@ -760,7 +1018,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_21_y"/>
+  <link name="link_21_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_21_z" type="revolute">
     <parent link="link_21_y"/>
     <child link="link_21"/>
@@ -787,7 +1051,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_22_x"/>
+  <link name="link_22_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_22_y" type="revolute">
     <parent link="link_22_x"/>
     <child link="link_22_y"/>
@@ -795,7 +1065,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_22_y"/>
+  <link name="link_22_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_22_z" type="revolute">
     <parent link="link_22_y"/>
     <child link="link_22"/>
@@ -822,7 +1098,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_23_x"/>
+  <link name="link_23_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_23_y" type="revolute">
     <parent link="link_23_x"/>
     <child link="link_23_y"/>
@@ -830,7 +1112,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_23_y"/>
+  <link name="link_23_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_23_z" type="revolute">
     <parent link="link_23_y"/>
     <child link="link_23"/>
@@ -857,7 +1145,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_24_x"/>
+  <link name="link_24_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_24_y" type="revolute">
     <parent link="link_24_x"/>
     <child link="link_24_y"/>
@@ -865,7 +1159,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_24_y"/>
+  <link name="link_24_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_24_z" type="revolute">
     <parent link="link_24_y"/>
     <child link="link_24"/>
@@ -892,7 +1192,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_25_x"/>
+  <link name="link_25_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_25_y" type="revolute">
     <parent link="link_25_x"/>
     <child link="link_25_y"/>
@@ -900,7 +1206,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_25_y"/>
+  <link name="link_25_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_25_z" type="revolute">
     <parent link="link_25_y"/>
     <child link="link_25"/>
@@ -927,7 +1239,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_26_x"/>
+  <link name="link_26_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_26_y" type="revolute">
     <parent link="link_26_x"/>
     <child link="link_26_y"/>
@@ -935,7 +1253,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_26_y"/>
+  <link name="link_26_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_26_z" type="revolute">
     <parent link="link_26_y"/>
     <child link="link_26"/>
@@ -962,7 +1286,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_27_x"/>
+  <link name="link_27_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_27_y" type="revolute">
     <parent link="link_27_x"/>
     <child link="link_27_y"/>
@@ -970,7 +1300,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_27_y"/>
+  <link name="link_27_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_27_z" type="revolute">
     <parent link="link_27_y"/>
     <child link="link_27"/>
@@ -997,7 +1333,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_28_x"/>
+  <link name="link_28_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_28_y" type="revolute">
     <parent link="link_28_x"/>
     <child link="link_28_y"/>
@@ -1005,7 +1347,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_28_y"/>
+  <link name="link_28_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_28_z" type="revolute">
     <parent link="link_28_y"/>
     <child link="link_28"/>
@@ -1032,7 +1380,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_29_x"/>
+  <link name="link_29_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_29_y" type="revolute">
     <parent link="link_29_x"/>
     <child link="link_29_y"/>
@@ -1040,7 +1394,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_29_y"/>
+  <link name="link_29_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_29_z" type="revolute">
     <parent link="link_29_y"/>
     <child link="link_29"/>
@@ -1067,7 +1427,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_30_x"/>
+  <link name="link_30_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_30_y" type="revolute">
     <parent link="link_30_x"/>
     <child link="link_30_y"/>
@@ -1075,7 +1441,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_30_y"/>
+  <link name="link_30_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_30_z" type="revolute">
     <parent link="link_30_y"/>
     <child link="link_30"/>
@@ -1102,7 +1474,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_31_x"/>
+  <link name="link_31_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_31_y" type="revolute">
     <parent link="link_31_x"/>
     <child link="link_31_y"/>
@@ -1110,7 +1488,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_31_y"/>
+  <link name="link_31_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_31_z" type="revolute">
     <parent link="link_31_y"/>
     <child link="link_31"/>
@@ -1137,7 +1521,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_32_x"/>
+  <link name="link_32_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_32_y" type="revolute">
     <parent link="link_32_x"/>
     <child link="link_32_y"/>
@@ -1145,7 +1535,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_32_y"/>
+  <link name="link_32_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_32_z" type="revolute">
     <parent link="link_32_y"/>
     <child link="link_32"/>
@@ -1172,7 +1568,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_33_x"/>
+  <link name="link_33_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_33_y" type="revolute">
     <parent link="link_33_x"/>
     <child link="link_33_y"/>
@@ -1180,7 +1582,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_33_y"/>
+  <link name="link_33_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_33_z" type="revolute">
     <parent link="link_33_y"/>
     <child link="link_33"/>
@@ -1207,7 +1615,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_34_x"/>
+  <link name="link_34_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_34_y" type="revolute">
     <parent link="link_34_x"/>
     <child link="link_34_y"/>
@@ -1215,7 +1629,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_34_y"/>
+  <link name="link_34_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_34_z" type="revolute">
     <parent link="link_34_y"/>
     <child link="link_34"/>
@@ -1242,7 +1662,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_35_x"/>
+  <link name="link_35_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_35_y" type="revolute">
     <parent link="link_35_x"/>
     <child link="link_35_y"/>
@@ -1250,7 +1676,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_35_y"/>
+  <link name="link_35_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_35_z" type="revolute">
     <parent link="link_35_y"/>
     <child link="link_35"/>
@@ -1277,7 +1709,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_36_x"/>
+  <link name="link_36_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_36_y" type="revolute">
     <parent link="link_36_x"/>
     <child link="link_36_y"/>
@@ -1285,7 +1723,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_36_y"/>
+  <link name="link_36_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_36_z" type="revolute">
     <parent link="link_36_y"/>
     <child link="link_36"/>
@@ -1312,7 +1756,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_37_x"/>
+  <link name="link_37_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_37_y" type="revolute">
     <parent link="link_37_x"/>
     <child link="link_37_y"/>
@@ -1320,7 +1770,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_37_y"/>
+  <link name="link_37_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_37_z" type="revolute">
     <parent link="link_37_y"/>
     <child link="link_37"/>
@@ -1347,7 +1803,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_38_x"/>
+  <link name="link_38_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_38_y" type="revolute">
     <parent link="link_38_x"/>
     <child link="link_38_y"/>
@@ -1355,7 +1817,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_38_y"/>
+  <link name="link_38_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_38_z" type="revolute">
     <parent link="link_38_y"/>
     <child link="link_38"/>
@@ -1382,7 +1850,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_39_x"/>
+  <link name="link_39_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_39_y" type="revolute">
     <parent link="link_39_x"/>
     <child link="link_39_y"/>
@@ -1390,7 +1864,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_39_y"/>
+  <link name="link_39_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_39_z" type="revolute">
     <parent link="link_39_y"/>
     <child link="link_39"/>
@@ -1417,7 +1897,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_40_x"/>
+  <link name="link_40_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_40_y" type="revolute">
     <parent link="link_40_x"/>
     <child link="link_40_y"/>
@@ -1425,7 +1911,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_40_y"/>
+  <link name="link_40_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_40_z" type="revolute">
     <parent link="link_40_y"/>
     <child link="link_40"/>
@@ -1452,7 +1944,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_41_x"/>
+  <link name="link_41_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_41_y" type="revolute">
     <parent link="link_41_x"/>
     <child link="link_41_y"/>
@@ -1460,7 +1958,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_41_y"/>
+  <link name="link_41_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_41_z" type="revolute">
     <parent link="link_41_y"/>
     <child link="link_41"/>
@@ -1487,7 +1991,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_42_x"/>
+  <link name="link_42_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_42_y" type="revolute">
     <parent link="link_42_x"/>
     <child link="link_42_y"/>
@@ -1495,7 +2005,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_42_y"/>
+  <link name="link_42_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_42_z" type="revolute">
     <parent link="link_42_y"/>
     <child link="link_42"/>
@@ -1522,7 +2038,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_43_x"/>
+  <link name="link_43_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_43_y" type="revolute">
     <parent link="link_43_x"/>
     <child link="link_43_y"/>
@@ -1530,7 +2052,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_43_y"/>
+  <link name="link_43_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_43_z" type="revolute">
     <parent link="link_43_y"/>
     <child link="link_43"/>
@@ -1557,7 +2085,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_44_x"/>
+  <link name="link_44_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_44_y" type="revolute">
     <parent link="link_44_x"/>
     <child link="link_44_y"/>
@@ -1565,7 +2099,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_44_y"/>
+  <link name="link_44_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_44_z" type="revolute">
     <parent link="link_44_y"/>
     <child link="link_44"/>
@@ -1592,7 +2132,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_45_x"/>
+  <link name="link_45_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_45_y" type="revolute">
     <parent link="link_45_x"/>
     <child link="link_45_y"/>
@@ -1600,7 +2146,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_45_y"/>
+  <link name="link_45_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_45_z" type="revolute">
     <parent link="link_45_y"/>
     <child link="link_45"/>
@@ -1627,7 +2179,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_46_x"/>
+  <link name="link_46_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_46_y" type="revolute">
     <parent link="link_46_x"/>
     <child link="link_46_y"/>
@@ -1635,7 +2193,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_46_y"/>
+  <link name="link_46_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_46_z" type="revolute">
     <parent link="link_46_y"/>
     <child link="link_46"/>
@@ -1662,7 +2226,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_47_x"/>
+  <link name="link_47_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_47_y" type="revolute">
     <parent link="link_47_x"/>
     <child link="link_47_y"/>
@@ -1670,7 +2240,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_47_y"/>
+  <link name="link_47_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_47_z" type="revolute">
     <parent link="link_47_y"/>
     <child link="link_47"/>
@@ -1697,7 +2273,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_48_x"/>
+  <link name="link_48_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_48_y" type="revolute">
     <parent link="link_48_x"/>
     <child link="link_48_y"/>
@@ -1705,7 +2287,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_48_y"/>
+  <link name="link_48_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_48_z" type="revolute">
     <parent link="link_48_y"/>
     <child link="link_48"/>
@@ -1732,7 +2320,13 @@
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_49_x"/>
+  <link name="link_49_x">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_49_y" type="revolute">
     <parent link="link_49_x"/>
     <child link="link_49_y"/>
@@ -1740,7 +2334,13 @@
     <axis xyz="0 1 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
-  <link name="link_49_y"/>
+  <link name="link_49_y">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-12"/>
+      <inertia ixx="2e-14" ixy="0" ixz="0" iyy="2e-14" iyz="0" izz="2e-14"/>
+    </inertial>
+  </link>
   <joint name="joint_49_z" type="revolute">
     <parent link="link_49_y"/>
     <child link="link_49"/>
