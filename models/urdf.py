@@ -1,8 +1,8 @@
 """URDF export of a pseudo-rigid-body chain.
 
 The URDF holds what URDF can hold: the kinematic tree (three revolute joints per elastic joint:
-bending about x, bending about y, torsion about z; two without torsion), link inertias for
-gravity, visual cylinders, and fixed frames for the tip and the tendon anchors. Joint stiffness
+bending about x, bending about y, torsion about z; two without torsion), link inertias,
+visual cylinders, and fixed frames for the tip and the tendon anchors. Joint stiffness
 and tendon routing cannot be expressed in URDF; they travel in the catheter description
 (:class:`models.Catheter`), so the file contains no tags that other tools would reject.
 
