@@ -22,13 +22,14 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from models import PointLoad, StaticsSolver, presets, sensors
-from observer import ContactObserver, ShapeMeasurement
+from observer import ContactObserver, MissingDependencyError, ShapeMeasurement
 
 #: Per preset: the tendon pulled, its largest tension [N] and the tip load [N] (base frame).
 SWEEPS = {
@@ -162,6 +163,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not 2 <= args.steps <= 1000:
         parser.error(f"--steps: expected 2 to 1000, got {args.steps}")
+    if args.meshcat or args.html is not None:
+        # Before the sweep: a missing viz extra is one line, not a traceback after the table.
+        try:
+            from observer.viz import Viewer  # noqa: F401
+        except MissingDependencyError as error:
+            print(f"{parser.prog}: error: {error}", file=sys.stderr)
+            return 2
 
     start = time.perf_counter()
     chain, results = sweep(args.preset, args.links, args.steps, args.max_tension, args.tip_load)

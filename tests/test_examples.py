@@ -39,3 +39,39 @@ def test_example_runs_headless(script, tmp_path):
         timeout=300,
     )
     assert result.returncode == 0, f"{script.name} failed:\n{result.stdout}\n{result.stderr}"
+
+
+INSTALL_COMMANDS = ('pip install "catheter-observer[viz]"', 'pip install ".[viz]"')
+
+
+@pytest.mark.parametrize("flags", [["--html", "sweep.html"], ["--meshcat", "--hold", "0"]])
+def test_example_without_viz_extra_prints_one_line(flags, tmp_path):
+    # A child interpreter in which meshcat cannot be imported, as without the viz extra.
+    script = ROOT / "examples" / "inspect_sweep.py"
+    code = (
+        "import runpy, sys\n"
+        "sys.modules['meshcat'] = None\n"
+        f"sys.argv = [{script.name!r}, '--steps', '2', '--links', '10', *{flags!r}]\n"
+        f"runpy.run_path({str(script)!r}, run_name='__main__')\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 2, f"exit code {result.returncode}:\n{result.stderr}"
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(command in lines[0] for command in INSTALL_COMMANDS), lines
+    assert not (tmp_path / "sweep.html").exists()
+
+
+def test_example_main_returns_2_without_viz_extra(monkeypatch, capsys, tmp_path):
+    import runpy
+
+    monkeypatch.setitem(sys.modules, "meshcat", None)
+    for name in [m for m in sys.modules if m.startswith(("observer.viz.", "meshcat."))]:
+        monkeypatch.delitem(sys.modules, name)  # restored after the test
+    module = runpy.run_path(str(ROOT / "examples" / "inspect_sweep.py"), run_name="example")
+    assert module["main"](["--steps", "2", "--html", str(tmp_path / "sweep.html")]) == 2
+    err = capsys.readouterr().err
+    assert all(command in err for command in INSTALL_COMMANDS), err
+    assert not (tmp_path / "sweep.html").exists()

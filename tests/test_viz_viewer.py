@@ -340,7 +340,9 @@ def test_missing_meshcat_names_the_extra():
         env=env,
     )
     assert result.stdout.startswith(MissingDependencyError.__name__)
-    assert 'pip install "catheter-observer[viz]"' in result.stdout
+    assert len(result.stdout.strip().splitlines()) == 1, "the message is one line"
+    for command in ('pip install "catheter-observer[viz]"', 'pip install ".[viz]"'):
+        assert command in result.stdout, f"the message must name {command}"
 
 
 def test_example_runs_headless_and_writes_the_recording(tmp_path, capsys):

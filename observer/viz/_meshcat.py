@@ -10,7 +10,8 @@ import numpy as np
 
 from ..exceptions import MissingDependencyError
 
-INSTALL_HINT = 'pip install "catheter-observer[viz]"'
+#: How to get the ``viz`` extra: from the package index, or from a source checkout.
+INSTALL_HINT = 'pip install "catheter-observer[viz]", or pip install ".[viz]" in a source checkout'
 
 try:
     import meshcat
@@ -20,7 +21,8 @@ try:
     import umsgpack
 except ImportError as error:  # pragma: no cover - exercised by hiding meshcat in a test
     raise MissingDependencyError(
-        f"observer.viz needs meshcat for the viewer and HTML export: {INSTALL_HINT} ({error})"
+        f"the viewer and HTML export need meshcat (the viz extra): {INSTALL_HINT} "
+        f"[{type(error).__name__}: {error}]"
     ) from error
 
 __all__ = [
