@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._validation import finite_array, nonnegative_float
+from ._validation import boolean, brief, finite_array, nonnegative_float
 from .exceptions import ParameterError
 
 if TYPE_CHECKING:
@@ -43,7 +44,7 @@ class PointLoad:
         moment.setflags(write=False)
         object.__setattr__(self, "force", force)
         object.__setattr__(self, "moment", moment)
-        object.__setattr__(self, "follower", bool(self.follower))
+        object.__setattr__(self, "follower", boolean(self.follower, "follower"))
 
     def __repr__(self) -> str:
         frame = "body" if self.follower else "base"
@@ -56,18 +57,28 @@ class PointLoad:
 def check_loads(chain: PRBChain, loads: object) -> tuple[tuple[PointLoad, ...], np.ndarray]:
     """Validate loads for a chain: one :class:`PointLoad` or a sequence of them, on the body.
 
+    No loads is an empty sequence, ``()``. ``None`` is refused rather than read as no loads:
+    it is more often a list of loads that was never filled in than a deliberate choice, and
+    solving without the loads would return a plausible shape.
+
     Returns:
         The loads as a tuple, and their arc lengths (N,) [m].
 
     Raises:
-        ParameterError: On an entry that is not a PointLoad, or an arc length outside [0, L].
+        ParameterError: If ``loads`` is not a PointLoad or a sequence of them, or an
+            arc length is outside [0, L].
     """
     if isinstance(loads, PointLoad):
         loads = (loads,)
+    if isinstance(loads, str | bytes | Mapping) or not isinstance(loads, Iterable):
+        raise ParameterError(
+            "loads: expected a PointLoad or a sequence of them (() for none), got "
+            f"{type(loads).__name__} {brief(loads)}"
+        )
     checked: tuple[PointLoad, ...] = tuple(loads)  # type: ignore[arg-type]
     for i, load in enumerate(checked):
         if not isinstance(load, PointLoad):
-            raise ParameterError(f"loads[{i}]: expected a PointLoad, got {load!r}")
+            raise ParameterError(f"loads[{i}]: expected a PointLoad, got {brief(load)}")
     s = chain.check_arc_lengths(
         np.array([float(load.arc_length) for load in checked]), "loads[].arc_length"
     )
