@@ -12,14 +12,17 @@ side.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._validation import finite_float, nonnegative_float, positive_float
+from ._validation import brief, brief_text, finite_float, nonnegative_float, positive_float
 from .exceptions import ParameterError
 
 __all__ = ["Catheter", "Section", "Tendon"]
@@ -29,6 +32,17 @@ DEFAULT_DENSITY = 1100.0
 
 #: Relative tolerance on "the sections add up to the length" (rounding in data sheets).
 _LENGTH_RTOL = 1e-9
+
+#: Largest catheter description file read [bytes]: a description is a few kB; the limit is
+#: checked before parsing, so a huge file costs neither memory nor time.
+MAX_YAML_BYTES = 1 << 20
+
+#: Deepest nesting of YAML collections accepted [-]: the schema needs 3 (mapping, list,
+#: mapping); a deep document would exhaust the recursion of the YAML composer.
+_MAX_YAML_DEPTH = 20
+
+#: Longest file path echoed in an error message [characters].
+_PATH_CHARACTERS = 300
 
 
 @dataclass(frozen=True)
@@ -62,7 +76,7 @@ class Section:
             linear_density=None
             if density is None
             else nonnegative_float(density, f"{where}.linear_density"),
-            name=str(self.name),
+            name=_name(self.name, f"{where}.name"),
         )
 
 
@@ -113,7 +127,7 @@ class Tendon:
             ),
             helix_pitch=None if pitch is None else positive_float(pitch, f"{where}.helix_pitch"),
             helix_start=nonnegative_float(self.helix_start, f"{where}.helix_start"),
-            name=str(self.name),
+            name=_name(self.name, f"{where}.name"),
         )
 
     def angle_at(self, arc_length: np.ndarray | float) -> np.ndarray:
@@ -164,13 +178,15 @@ class Catheter:
         length = positive_float(self.length, "length")
         diameter = positive_float(self.outer_diameter, "outer_diameter")
         if isinstance(self.sections, Section) or not _is_sequence(self.sections):
-            raise ParameterError("sections: expected a list of Section, got " + repr(self.sections))
+            raise ParameterError(
+                f"sections: expected a list of Section, got {brief(self.sections)}"
+            )
         if len(self.sections) == 0:
             raise ParameterError("sections: at least one section is needed, got none")
         sections = []
         for i, section in enumerate(self.sections):
             if not isinstance(section, Section):
-                raise ParameterError(f"sections[{i}]: expected a Section, got {section!r}")
+                raise ParameterError(f"sections[{i}]: expected a Section, got {brief(section)}")
             sections.append(section.validated(f"sections[{i}]"))
         total = sum(section.length for section in sections)
         if abs(total - length) > _LENGTH_RTOL * length:
@@ -179,17 +195,17 @@ class Catheter:
                 f"{length:.9g} m"
             )
         if isinstance(self.tendons, Tendon) or not _is_sequence(self.tendons):
-            raise ParameterError("tendons: expected a list of Tendon, got " + repr(self.tendons))
+            raise ParameterError(f"tendons: expected a list of Tendon, got {brief(self.tendons)}")
         tendons = []
         for i, tendon in enumerate(self.tendons):
             if not isinstance(tendon, Tendon):
-                raise ParameterError(f"tendons[{i}]: expected a Tendon, got {tendon!r}")
+                raise ParameterError(f"tendons[{i}]: expected a Tendon, got {brief(tendon)}")
             tendons.append(tendon.validated(f"tendons[{i}]", length, 0.5 * diameter))
         object.__setattr__(self, "length", length)
         object.__setattr__(self, "outer_diameter", diameter)
         object.__setattr__(self, "sections", tuple(sections))
         object.__setattr__(self, "tendons", tuple(tendons))
-        object.__setattr__(self, "name", str(self.name))
+        object.__setattr__(self, "name", _name(self.name, "name"))
 
     @property
     def n_tendons(self) -> int:
@@ -246,18 +262,26 @@ class Catheter:
     def from_dict(cls, data: Any, source: str = "catheter description") -> Catheter:
         """Build a catheter from plain data (the YAML schema of :meth:`to_dict`).
 
+        ``tendons`` may be omitted or ``[]`` for a catheter without tendons; any other value
+        that is not a list is refused.
+
         Raises:
             ParameterError: Naming the missing, unknown or invalid field.
         """
         if not isinstance(data, dict):
-            raise ParameterError(f"{source}: expected a mapping at the top level, got {data!r}")
+            raise ParameterError(
+                f"{source}: expected a mapping at the top level, got {brief(data)}"
+            )
         _check_keys(data, {"length", "outer_diameter", "sections"}, {"name", "tendons"}, source)
         sections = data["sections"]
         if not isinstance(sections, list):
-            raise ParameterError(f"{source}: sections: expected a list, got {sections!r}")
-        tendons = data.get("tendons") or []
+            raise ParameterError(f"{source}: sections: expected a list, got {brief(sections)}")
+        tendons = data.get("tendons", [])
         if not isinstance(tendons, list):
-            raise ParameterError(f"{source}: tendons: expected a list, got {tendons!r}")
+            raise ParameterError(
+                f"{source}: tendons: expected a list of tendons ([] or no field for none), "
+                f"got {type(tendons).__name__} {brief(tendons)}"
+            )
         try:
             return cls(
                 length=data["length"],
@@ -279,25 +303,52 @@ class Catheter:
             raise ParameterError(f"{source}: {message}") from None
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> Catheter:
-        """Load a catheter description from a YAML file (SI units).
+    def from_yaml(cls, path: str | os.PathLike) -> Catheter:
+        """Load a catheter description from a YAML file (SI units, UTF-8).
+
+        The file is read as plain data: it may not exceed :data:`MAX_YAML_BYTES` (checked
+        before parsing), nest deeper than the schema needs, or use anchors and aliases
+        (``&name``, ``*name``), whose expansion could grow a small file into gigabytes.
+        Floats may be written as in YAML 1.2 (``7e-4`` as well as ``7.0e-4``).
 
         Raises:
-            ParameterError: If the file is missing, is not valid YAML, or a field is missing,
-                unknown or invalid; the message names the file and the field.
+            ParameterError: If the path is not a path, the file is missing, too large, not
+                UTF-8 or not valid YAML, or a field is missing, unknown or invalid; the
+                message names the file and the field.
         """
         import yaml
 
+        if not isinstance(path, str | os.PathLike):
+            raise ParameterError(
+                f"path: expected a file path (str or pathlib.Path), got "
+                f"{type(path).__name__} {brief(path)}"
+            )
         path = Path(path)
+        shown = brief_text(str(path), _PATH_CHARACTERS)
         try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as error:
-            raise ParameterError(f"{path}: cannot read the catheter file ({error})") from error
+            with path.open("rb") as file:
+                raw = file.read(MAX_YAML_BYTES + 1)
+        except (OSError, ValueError) as error:
+            raise ParameterError(f"{shown}: cannot read the catheter file ({error})") from error
+        if len(raw) > MAX_YAML_BYTES:
+            raise ParameterError(
+                f"{shown}: larger than {MAX_YAML_BYTES} bytes; a catheter description is a few kB"
+            )
         try:
-            data = yaml.safe_load(text)
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as error:
+            raise ParameterError(
+                f"{shown}: not UTF-8 text (byte 0x{raw[error.start]:02x} at offset {error.start})"
+            ) from None
+        try:
+            data = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 - a SafeLoader subclass
+        except _RefusedYAML as error:
+            raise ParameterError(f"{shown}: {error}") from None
         except yaml.YAMLError as error:
-            raise ParameterError(f"{path}: not valid YAML ({error})") from error
-        return cls.from_dict(data, source=str(path))
+            raise ParameterError(
+                f"{shown}: not valid YAML ({brief_text(str(error), 500)})"
+            ) from None
+        return cls.from_dict(data, source=shown)
 
     def to_yaml(self, path: str | Path) -> None:
         """Write the description to a YAML file that :meth:`from_yaml` reads back."""
@@ -313,13 +364,62 @@ def _is_sequence(value: object) -> bool:
     return isinstance(value, list | tuple)
 
 
+def _name(value: object, where: str) -> str:
+    if not isinstance(value, str):
+        raise ParameterError(
+            f"{where}: expected a string, got {type(value).__name__} {brief(value)}"
+        )
+    return str(value)
+
+
+class _RefusedYAML(Exception):
+    """A YAML construct that catheter files may not use (the message says which)."""
+
+
+#: YAML 1.2 floats (``7e-4``, ``1.5e3``), which YAML 1.1 and PyYAML read as strings.
+_YAML12_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
+
+
+@functools.cache
+def _yaml_loader() -> type:
+    """The safe YAML loader for catheter files: no anchors or aliases, bounded nesting.
+
+    Built on first use, so that yaml is imported only by the YAML I/O.
+    """
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        depth = 0
+
+        def compose_node(self, parent, index):  # noqa: ANN001, ANN202
+            event = self.peek_event()
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
+                raise _RefusedYAML(
+                    "YAML anchors and aliases (&name, *name) are not accepted in a catheter "
+                    f"file (line {event.start_mark.line + 1}); write the values out"
+                )
+            if self.depth >= _MAX_YAML_DEPTH:
+                raise _RefusedYAML(
+                    f"nested deeper than {_MAX_YAML_DEPTH} levels (line "
+                    f"{event.start_mark.line + 1}); a catheter file needs 3"
+                )
+            self.depth += 1
+            try:
+                return super().compose_node(parent, index)
+            finally:
+                self.depth -= 1
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789."))
+    return Loader
+
+
 def _dataclass_to_dict(item: Any) -> dict[str, Any]:
     return {f.name: getattr(item, f.name) for f in fields(item)}
 
 
 def _dataclass_from_dict(kind: type, data: Any, where: str) -> Any:
     if not isinstance(data, dict):
-        raise ParameterError(f"{where}: expected a mapping, got {data!r}")
+        raise ParameterError(f"{where}: expected a mapping, got {brief(data)}")
     names = {f.name for f in fields(kind)}
     required = {
         f.name
@@ -331,6 +431,11 @@ def _dataclass_from_dict(kind: type, data: Any, where: str) -> Any:
 
 
 def _check_keys(data: dict, required: set[str], optional: set[str], where: str) -> None:
+    for key in data:
+        if not isinstance(key, str):
+            raise ParameterError(
+                f"{where}: field names must be strings, got {type(key).__name__} {brief(key)}"
+            )
     missing = sorted(required - data.keys())
     if missing:
         raise ParameterError(f"{where}: missing field(s) {', '.join(missing)}")
