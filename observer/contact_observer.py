@@ -82,6 +82,7 @@ from models import (
     tension_jacobian,
 )
 
+from ._checks import brief, flag, float_array, integer, number, numbers
 from ._fit import AXIAL_PRIOR_FLOOR, Context, Fit, State
 from ._streaming import LinearizationReuse
 from .exceptions import InputError
@@ -140,9 +141,13 @@ class Surface:
     Args:
         point: A point of the plane, base frame (3,) [m].
         normal: Normal pointing from the surface toward the catheter (3,) [-].
-        friction_coefficient: Coulomb coefficient of the catheter on this surface [-];
+        friction_coefficient: Coulomb coefficient of the catheter on this surface [-], >= 0;
             ``None`` uses the observer's.
-        capture_distance: Distance from the plane within which a contact is on it [m].
+        capture_distance: Distance from the plane within which a contact is on it [m], > 0.
+
+    Raises:
+        InputError: On a point or normal that is not a finite 3-vector, a zero normal, or a
+            coefficient or distance out of range or not a number.
     """
 
     point: np.ndarray
@@ -151,19 +156,29 @@ class Surface:
     capture_distance: float = 2e-3
 
     def __post_init__(self) -> None:
-        point = np.array(self.point, dtype=float)
-        normal = np.array(self.normal, dtype=float)
-        if (
-            point.shape != (3,)
-            or normal.shape != (3,)
-            or not np.all(np.isfinite([*point, *normal]))
-        ):
-            raise InputError("Surface: point and normal must be finite 3-vectors")
-        norm = np.linalg.norm(normal)
-        if norm == 0.0:
-            raise InputError("Surface: normal must be nonzero")
+        point = float_array(self.point, "Surface.point", [3])
+        normal = float_array(self.normal, "Surface.normal", [3])
+        norm = float(np.linalg.norm(normal))
+        if not norm > 1e-12:  # [-] a normal has length ~1; below this no direction is left
+            raise InputError(f"Surface.normal: must be a nonzero vector, got {normal.tolist()}")
+        normal = normal / norm
+        point.setflags(write=False)
+        normal.setflags(write=False)
+        mu = self.friction_coefficient
         object.__setattr__(self, "point", point)
-        object.__setattr__(self, "normal", normal / norm)
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(
+            self,
+            "friction_coefficient",
+            None if mu is None else number(mu, "Surface.friction_coefficient", low=0.0),
+        )
+        object.__setattr__(
+            self,
+            "capture_distance",
+            number(
+                self.capture_distance, "Surface.capture_distance", low=0.0, low_open=True, unit="m"
+            ),
+        )
 
 
 @dataclass
@@ -226,25 +241,27 @@ class ContactObserver(LinearizationReuse):
         catheter: The catheter description.
         n_links: Links of the observer's PRB chain.
         max_contacts: Largest number of simultaneous contacts (>= 0).
-        friction_coefficient: Friction between catheter wall and environment [-], bounds the
-            axial part of a contact force.
-        surfaces: Known environment surfaces (:class:`Surface`).
+        friction_coefficient: Friction between catheter wall and environment [-], >= 0; bounds
+            the axial part of a contact force.
+        surfaces: Known environment surfaces (:class:`Surface`), a list or tuple.
         qp_solver: qpsolvers backend name; ``None`` picks the fastest installed
             (:data:`observer.qp.DEFAULT_SOLVERS`).
-        torsion: Model torsion in the chain.
-        gravity: Gravity in the base frame [m/s^2], or ``None``.
+        torsion: Model torsion in the chain (a bool).
+        gravity: Gravity in the base frame, a finite (3,) vector [m/s^2], or ``None``.
         confidence: Confidence level of the chi-square and Wald tests that add and drop
-            contacts [-]; higher means fewer false contacts and later detection.
-        merge_distance: Contacts closer than this merge [m]; default two link lengths.
-        max_iterations: Gauss-Newton iterations allowed per fit.
-        max_condition: Largest condition number of the normal matrix for status ``ok``.
+            contacts [-], in (0.5, 1); higher means fewer false contacts and later detection.
+        merge_distance: Contacts closer than this merge [m], > 0; default two link lengths.
+        max_iterations: Gauss-Newton iterations allowed per fit, >= 1.
+        max_condition: Largest condition number of the normal matrix for status ``ok`` [-],
+            >= 1; ``np.inf`` never reports ``ill_conditioned``.
         contact_locations: Arc lengths where contacts may act, if known (e.g. ``[L]`` for a
-            tip contact) [m]; their locations are then not estimated. ``None``: anywhere.
+            tip contact) [m], at least one; their locations are then not estimated.
+            ``None``: anywhere.
         refinement: ``"qp"``: Gauss-Newton with linearized cones (fast); ``"nlp"``: then
             refine the selected contacts with the exact cones in a CasADi/IPOPT NLP
             (:mod:`observer.nlp`; about 0.1-0.3 s more per frame at 50 links, plus a few
             seconds to build per contact structure).
-        linearization_tolerance: Streaming shortcut [standard deviations]. A frame is first
+        linearization_tolerance: Streaming shortcut [standard deviations], >= 0. A frame is first
             fitted on a recent linearization (one small QP, no equilibrium solve), and that
             fit is checked: at its parameters, the equilibrium residual and the kinematics
             give the true predictions to second order, and the fit is kept if their
@@ -258,15 +275,15 @@ class ContactObserver(LinearizationReuse):
             Such frames report ``linearized=True``. ``0`` fits every frame in full. The check
             evaluates a CasADi function built once per number of contacts and sensor layout (about
             0.1 s each).
-        axial_prior: Give the axial part of each wall contact's force a prior spread over its
-            friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
+        axial_prior: (A bool.) Give the axial part of each wall contact's force a prior spread
+            over its friction cone (mean 0, standard deviation mu |f_perp| / sqrt(3), that of a
             uniform spread). Where the data cannot tell the axial force (a nearly straight
             catheter seen by positions), the estimate then sits at the cone's centre instead
             of on an edge picked by the noise, and its covariance is the cone's width; the
             price is a pull toward the centre on noise-free data. ``False``: plain
             constrained least squares.
-        axial_memory: Temporal prior on the axial part [frames]: how long a contact keeps
-            its friction state (the ratio of its axial to its lateral force), as the
+        axial_memory: Temporal prior on the axial part [frames], finite and >= 0: how long a
+            contact keeps its friction state (the ratio of its axial to its lateral force), as the
             correlation time of a random walk that reverts to the cone's spread. A frame's
             estimate of the ratio, with its variance, becomes the next frame's prior for
             the contact at the same place (blended into the cone's spread over about
@@ -307,33 +324,45 @@ class ContactObserver(LinearizationReuse):
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
-        if isinstance(max_contacts, bool) or not isinstance(max_contacts, int) or max_contacts < 0:
-            raise InputError(f"max_contacts: expected an integer >= 0, got {max_contacts!r}")
-        if not np.isfinite(friction_coefficient) or friction_coefficient < 0:
-            raise InputError(f"friction_coefficient: must be >= 0, got {friction_coefficient!r}")
-        if not 0.5 < confidence < 1.0:
-            raise InputError(f"confidence: must be in (0.5, 1), got {confidence!r}")
+        self.max_contacts = integer(max_contacts, "max_contacts", 0)
+        self.friction_coefficient = number(friction_coefficient, "friction_coefficient", low=0.0)
+        if not isinstance(surfaces, list | tuple):
+            raise InputError(
+                "surfaces: expected a list or tuple of observer.Surface (() for none), got "
+                f"{type(surfaces).__name__} {brief(surfaces)}"
+            )
         for i, surface in enumerate(surfaces):
             if not isinstance(surface, Surface):
-                raise InputError(f"surfaces[{i}]: expected an observer.Surface, got {surface!r}")
+                raise InputError(
+                    f"surfaces[{i}]: expected an observer.Surface, got {brief(surface)}"
+                )
+        torsion = flag(torsion, "torsion")
+        self.gravity = None if gravity is None else float_array(gravity, "gravity", [3])
+        self.confidence = number(
+            confidence, "confidence", low=0.5, high=1.0, low_open=True, high_open=True
+        )
+        self.max_iterations = integer(max_iterations, "max_iterations", 1)
+        # A condition number is >= 1; np.inf turns the ill_conditioned status off on purpose.
+        self.max_condition = number(max_condition, "max_condition", low=1.0, finite=False)
+        if refinement not in ("qp", "nlp"):
+            raise InputError(f'refinement: expected "qp" or "nlp", got {brief(refinement)}')
+        self.linearization_tolerance = number(
+            linearization_tolerance, "linearization_tolerance", low=0.0
+        )
+        self.axial_prior = flag(axial_prior, "axial_prior")
+        self.axial_memory = number(axial_memory, "axial_memory", low=0.0, unit="frames")
         try:
             self.chain: PRBChain = catheter.discretize(n_links, torsion=torsion)
         except ModelError as error:
             raise InputError(str(error)) from error
         self.catheter = catheter
-        self.max_contacts = max_contacts
-        self.friction_coefficient = float(friction_coefficient)
         self.surfaces = tuple(surfaces)
         self.qp = QPSolver(qp_solver)
-        self.gravity = gravity
-        self.confidence = float(confidence)
         self.merge_distance = (
             2.0 * float(np.max(self.chain.link_lengths))
             if merge_distance is None
-            else float(merge_distance)
+            else number(merge_distance, "merge_distance", low=0.0, low_open=True, unit="m")
         )
-        self.max_iterations = int(max_iterations)
-        self.max_condition = float(max_condition)
         self._statics = StaticsSolver(self.chain)
         if contact_locations is None:
             # Candidate contact points for proposals: every link midpoint, and the tip.
@@ -346,26 +375,19 @@ class ContactObserver(LinearizationReuse):
                 )
             except ModelError as error:
                 raise InputError(str(error)) from error
+            if self.candidates.size == 0:
+                raise InputError(
+                    "contact_locations: expected at least one arc length [m], got none "
+                    "(None: contacts anywhere)"
+                )
             self.fixed_locations = True
-        if refinement not in ("qp", "nlp"):
-            raise InputError(f'refinement: expected "qp" or "nlp", got {refinement!r}')
         self.refinement = refinement
         self._exact = (
-            ExactConeRefinement(SymbolicChain(self.chain), gravity) if refinement == "nlp" else None
+            ExactConeRefinement(SymbolicChain(self.chain), self.gravity)
+            if refinement == "nlp"
+            else None
         )
         self._trust_arc_length = float(np.max(self.chain.link_lengths))  # [m] per iteration
-        if not np.isfinite(linearization_tolerance) or linearization_tolerance < 0:
-            raise InputError(
-                f"linearization_tolerance: must be >= 0 (0 disables reuse), got "
-                f"{linearization_tolerance!r}"
-            )
-        self.linearization_tolerance = float(linearization_tolerance)
-        self.axial_prior = bool(axial_prior)
-        if not np.isfinite(axial_memory) or axial_memory < 0:
-            raise InputError(
-                f"axial_memory: must be >= 0 frames (0: no temporal prior), got {axial_memory!r}"
-            )
-        self.axial_memory = float(axial_memory)
         self._axial_memory: list[tuple[float, float, float]] = []
         self._state: State | None = None
         self._geometry_cache: tuple | None = None
@@ -479,10 +501,7 @@ class ContactObserver(LinearizationReuse):
     # ------------------------------------------------------------------ inputs
     def _check_tensions(self, tensions, tension_std):  # noqa: ANN001, ANN202
         n_t = self.catheter.n_tendons
-        try:
-            tension = np.array(tensions, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as error:
-            raise InputError(f"tensions: expected numbers, got {tensions!r}") from error
+        tension = numbers(tensions, "tensions").reshape(-1)
         if tension.shape != (n_t,):
             raise InputError(
                 f"tensions: expected {n_t} values (one per tendon), got {tension.size}"
@@ -494,9 +513,15 @@ class ContactObserver(LinearizationReuse):
         if tension_std is None:
             sigma = 0.01 * tension + 1e-3
         else:
-            sigma = np.broadcast_to(np.array(tension_std, dtype=float), (n_t,)).copy()
+            sigma = numbers(tension_std, "tension_std")
+            if sigma.shape not in ((), (n_t,)):
+                raise InputError(
+                    f"tension_std: expected a scalar or {n_t} values (one per tendon) [N], "
+                    f"got shape {sigma.shape}"
+                )
+            sigma = np.broadcast_to(sigma, (n_t,)).copy()
             if not np.all(np.isfinite(sigma)) or np.any(sigma <= 0):
-                raise InputError(f"tension_std: must be finite and > 0 N, got {tension_std!r}")
+                raise InputError(f"tension_std: must be finite and > 0 N, got {brief(tension_std)}")
         return tension, sigma
 
     # ------------------------------------------------------------------ Gauss-Newton fit

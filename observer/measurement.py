@@ -17,10 +17,24 @@ import numpy as np
 
 from models import Configuration, PRBChain, SymbolicChain
 
-from ._checks import float_array
+from ._checks import float_array, numbers
 from .exceptions import InputError
 
 __all__ = ["ShapeMeasurement"]
+
+#: The fields of :class:`ShapeMeasurement` that hold arrays after validation.
+_ARRAY_FIELDS = (
+    "arc_lengths",
+    "positions",
+    "position_std",
+    "curvature_arc_lengths",
+    "curvatures",
+    "curvature_std",
+    "tip_position",
+    "tip_rotation",
+    "tip_position_std",
+    "tip_rotation_std",
+)
 
 
 def _std(value: object, name: str, rows: int, columns: int) -> np.ndarray:
@@ -28,10 +42,7 @@ def _std(value: object, name: str, rows: int, columns: int) -> np.ndarray:
 
     ``np.inf`` marks a component as not observed. Returns a (rows, columns) array.
     """
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise InputError(f"{name}: expected a number or an array, got {value!r}") from error
+    array = numbers(value, name)
     if array.shape not in ((), (columns,), (rows, columns)):
         raise InputError(
             f"{name}: expected a scalar, shape ({columns},) or ({rows}, {columns}), "
@@ -60,9 +71,14 @@ class ShapeMeasurement:
         tip_rotation_std: Noise of the tip orientation [rad], scalar or (3,) (base-frame
             rotation vector).
 
+    The validated arrays are copies of the inputs and read-only: changing the arrays passed
+    in afterwards does not change the measurement, and writing to its arrays raises
+    ``ValueError``.
+
     Raises:
-        InputError: On NaN or infinite values, mismatched lengths, arc lengths that do not
-            increase, nonpositive stds, or a measurement with nothing in it.
+        InputError: On entries that are not numbers (strings and bools included), NaN or
+            infinite values, mismatched lengths, arc lengths that do not increase,
+            nonpositive stds, or a measurement with nothing in it.
     """
 
     arc_lengths: np.ndarray | None = None
@@ -133,6 +149,12 @@ class ShapeMeasurement:
                 "ShapeMeasurement: nothing is observed; give positions, curvatures and/or a "
                 "tip pose with finite standard deviations"
             )
+        # The arrays are the measurement's own copies: read-only, so that neither a later
+        # change of the caller's arrays nor a write to these can alter a validated frame.
+        for name in _ARRAY_FIELDS:
+            array = getattr(self, name)
+            if isinstance(array, np.ndarray):  # (an unused std keeps its default scalar)
+                array.setflags(write=False)
 
     @property
     def size(self) -> int:
