@@ -1,9 +1,9 @@
 """Shape of the PRB chain at one configuration: positions, rotations, curvatures, Jacobians.
 
 A :class:`Configuration` wraps joint angles ``q`` and answers shape queries at any arc length,
-with one Pinocchio forward-kinematics pass (cached). :class:`models.Equilibrium` is a
-configuration that also knows the loads that hold it; estimators use bare configurations for
-the shapes they try.
+with one forward-kinematics pass (cached; :func:`models.kinematics.chain_kinematics`).
+:class:`models.Equilibrium` is a configuration that also knows the loads that hold it;
+estimators use bare configurations for the shapes they try.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from ._validation import finite_array
 from .chain import PRBChain
 from .exceptions import ParameterError
-from .kinematics import LinkFrames, cross, link_frames, point_jacobians, proximal_mask
+from .kinematics import LinkFrames, chain_kinematics, cross, point_jacobians, proximal_mask
 from .strain import joint_strain
 
 __all__ = ["Configuration"]
@@ -27,32 +27,26 @@ class Configuration:
     Args:
         chain: The chain.
         q: Joint angles, shape (nv,) [rad].
-        data: Pinocchio data to compute kinematics in (it is only written to, results are
-            copied out); default: the chain's scratch buffer (:meth:`PRBChain.scratch_data`).
-            Creating a ``pinocchio.Data`` costs far more than the kinematics itself.
+
+    A configuration computes its kinematics into its own arrays (no shared buffer), so
+    configurations of one chain can be queried from several threads.
     """
 
-    def __init__(self, chain: PRBChain, q: np.ndarray, data=None) -> None:  # noqa: ANN001
+    def __init__(self, chain: PRBChain, q: np.ndarray) -> None:
         if not isinstance(chain, PRBChain):
             raise ParameterError(f"chain: expected a PRBChain, got {type(chain).__name__}")
         self.chain = chain
         self.q = finite_array(q, "q", [chain.nv])
         self.q.setflags(write=False)
-        self._data = data
 
     # ------------------------------------------------------------------ kinematics
     @cached_property
     def _kinematics(self) -> tuple[np.ndarray, LinkFrames]:
-        import pinocchio as pin
-
-        model = self.chain.model
-        data = self._data if self._data is not None else self.chain.scratch_data()
-        pin.computeJointJacobians(model, data, self.q)
-        return data.J.copy(), link_frames(self.chain, data)
+        return chain_kinematics(self.chain, self.q)
 
     @property
     def joint_jacobian(self) -> np.ndarray:
-        """Pinocchio's world joint Jacobian ``data.J`` (6, nv): axis moments, then axes."""
+        """World joint Jacobian (6, nv) as Pinocchio's ``data.J``: axis moments, then axes."""
         return self._kinematics[0]
 
     @property

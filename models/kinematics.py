@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LinkFrames",
+    "chain_frames",
+    "chain_kinematics",
     "cross",
     "hat",
     "link_frames",
@@ -98,6 +100,92 @@ def link_frames(chain: PRBChain, data) -> LinkFrames:  # noqa: ANN001 - pinocchi
     origins[1:] = offsets[1:, None] * z[:-1]
     np.cumsum(origins, axis=0, out=origins)
     return LinkFrames(origins, rotations)
+
+
+def _local_rotations(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotations :math:`R_x(q_1) R_y(q_2) [R_z(q_3)]` of every elastic joint, (n, 3, 3).
+
+    Also returns the cosines and sines of the angles, (n, 3) each (torsion 0 without it).
+    """
+    n, dof = q.shape
+    c, s = np.ones((n, 3)), np.zeros((n, 3))
+    np.cos(q, out=c[:, :dof])
+    np.sin(q, out=s[:, :dof])
+    cx, cy, cz = c.T
+    sx, sy, sz = s.T
+    sxsy, cxsy = sx * sy, cx * sy
+    # Rx Ry Rz written out, row by row (no per-joint Python work).
+    entries = (
+        (cy * cz, -cy * sz, sy),
+        (cx * sz + sxsy * cz, cx * cz - sxsy * sz, -sx * cy),
+        (sx * sz - cxsy * cz, sx * cz + cxsy * sz, cx * cy),
+    )
+    out = np.stack([entry for row in entries for entry in row], axis=-1).reshape(n, 3, 3)
+    return out, c, s
+
+
+def _prefix_products(matrices: np.ndarray) -> np.ndarray:
+    """Running products ``M_0 M_1 ... M_k`` of a stack of matrices, (n, 3, 3).
+
+    A doubling scan (Hillis-Steele): log2(n) batched products instead of n sequential ones,
+    so that long chains cost no Python loop over links.
+    """
+    out = matrices.copy()
+    shift = 1
+    while shift < len(out):
+        out[shift:] = out[:-shift] @ out[shift:]
+        shift *= 2
+    return out
+
+
+def chain_frames(chain: PRBChain, q: np.ndarray) -> tuple[np.ndarray, LinkFrames]:
+    """Joint axes and link placements of the chain at ``q`` (see :func:`chain_kinematics`).
+
+    Returns:
+        ``(axes, frames)``: the world axis of every coordinate, (n_links, dof, 3), and the
+        :class:`LinkFrames`; coordinate ``(k, i)`` turns about ``axes[k, i]`` through
+        ``frames.origins[k]``.
+    """
+    n, dof = chain.n_links, chain.dof_per_joint
+    local, cosines, sines = _local_rotations(np.asarray(q, dtype=float).reshape(n, dof))
+    rotations = _prefix_products(local)
+    # Axes of the frame each joint hangs from (the previous link's, the base's for the first),
+    # as rows: parent_axes[k, i] is axis i in the base frame.
+    parent_axes = np.concatenate([np.eye(3)[None], rotations[:-1].transpose(0, 2, 1)])
+    origins = np.cumsum(chain.joint_offsets[:, None] * parent_axes[:, 2], axis=0)
+    axes = np.empty((n, dof, 3))
+    axes[:, 0] = parent_axes[:, 0]
+    # Second axis: Rx(q1) e_y in the parent frame, (0, cos q1, sin q1).
+    axes[:, 1] = cosines[:, :1] * parent_axes[:, 1] + sines[:, :1] * parent_axes[:, 2]
+    if dof == 3:
+        axes[:, 2] = rotations[:, :, 2]
+    return axes, LinkFrames(origins, rotations)
+
+
+def chain_kinematics(chain: PRBChain, q: np.ndarray) -> tuple[np.ndarray, LinkFrames]:
+    r"""World joint Jacobian and link placements of the chain at ``q``, in O(n) memory.
+
+    The same quantities as Pinocchio's ``computeJointJacobians`` followed by
+    :func:`link_frames` (a test checks they agree), computed directly for the serial chain:
+    link :math:`k` turns by :math:`R_k = R_{k-1} R_x R_y R_z` about its elastic joint, which
+    sits ``joint_offsets[k]`` along the previous link's z axis. A ``pinocchio.Data`` holds
+    buffers that grow as the cube of the coordinates (about 4 GB at 400 coordinates), which
+    long catheters cannot afford; this needs (6, nv) for the Jacobian and (n, 3, 3) for the
+    frames, and no buffer shared between calls (safe from several threads).
+
+    Args:
+        chain: The chain.
+        q: Joint angles, (nv,) [rad].
+
+    Returns:
+        ``(J, frames)``: the Jacobian (6, nv), rows: axis moments about the world origin
+        :math:`o_j \times a_j`, then axes :math:`a_j`; and the :class:`LinkFrames`.
+    """
+    axes, frames = chain_frames(chain, q)
+    dof = chain.dof_per_joint
+    flat = axes.reshape(-1, 3)
+    J = np.concatenate([cross(np.repeat(frames.origins, dof, axis=0), flat).T, flat.T])
+    return J, frames
 
 
 def proximal_mask(chain: PRBChain, link: np.ndarray) -> np.ndarray:

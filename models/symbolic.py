@@ -14,11 +14,11 @@ length of joint 0), and turns by :math:`R_x(q_{k,1}) R_y(q_{k,2}) R_z(q_{k,3})`:
     o_k = o_{k-1} + \lambda_{k-1} R_{k-1} e_3, \qquad
     R_k = R_{k-1} R_x(q_{k,1}) R_y(q_{k,2}) R_z(q_{k,3}),
 
-with :math:`o_{-1} = 0`, :math:`R_{-1} = I`, and the offsets :math:`\lambda` rounded as the URDF
-writes them (12 significant digits), so that the expressions equal Pinocchio's model of the
-chain. A backbone point at arc length :math:`s` on link :math:`k` (joint at :math:`s_k`) is
-:math:`p = o_k + (s - s_k) R_k e_3`; on the fixed base stub (:math:`s < s_0`, link ``-1``) it is
-:math:`s e_3` (:meth:`models.LinkFrames.points`).
+with :math:`o_{-1} = 0`, :math:`R_{-1} = I`, and the offsets :math:`\lambda` of
+:attr:`models.PRBChain.joint_offsets` (the URDF writes them exactly, so that the expressions
+equal Pinocchio's model of the chain). A backbone point at arc length :math:`s` on link
+:math:`k` (joint at :math:`s_k`) is :math:`p = o_k + (s - s_k) R_k e_3`; on the fixed base stub
+(:math:`s < s_0`, link ``-1``) it is :math:`s e_3` (:meth:`models.LinkFrames.points`).
 
 Statics (:mod:`models.statics`). With the strains :math:`\psi_k = 2 \mathrm{vec}(Q_x Q_y Q_z)`
 (:mod:`models.strain`), tendon segment lengths :math:`\ell_{jk}` and capstan tensions
@@ -77,7 +77,6 @@ from .chain import PRBChain
 from .exceptions import ParameterError
 from .loads import PointLoad, check_loads
 from .tendons import _WRAP_EPS
-from .urdf import _fmt
 
 __all__ = ["SymbolicChain"]
 
@@ -594,13 +593,9 @@ def _forward_kinematics(chain: PRBChain, q: ca.SX) -> tuple[list[ca.SX], list[ca
     origin = ca.SX.zeros(3)
     origins, rotations, axes = [], [], []
     for k in range(chain.n_links):
-        # Joint k sits where link k-1 ends (the first one on the base, at the first midpoint),
-        # at the offset as the URDF writes it: that is the model Pinocchio and the numeric code
-        # use (12 significant digits; the rounding, < 5e-12 relative, adds up to 3e-13 m along
-        # the 0.34 m khan preset, which the tests would see).
-        exact = chain.joint_arc_lengths[0] if k == 0 else chain.link_lengths[k - 1]
-        offset = float(_fmt(exact))
-        origin = origin + offset * columns[2]
+        # Joint k sits where link k-1 ends (the first one on the base, at the first midpoint);
+        # the URDF writes the same offsets exactly.
+        origin = origin + float(chain.joint_offsets[k]) * columns[2]
         for a in range(d):
             angle = q[k * d + a]
             cos, sin = ca.cos(angle), ca.sin(angle)

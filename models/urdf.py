@@ -59,6 +59,11 @@ def _xyz(x: float, y: float, z: float) -> str:
     return f"{_fmt(x)} {_fmt(y)} {_fmt(z)}"
 
 
+def _exact(value: float) -> str:
+    """A float with the 17 significant digits that read back to the same double."""
+    return f"{value:.17g}"
+
+
 def _inertial(mass: float, centre_z: float, ixx: float, izz: float) -> str:
     """Inertial block: mass [kg] at ``(0, 0, centre_z)`` [m], principal moments [kg*m^2]."""
     return (
@@ -135,18 +140,14 @@ def chain_to_urdf(chain: PRBChain) -> str:
     axis_vectors = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
     parent = "base"
     for k in range(chain.n_links):
-        # The elastic joint sits at the midpoint of segment k; its parent link ends there.
-        if k == 0:
-            offset = chain.joint_arc_lengths[0]
-        else:
-            offset = chain.link_lengths[k - 1]
+        # The elastic joint sits at the midpoint of segment k; its parent link ends there. Its
+        # offset is written exactly, so that Pinocchio's model is the chain's to the bit.
+        offset = float(chain.joint_offsets[k])
         for a, axis in enumerate(axes):
             child = f"link_{k}" if a == len(axes) - 1 else f"link_{k}_{axis}"
             out.append(f'  <joint name="joint_{k}_{axis}" type="revolute">\n')
             out.append(f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n')
-            out.append(
-                f'    <origin xyz="{_xyz(0.0, 0.0, offset if a == 0 else 0.0)}" rpy="0 0 0"/>\n'
-            )
+            out.append(f'    <origin xyz="0 0 {_exact(offset) if a == 0 else 0}" rpy="0 0 0"/>\n')
             out.append(f'    <axis xyz="{axis_vectors[axis]}"/>\n')
             out.append(
                 f'    <limit lower="{_fmt(-_JOINT_LIMIT)}" upper="{_fmt(_JOINT_LIMIT)}" '
@@ -166,7 +167,7 @@ def chain_to_urdf(chain: PRBChain) -> str:
     last = chain.n_links - 1
     out.append('  <joint name="tip_joint" type="fixed">\n')
     out.append(f'    <parent link="link_{last}"/>\n    <child link="tip"/>\n')
-    out.append(f'    <origin xyz="{_xyz(0.0, 0.0, chain.link_lengths[last])}" rpy="0 0 0"/>\n')
+    out.append(f'    <origin xyz="0 0 {_exact(chain.link_lengths[last])}" rpy="0 0 0"/>\n')
     out.append('  </joint>\n  <link name="tip"/>\n')
     for j, tendon in enumerate(catheter.tendons):
         anchor = tendon.anchor

@@ -12,7 +12,7 @@
   <joint name="joint_0_x" type="revolute">
     <parent link="base"/>
     <child link="link_0_x"/>
-    <origin xyz="0 0 0.0004" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00040000000000000002" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -59,7 +59,7 @@
   <joint name="joint_1_x" type="revolute">
     <parent link="link_0"/>
     <child link="link_1_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000015" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -106,7 +106,7 @@
   <joint name="joint_2_x" type="revolute">
     <parent link="link_1"/>
     <child link="link_2_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999993" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -153,7 +153,7 @@
   <joint name="joint_3_x" type="revolute">
     <parent link="link_2"/>
     <child link="link_3_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -200,7 +200,7 @@
   <joint name="joint_4_x" type="revolute">
     <parent link="link_3"/>
     <child link="link_4_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0007999999999999995" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -247,7 +247,7 @@
   <joint name="joint_5_x" type="revolute">
     <parent link="link_4"/>
     <child link="link_5_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -294,7 +294,7 @@
   <joint name="joint_6_x" type="revolute">
     <parent link="link_5"/>
     <child link="link_6_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0007999999999999995" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -341,7 +341,7 @@
   <joint name="joint_7_x" type="revolute">
     <parent link="link_6"/>
     <child link="link_7_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -388,7 +388,7 @@
   <joint name="joint_8_x" type="revolute">
     <parent link="link_7"/>
     <child link="link_8_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -435,7 +435,7 @@
   <joint name="joint_9_x" type="revolute">
     <parent link="link_8"/>
     <child link="link_9_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -482,7 +482,7 @@
   <joint name="joint_10_x" type="revolute">
     <parent link="link_9"/>
     <child link="link_10_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000036" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -529,7 +529,7 @@
   <joint name="joint_11_x" type="revolute">
     <parent link="link_10"/>
     <child link="link_11_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -576,7 +576,7 @@
   <joint name="joint_12_x" type="revolute">
     <parent link="link_11"/>
     <child link="link_12_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -623,7 +623,7 @@
   <joint name="joint_13_x" type="revolute">
     <parent link="link_12"/>
     <child link="link_13_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -670,7 +670,7 @@
   <joint name="joint_14_x" type="revolute">
     <parent link="link_13"/>
     <child link="link_14_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -717,7 +717,7 @@
   <joint name="joint_15_x" type="revolute">
     <parent link="link_14"/>
     <child link="link_15_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -764,7 +764,7 @@
   <joint name="joint_16_x" type="revolute">
     <parent link="link_15"/>
     <child link="link_16_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -811,7 +811,7 @@
   <joint name="joint_17_x" type="revolute">
     <parent link="link_16"/>
     <child link="link_17_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -858,7 +858,7 @@
   <joint name="joint_18_x" type="revolute">
     <parent link="link_17"/>
     <child link="link_18_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -905,7 +905,7 @@
   <joint name="joint_19_x" type="revolute">
     <parent link="link_18"/>
     <child link="link_19_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -952,7 +952,7 @@
   <joint name="joint_20_x" type="revolute">
     <parent link="link_19"/>
     <child link="link_20_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -999,7 +999,7 @@
   <joint name="joint_21_x" type="revolute">
     <parent link="link_20"/>
     <child link="link_21_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1046,7 +1046,7 @@
   <joint name="joint_22_x" type="revolute">
     <parent link="link_21"/>
     <child link="link_22_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1093,7 +1093,7 @@
   <joint name="joint_23_x" type="revolute">
     <parent link="link_22"/>
     <child link="link_23_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1140,7 +1140,7 @@
   <joint name="joint_24_x" type="revolute">
     <parent link="link_23"/>
     <child link="link_24_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1187,7 +1187,7 @@
   <joint name="joint_25_x" type="revolute">
     <parent link="link_24"/>
     <child link="link_25_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1234,7 +1234,7 @@
   <joint name="joint_26_x" type="revolute">
     <parent link="link_25"/>
     <child link="link_26_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1281,7 +1281,7 @@
   <joint name="joint_27_x" type="revolute">
     <parent link="link_26"/>
     <child link="link_27_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1328,7 +1328,7 @@
   <joint name="joint_28_x" type="revolute">
     <parent link="link_27"/>
     <child link="link_28_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1375,7 +1375,7 @@
   <joint name="joint_29_x" type="revolute">
     <parent link="link_28"/>
     <child link="link_29_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1422,7 +1422,7 @@
   <joint name="joint_30_x" type="revolute">
     <parent link="link_29"/>
     <child link="link_30_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1469,7 +1469,7 @@
   <joint name="joint_31_x" type="revolute">
     <parent link="link_30"/>
     <child link="link_31_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1516,7 +1516,7 @@
   <joint name="joint_32_x" type="revolute">
     <parent link="link_31"/>
     <child link="link_32_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1563,7 +1563,7 @@
   <joint name="joint_33_x" type="revolute">
     <parent link="link_32"/>
     <child link="link_33_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1610,7 +1610,7 @@
   <joint name="joint_34_x" type="revolute">
     <parent link="link_33"/>
     <child link="link_34_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999863" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1657,7 +1657,7 @@
   <joint name="joint_35_x" type="revolute">
     <parent link="link_34"/>
     <child link="link_35_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1704,7 +1704,7 @@
   <joint name="joint_36_x" type="revolute">
     <parent link="link_35"/>
     <child link="link_36_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1751,7 +1751,7 @@
   <joint name="joint_37_x" type="revolute">
     <parent link="link_36"/>
     <child link="link_37_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1798,7 +1798,7 @@
   <joint name="joint_38_x" type="revolute">
     <parent link="link_37"/>
     <child link="link_38_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1845,7 +1845,7 @@
   <joint name="joint_39_x" type="revolute">
     <parent link="link_38"/>
     <child link="link_39_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0008000000000000021" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1892,7 +1892,7 @@
   <joint name="joint_40_x" type="revolute">
     <parent link="link_39"/>
     <child link="link_40_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1939,7 +1939,7 @@
   <joint name="joint_41_x" type="revolute">
     <parent link="link_40"/>
     <child link="link_41_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000904" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1986,7 +1986,7 @@
   <joint name="joint_42_x" type="revolute">
     <parent link="link_41"/>
     <child link="link_42_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2033,7 +2033,7 @@
   <joint name="joint_43_x" type="revolute">
     <parent link="link_42"/>
     <child link="link_43_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2080,7 +2080,7 @@
   <joint name="joint_44_x" type="revolute">
     <parent link="link_43"/>
     <child link="link_44_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000904" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2127,7 +2127,7 @@
   <joint name="joint_45_x" type="revolute">
     <parent link="link_44"/>
     <child link="link_45_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2174,7 +2174,7 @@
   <joint name="joint_46_x" type="revolute">
     <parent link="link_45"/>
     <child link="link_46_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2221,7 +2221,7 @@
   <joint name="joint_47_x" type="revolute">
     <parent link="link_46"/>
     <child link="link_47_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00080000000000000904" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2268,7 +2268,7 @@
   <joint name="joint_48_x" type="revolute">
     <parent link="link_47"/>
     <child link="link_48_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2315,7 +2315,7 @@
   <joint name="joint_49_x" type="revolute">
     <parent link="link_48"/>
     <child link="link_49_x"/>
-    <origin xyz="0 0 0.0008" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00079999999999999516" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2362,7 +2362,7 @@
   <joint name="tip_joint" type="fixed">
     <parent link="link_49"/>
     <child link="tip"/>
-    <origin xyz="0 0 0.0004" rpy="0 0 0"/>
+    <origin xyz="0 0 0.00040000000000000452" rpy="0 0 0"/>
   </joint>
   <link name="tip"/>
   <joint name="tendon_0_anchor_joint" type="fixed">

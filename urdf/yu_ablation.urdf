@@ -13,7 +13,7 @@
   <joint name="joint_0_x" type="revolute">
     <parent link="base"/>
     <child link="link_0_x"/>
-    <origin xyz="0 0 0.00151515151515" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0015151515151515152" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -60,7 +60,7 @@
   <joint name="joint_1_x" type="revolute">
     <parent link="link_0"/>
     <child link="link_1_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030299" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -107,7 +107,7 @@
   <joint name="joint_2_x" type="revolute">
     <parent link="link_1"/>
     <child link="link_2_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030307" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -154,7 +154,7 @@
   <joint name="joint_3_x" type="revolute">
     <parent link="link_2"/>
     <child link="link_3_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -201,7 +201,7 @@
   <joint name="joint_4_x" type="revolute">
     <parent link="link_3"/>
     <child link="link_4_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030325" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -248,7 +248,7 @@
   <joint name="joint_5_x" type="revolute">
     <parent link="link_4"/>
     <child link="link_5_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -295,7 +295,7 @@
   <joint name="joint_6_x" type="revolute">
     <parent link="link_5"/>
     <child link="link_6_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030325" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -342,7 +342,7 @@
   <joint name="joint_7_x" type="revolute">
     <parent link="link_6"/>
     <child link="link_7_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -389,7 +389,7 @@
   <joint name="joint_8_x" type="revolute">
     <parent link="link_7"/>
     <child link="link_8_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -436,7 +436,7 @@
   <joint name="joint_9_x" type="revolute">
     <parent link="link_8"/>
     <child link="link_9_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -483,7 +483,7 @@
   <joint name="joint_10_x" type="revolute">
     <parent link="link_9"/>
     <child link="link_10_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003030303030303029" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -530,7 +530,7 @@
   <joint name="joint_11_x" type="revolute">
     <parent link="link_10"/>
     <child link="link_11_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -577,7 +577,7 @@
   <joint name="joint_12_x" type="revolute">
     <parent link="link_11"/>
     <child link="link_12_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -624,7 +624,7 @@
   <joint name="joint_13_x" type="revolute">
     <parent link="link_12"/>
     <child link="link_13_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -671,7 +671,7 @@
   <joint name="joint_14_x" type="revolute">
     <parent link="link_13"/>
     <child link="link_14_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -718,7 +718,7 @@
   <joint name="joint_15_x" type="revolute">
     <parent link="link_14"/>
     <child link="link_15_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -765,7 +765,7 @@
   <joint name="joint_16_x" type="revolute">
     <parent link="link_15"/>
     <child link="link_16_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -812,7 +812,7 @@
   <joint name="joint_17_x" type="revolute">
     <parent link="link_16"/>
     <child link="link_17_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -859,7 +859,7 @@
   <joint name="joint_18_x" type="revolute">
     <parent link="link_17"/>
     <child link="link_18_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -906,7 +906,7 @@
   <joint name="joint_19_x" type="revolute">
     <parent link="link_18"/>
     <child link="link_19_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -953,7 +953,7 @@
   <joint name="joint_20_x" type="revolute">
     <parent link="link_19"/>
     <child link="link_20_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1000,7 +1000,7 @@
   <joint name="joint_21_x" type="revolute">
     <parent link="link_20"/>
     <child link="link_21_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1047,7 +1047,7 @@
   <joint name="joint_22_x" type="revolute">
     <parent link="link_21"/>
     <child link="link_22_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1094,7 +1094,7 @@
   <joint name="joint_23_x" type="revolute">
     <parent link="link_22"/>
     <child link="link_23_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1141,7 +1141,7 @@
   <joint name="joint_24_x" type="revolute">
     <parent link="link_23"/>
     <child link="link_24_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1188,7 +1188,7 @@
   <joint name="joint_25_x" type="revolute">
     <parent link="link_24"/>
     <child link="link_25_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1235,7 +1235,7 @@
   <joint name="joint_26_x" type="revolute">
     <parent link="link_25"/>
     <child link="link_26_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1282,7 +1282,7 @@
   <joint name="joint_27_x" type="revolute">
     <parent link="link_26"/>
     <child link="link_27_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030498" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1329,7 +1329,7 @@
   <joint name="joint_28_x" type="revolute">
     <parent link="link_27"/>
     <child link="link_28_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1376,7 +1376,7 @@
   <joint name="joint_29_x" type="revolute">
     <parent link="link_28"/>
     <child link="link_29_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1423,7 +1423,7 @@
   <joint name="joint_30_x" type="revolute">
     <parent link="link_29"/>
     <child link="link_30_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1470,7 +1470,7 @@
   <joint name="joint_31_x" type="revolute">
     <parent link="link_30"/>
     <child link="link_31_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030359" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1517,7 +1517,7 @@
   <joint name="joint_32_x" type="revolute">
     <parent link="link_31"/>
     <child link="link_32_x"/>
-    <origin xyz="0 0 0.0030303030303" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030303030303030221" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1564,7 +1564,7 @@
   <joint name="joint_33_x" type="revolute">
     <parent link="link_32"/>
     <child link="link_33_x"/>
-    <origin xyz="0 0 0.00304456327986" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030445632798574152" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1611,7 +1611,7 @@
   <joint name="joint_34_x" type="revolute">
     <parent link="link_33"/>
     <child link="link_34_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117527" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1658,7 +1658,7 @@
   <joint name="joint_35_x" type="revolute">
     <parent link="link_34"/>
     <child link="link_35_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117666" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1705,7 +1705,7 @@
   <joint name="joint_36_x" type="revolute">
     <parent link="link_35"/>
     <child link="link_36_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117666" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1752,7 +1752,7 @@
   <joint name="joint_37_x" type="revolute">
     <parent link="link_36"/>
     <child link="link_37_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117527" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1799,7 +1799,7 @@
   <joint name="joint_38_x" type="revolute">
     <parent link="link_37"/>
     <child link="link_38_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1846,7 +1846,7 @@
   <joint name="joint_39_x" type="revolute">
     <parent link="link_38"/>
     <child link="link_39_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117527" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1893,7 +1893,7 @@
   <joint name="joint_40_x" type="revolute">
     <parent link="link_39"/>
     <child link="link_40_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117666" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1940,7 +1940,7 @@
   <joint name="joint_41_x" type="revolute">
     <parent link="link_40"/>
     <child link="link_41_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117666" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -1987,7 +1987,7 @@
   <joint name="joint_42_x" type="revolute">
     <parent link="link_41"/>
     <child link="link_42_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2034,7 +2034,7 @@
   <joint name="joint_43_x" type="revolute">
     <parent link="link_42"/>
     <child link="link_43_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.003058823529411725" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2081,7 +2081,7 @@
   <joint name="joint_44_x" type="revolute">
     <parent link="link_43"/>
     <child link="link_44_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2128,7 +2128,7 @@
   <joint name="joint_45_x" type="revolute">
     <parent link="link_44"/>
     <child link="link_45_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2175,7 +2175,7 @@
   <joint name="joint_46_x" type="revolute">
     <parent link="link_45"/>
     <child link="link_46_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117527" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2222,7 +2222,7 @@
   <joint name="joint_47_x" type="revolute">
     <parent link="link_46"/>
     <child link="link_47_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117527" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2269,7 +2269,7 @@
   <joint name="joint_48_x" type="revolute">
     <parent link="link_47"/>
     <child link="link_48_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2316,7 +2316,7 @@
   <joint name="joint_49_x" type="revolute">
     <parent link="link_48"/>
     <child link="link_49_x"/>
-    <origin xyz="0 0 0.00305882352941" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0030588235294117805" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.14159265359" upper="3.14159265359" effort="1000" velocity="1000"/>
   </joint>
@@ -2363,7 +2363,7 @@
   <joint name="tip_joint" type="fixed">
     <parent link="link_49"/>
     <child link="tip"/>
-    <origin xyz="0 0 0.00152941176471" rpy="0 0 0"/>
+    <origin xyz="0 0 0.0015294117647058625" rpy="0 0 0"/>
   </joint>
   <link name="tip"/>
   <joint name="tendon_0_anchor_joint" type="fixed">
