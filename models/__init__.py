@@ -11,12 +11,13 @@ from . import presets, sensors
 from .catheter import Catheter, Section, Tendon
 from .chain import PRBChain
 from .configuration import Configuration
-from .exceptions import ConvergenceError, ModelError, ParameterError
+from .exceptions import ConvergenceError, ModelError, ModelTooLargeError, ParameterError
 from .kinematics import LinkFrames
 from .loads import PointLoad
-from .statics import Equilibrium, StaticsSolver, tension_jacobian
+from .statics import JOINT_RANGE, Equilibrium, StaticsSolver, tension_jacobian
 from .strain import joint_strain
 from .symbolic import SymbolicChain
+from .tangent import StructuredTangent
 from .tendons import tendon_lengths
 
 __all__ = [
@@ -25,12 +26,15 @@ __all__ = [
     "ConvergenceError",
     "Equilibrium",
     "LinkFrames",
+    "JOINT_RANGE",
     "ModelError",
+    "ModelTooLargeError",
     "ParameterError",
     "PRBChain",
     "PointLoad",
     "Section",
     "StaticsSolver",
+    "StructuredTangent",
     "SymbolicChain",
     "Tendon",
     "joint_strain",

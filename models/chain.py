@@ -22,6 +22,8 @@ Each link carries the mass of the rod between its end midpoints (for gravity onl
 
 from __future__ import annotations
 
+import os
+import threading
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
@@ -31,12 +33,49 @@ import numpy as np
 
 from ._validation import finite_array
 from .catheter import Catheter
-from .exceptions import ParameterError
+from .exceptions import ModelTooLargeError, ParameterError
 
 __all__ = ["PRBChain"]
 
 #: Breakpoints closer than this fraction of the length are merged (they are the same point).
 _MERGE_RTOL = 1e-9
+#: Working memory of one statics solve per link and tendon, with margin [bytes]: the strain
+#: derivatives, tendon Hessians, tangent generators and block factors are a few hundred
+#: doubles per link (measured peak about 10 kB per link at 2 tendons; ``benchmarks/statics.py``).
+_BYTES_PER_LINK = 16_000
+_BYTES_PER_LINK_TENDON = 2_000
+#: Pinocchio's ``Data`` holds third-order tensors of the coordinates (about 64 nv^3 bytes in
+#: all, measured: 4.2 GB at nv = 400).
+_PINOCCHIO_BYTES_PER_NV3 = 64
+#: Pinocchio's URDF parser recurses once per joint; deep chains overflow its stack.
+_PINOCCHIO_MAX_JOINTS = 3000
+#: Share of the available memory one allocation may take.
+_MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int:
+    """Physical memory available to this process now [bytes] (0 if it cannot be read)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def _check_memory(needed: float, what: str, advice: str) -> None:
+    """Raise :class:`ModelTooLargeError` if ``needed`` bytes would not fit."""
+    available = available_memory()
+    if available and needed > _MEMORY_SHARE * available:
+        raise ModelTooLargeError(
+            f"{what} needs about {needed / 1e9:.3g} GB, more than half of the "
+            f"{available / 1e9:.3g} GB available; {advice}"
+        )
 
 
 class PRBChain:
@@ -69,6 +108,15 @@ class PRBChain:
             raise ParameterError(f"catheter: expected a Catheter, got {type(catheter).__name__}")
         if isinstance(n_links, bool) or not isinstance(n_links, int | np.integer):
             raise ParameterError(f"n_links: expected an integer, got {n_links!r}")
+        if n_links < 1:
+            raise ParameterError(f"n_links: must be >= 1, got {n_links}")
+        if not isinstance(torsion, bool | np.bool_):
+            raise ParameterError(f"torsion: expected True or False, got {torsion!r}")
+        _check_memory(
+            float(n_links) * (_BYTES_PER_LINK + _BYTES_PER_LINK_TENDON * catheter.n_tendons),
+            f"a chain of {n_links} links",
+            "use fewer links",
+        )
         self.catheter = catheter
         self.torsion = bool(torsion)
         self.dof_per_joint = 3 if self.torsion else 2
@@ -89,6 +137,9 @@ class PRBChain:
         self._route_tendons()
         self._weight_cache: dict[bytes, np.ndarray] = {}
         self._arc_length_cache: dict[bytes, np.ndarray] = {}
+        # The caches are the chain's only mutable state; the lock makes one chain safe to
+        # share between threads (everything else a query computes lives in its own arrays).
+        self._cache_lock = threading.Lock()
         #: Pinocchio joint id of each link's frame, as Python ints (for fast lookups).
         self.link_joint_ids = [int(i) for i in self.link_joint_id(np.arange(self.n_links))]
         for array in (
@@ -191,13 +242,15 @@ class PRBChain:
         s = np.asarray(arc_lengths, dtype=float)
         # Measurements ask for the same arc lengths frame after frame: keep the last few.
         key = s.tobytes()
-        if key in self._weight_cache:
-            return self._weight_cache[key]
+        cached = self._weight_cache.get(key)
+        if cached is not None:
+            return cached
         weights = self._curvature_weights(s)
         weights.setflags(write=False)
-        if len(self._weight_cache) >= 8:
-            self._weight_cache.pop(next(iter(self._weight_cache)))
-        self._weight_cache[key] = weights
+        with self._cache_lock:
+            if len(self._weight_cache) >= 8:
+                self._weight_cache.pop(next(iter(self._weight_cache)))
+            self._weight_cache[key] = weights
         return weights
 
     def _curvature_weights(self, s: np.ndarray) -> np.ndarray:
@@ -233,9 +286,10 @@ class PRBChain:
         checked = self._check_arc_lengths(arc_lengths, name)
         checked.setflags(write=False)
         if key is not None:
-            if len(self._arc_length_cache) >= 64:
-                self._arc_length_cache.clear()
-            self._arc_length_cache[key] = checked
+            with self._cache_lock:
+                if len(self._arc_length_cache) >= 64:
+                    self._arc_length_cache.clear()
+                self._arc_length_cache[key] = checked
         return checked
 
     def _check_arc_lengths(self, arc_lengths: object, name: str) -> np.ndarray:
@@ -286,9 +340,22 @@ class PRBChain:
 
     @cached_property
     def model(self):  # noqa: ANN201 - pinocchio.Model
-        """The ``pinocchio.Model`` of the chain, parsed from its URDF."""
+        """The ``pinocchio.Model`` of the chain, parsed from its URDF.
+
+        The library's own kinematics do not need it (:func:`models.kinematics.chain_kinematics`
+        computes the same quantities in O(n) memory); it is there for Pinocchio's algorithms.
+
+        Raises:
+            ModelTooLargeError: For chains deeper than Pinocchio's URDF parser can take.
+        """
         import pinocchio as pin
 
+        if self.nv > _PINOCCHIO_MAX_JOINTS:
+            raise ModelTooLargeError(
+                f"a Pinocchio model of {self.nv} joints is deeper than its URDF parser can take "
+                f"(at most {_PINOCCHIO_MAX_JOINTS}); the library's own statics and kinematics "
+                "need no Pinocchio model, use them, or fewer links"
+            )
         model = pin.buildModelFromXML(self.urdf_string())
         if model.nv != self.nv:
             raise ParameterError(f"URDF parsed to {model.nv} DoF, expected {self.nv}")
@@ -299,22 +366,43 @@ class PRBChain:
     def joint_offsets(self) -> np.ndarray:
         """Offset of each elastic joint along its parent link's z axis, (n_links,) [m].
 
-        As :attr:`model` holds it: parsed from the URDF's decimal text.
+        The first joint sits half a segment from the clamp; each later one a link length
+        beyond the previous (the URDF writes the same numbers to 12 digits).
         """
-        placements = self.model.jointPlacements
-        first = [i - self.dof_per_joint + 1 for i in self.link_joint_ids]
-        return np.array([placements[i].translation[2] for i in first])
+        offsets = np.concatenate([self.joint_arc_lengths[:1], self.link_lengths[:-1]])
+        offsets.setflags(write=False)
+        return offsets
 
     def scratch_data(self):  # noqa: ANN201 - pinocchio.Data
-        """A ``pinocchio.Data`` of :attr:`model` for short-lived kinematics (created once).
+        """A ``pinocchio.Data`` of :attr:`model`, created once, for Pinocchio's algorithms.
 
-        Shape queries write their kinematics here and copy the results out; it is not meant
-        for state that must survive another query, nor for use from several threads.
+        Not used by the library itself, and not for use from several threads. Its buffers grow
+        as the cube of the coordinates (about 4 GB at 400), so large chains refuse it.
+
+        Raises:
+            ModelTooLargeError: If it would not fit in memory.
         """
         data = self.__dict__.get("_scratch_data")
         if data is None:
+            _check_memory(
+                _PINOCCHIO_BYTES_PER_NV3 * float(self.nv) ** 3,
+                f"a pinocchio.Data of {self.nv} coordinates",
+                "use the library's own kinematics (models.Configuration) or fewer links",
+            )
             data = self.__dict__["_scratch_data"] = self.model.createData()
         return data
+
+    def check_dense(self, count: int, what: str) -> None:
+        """Refuse ``count`` dense (nv, nv) arrays that would not fit in memory.
+
+        Raises:
+            ModelTooLargeError: Naming ``what`` and the memory it needs.
+        """
+        _check_memory(
+            8.0 * count * float(self.nv) ** 2,
+            f"{what} ({self.nv} x {self.nv})",
+            "use the structured solves (Equilibrium.solve_tangent) or fewer links",
+        )
 
     def neutral(self) -> np.ndarray:
         """Straight rest configuration (all joint angles zero), shape (nv,)."""

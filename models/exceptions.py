@@ -6,7 +6,7 @@ family at once. Messages say what was expected and what was given.
 
 from __future__ import annotations
 
-__all__ = ["ConvergenceError", "ModelError", "ParameterError"]
+__all__ = ["ConvergenceError", "ModelError", "ModelTooLargeError", "ParameterError"]
 
 
 class ModelError(Exception):
@@ -29,3 +29,10 @@ class ConvergenceError(ModelError, RuntimeError):
         super().__init__(f"{message} (residual {residual:.3e} N*m after {iterations} iterations)")
         self.residual = residual
         self.iterations = iterations
+
+
+class ModelTooLargeError(ModelError, MemoryError):
+    """A model or an array it needs would not fit in this machine's memory; nothing was allocated.
+
+    The message says how much was needed, how much is available, and what to do instead.
+    """

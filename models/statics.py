@@ -14,8 +14,19 @@ with :math:`A = \partial \psi / \partial q`, :math:`\ell_j` the tendon path leng
 solves it with the exact tangent :math:`H = \partial r / \partial q` (elastic, tendon-geometric,
 friction, gravity and load-stiffness terms), a backtracking line search on :math:`|r|`, and load
 continuation when a full step from the initial guess fails. A warm-started solve first tries
-chord steps with the previous factorization of :math:`H`. The implicit function theorem gives the
-sensitivities at the solution from one factorization of :math:`H`:
+chord steps with the previous factorization of :math:`H`. Every step is limited to a small
+change of each joint angle, so that Newton does not jump across equilibrium branches.
+
+An answer is returned only if it is a *stable* equilibrium with every joint angle within
+:data:`JOINT_RANGE`: the symmetric part of :math:`H` must be positive definite (checked in O(n)
+through the factorization of :mod:`models.tangent`). Otherwise the load is applied again by
+continuation from the rest shape, with the same test at every step; if no stable equilibrium
+can be followed to the full load (buckling beyond a bifurcation that no imperfection breaks, a
+load that bends one link beyond its range), :class:`ConvergenceError` says so.
+
+Residual and tangent are assembled in O(n) (:mod:`models.residual`), so a solve costs O(n) per
+iteration for long chains. The implicit function theorem gives the sensitivities at the
+solution from one factorization of :math:`H`:
 
 .. math::
 
@@ -26,173 +37,45 @@ sensitivities at the solution from one factorization of :math:`H`:
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
-import scipy.linalg.lapack
 
 from ._validation import finite_array, positive_float
 from .chain import PRBChain
 from .configuration import Configuration
 from .exceptions import ConvergenceError, ParameterError
-from .kinematics import proximal_mask, wrench_torques
 from .loads import PointLoad, check_loads
+from .residual import Assembler, Evaluation, Problem
 from .strain import joint_strain
+from .tangent import TangentFactor
 from .tendons import tendon_state
 
-__all__ = ["Equilibrium", "StaticsSolver", "tension_jacobian"]
+__all__ = ["JOINT_RANGE", "Equilibrium", "StaticsSolver", "tension_jacobian"]
 
 #: A chord step is accepted when it reduces |r| by at least this factor ...
 _CHORD_ACCEPT = 0.5
 #: ... and triggers a fresh tangent when it reduces |r| by less than this (slow contraction).
 _CHORD_REFRESH = 0.01
-#: Largest change of one joint angle in one Newton step [rad]; per-joint bends of a sensible
-#: discretization are far smaller, so this only tames the first steps of a hard solve.
+#: Largest change of one joint angle in one Newton or chord step [rad]; per-joint bends of a
+#: sensible discretization are far smaller, so this only tames hard solves, where a full step
+#: would jump to another equilibrium branch.
 _MAX_JOINT_STEP = 0.2
 #: Smallest line-search step before Newton gives up on the current continuation step.
 _MIN_STEP = 1e-4
-
-
-@dataclass
-class _Problem:
-    """Validated inputs of one solve.
-
-    The point-force arrays hold the user's loads first, then (with gravity) the weight of every
-    link at its centre, so that gravity shares the load machinery and its stiffness.
-    """
-
-    tensions: np.ndarray
-    loads: tuple[PointLoad, ...]
-    load_arc_lengths: np.ndarray  # of the user's loads [m]
-    gravity: np.ndarray | None
-    forces: np.ndarray  # (N, 3) [N]
-    couples: np.ndarray  # (N, 3) [N*m]
-    follower: np.ndarray  # (N,) bool
-    load_mask: np.ndarray  # proximal_mask of each point's link, (N, nv) float
-    load_joint_ids: list[int]  # Pinocchio joint id of each point's link (base stub: joint 0)
-    load_along: np.ndarray  # distance of each point from its link's origin along the link [m]
-
-    def scaled(self, factor: float) -> _Problem:
-        """The same problem with tensions, loads and gravity scaled by ``factor``."""
-        return replace(
-            self,
-            tensions=factor * self.tensions,
-            forces=factor * self.forces,
-            couples=factor * self.couples,
-        )
-
-
-@dataclass
-class _Evaluation:
-    """Residual (and optionally tangent) at one configuration."""
-
-    residual: np.ndarray
-    tangent: np.ndarray | None
-    scale: float  # magnitude of the torques that balance, for the relative tolerance [N*m]
-
-
-def _lu_factor(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """LU factorization by LAPACK getrf (scipy's wrapper costs more than the solve itself)."""
-    lu, piv, info = scipy.linalg.lapack.dgetrf(matrix)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular tangent (getrf info {info})")
-    return lu, piv
-
-
-def _lu_solve(factor: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.ndarray:
-    """Solve with a factorization of :func:`_lu_factor`."""
-    x, info = scipy.linalg.lapack.dgetrs(factor[0], factor[1], rhs)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"getrs failed (info {info})")
-    return x
-
-
-class _Assembler:
-    """Evaluates the equilibrium residual and tangent; owns a Pinocchio model copy and data."""
-
-    def __init__(self, chain: PRBChain) -> None:
-        import pinocchio as pin
-
-        self._pin = pin
-        self.chain = chain
-        self.data = chain.scratch_data()
-        n, d = chain.n_links, chain.dof_per_joint
-        self._stiffness = chain.joint_stiffness[:, None, :]  # for K psi
-        # Friction coupling weights: the wrap angle of segment i counts fully in every segment
-        # distal to it and half in its own (tension evaluated at segment midpoints).
-        self._coupling = np.tril(np.ones((n, n)), -1) + 0.5 * np.eye(n)
-        self._shape = (n, d)
-
-    def evaluate(self, q: np.ndarray, problem: _Problem, tangent: bool) -> _Evaluation:
-        chain = self.chain
-        n, d = self._shape
-        psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
-        assert dpsi is not None  # order >= 1
-        tendons = tendon_state(chain, psi, second_order=tangent)
-        tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
-        elastic = chain.joint_stiffness * psi
-        tendon_grad = np.einsum("jk,jkc->kc", tension, tendons.gradients)
-        g_psi = elastic + tendon_grad  # dV/dpsi (n, 3)
-        residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
-        scale = float(np.max(np.abs(elastic), initial=0.0))
-        scale = max(scale, float(np.max(np.abs(tendon_grad), initial=0.0)))
-        H: np.ndarray | None = None
-        if tangent:
-            assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
-            h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
-            h_psi[:, [0, 1, 2], [0, 1, 2]] += chain.joint_stiffness
-            blocks = np.einsum("kai,kab,kbj->kij", dpsi, h_psi, dpsi)
-            blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
-            full = np.zeros((n, d, n, d))
-            full[np.arange(n), :, np.arange(n), :] = blocks
-            H = full.reshape(n * d, n * d)
-            if tendons.wrap_gradients is not None:
-                H += self._friction_tangent(problem, tendons, tension, dpsi)
-        if len(problem.forces):
-            tau, dtau = self._load_torques(q, problem, tangent)
-            residual = residual - tau
-            scale = max(scale, float(np.max(np.abs(tau), initial=0.0)))
-            if tangent:
-                H -= dtau
-        return _Evaluation(residual, H, scale)
-
-    def _friction_tangent(self, problem, tendons, tension, dpsi) -> np.ndarray:  # noqa: ANN001
-        chain = self.chain
-        n, d = self._shape
-        mu = chain.tendon_friction
-        # d r_k / d q_i = -sum_j mu_j T_jk C_ki (A_k^T dl_jk)(A_i^T dw_ji)^T
-        pull = (
-            np.einsum("kci,jkc->jki", dpsi, tendons.gradients) * (mu[:, None] * tension)[..., None]
-        )
-        wrap = np.einsum("kci,jkc->jki", dpsi, tendons.wrap_gradients)
-        coupled = np.einsum("jka,ki,jib->kaib", pull, self._coupling, wrap)
-        return -coupled.reshape(n * d, n * d)
-
-    def _load_torques(self, q, problem: _Problem, tangent: bool):  # noqa: ANN001, ANN202
-        pin = self._pin
-        pin.computeJointJacobians(self.chain.model, self.data, q)
-        J = self.data.J
-        # Placements of the links that carry loads (a load on the fixed base stub has a zero
-        # Jacobian through the mask, its position is irrelevant).
-        oMi = self.data.oMi
-        placements = [oMi[joint_id] for joint_id in problem.load_joint_ids]
-        origins = np.array([m.translation for m in placements])
-        axes = np.array([m.rotation[:, 2] for m in placements])
-        points = origins + problem.load_along[:, None] * axes
-        forces, couples, follower = problem.forces, problem.couples, problem.follower
-        if np.any(follower):
-            rotation = np.array([m.rotation for m in placements])
-            forces = np.where(follower[:, None], np.einsum("nij,nj->ni", rotation, forces), forces)
-            couples = np.where(
-                follower[:, None], np.einsum("nij,nj->ni", rotation, couples), couples
-            )
-        return wrench_torques(
-            J, points, problem.load_mask, forces, couples, follower, stiffness=tangent
-        )
+#: Tendon clearance (segment length over rest length) below which a failed solve is blamed on
+#: the bend reaching one over a tendon's offset [-].
+_CLEARANCE_WARNING = 0.1
+#: Smallest load-continuation step (fraction of the load) before the solve gives up.
+_MIN_CONTINUATION_STEP = 1e-3
+#: Largest magnitude of any joint coordinate in an answer [rad]. One PRB joint stands for one
+#: segment; bent by a right angle, the segment is far beyond the small-strain lumping (and the
+#: x-y-z angles approach their gimbal singularity at pi/2), so a load that needs more asks for
+#: more links, or lies beyond the model.
+JOINT_RANGE = 0.5 * math.pi
 
 
 def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
@@ -217,7 +100,8 @@ class StaticsSolver:
     r"""Newton solver of the PRB equilibrium, with warm starts across calls.
 
     The solver holds the streaming state (last solution and factorization); the chain stays
-    constant. Use one solver per stream of related problems.
+    constant. Use one solver per stream of related problems, and one per thread: a solver is
+    not meant to be shared between threads (the chain is).
 
     Args:
         chain: The PRB chain.
@@ -237,15 +121,15 @@ class StaticsSolver:
         if max_iterations < 1:
             raise ParameterError(f"max_iterations: must be >= 1, got {max_iterations}")
         self.max_iterations = max_iterations
-        self._assembler = _Assembler(chain)
+        self._assembler = Assembler(chain)
         self._floor = self.tolerance * 1e-3 * float(np.max(chain.joint_stiffness))
         self._last_q: np.ndarray | None = None
-        self._last_factor = None
+        self._last_factor: TangentFactor | None = None
 
     def residual(
-        self, q: np.ndarray, problem: _Problem, tangent: bool = True
+        self, q: np.ndarray, problem: Problem, tangent: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Equilibrium residual at ``q`` and, optionally, its tangent ``dr/dq``.
+        """Equilibrium residual at ``q`` and, optionally, its tangent ``dr/dq`` as a dense matrix.
 
         Args:
             q: Joint angles [rad], (nv,).
@@ -255,15 +139,22 @@ class StaticsSolver:
         Returns:
             ``(r, H)``: residual (nv,) [N*m] and tangent (nv, nv) [N*m/rad] or ``None``.
         """
+        if tangent:
+            self.chain.check_dense(1, "the dense tangent")
         evaluation = self._assembler.evaluate(q, problem, tangent)
-        return evaluation.residual, evaluation.tangent
+        dense = None if evaluation.tangent is None else evaluation.tangent.dense()
+        return evaluation.residual, dense
+
+    def evaluate(self, q: np.ndarray, problem: Problem, tangent: bool = True) -> Evaluation:
+        """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``."""
+        return self._assembler.evaluate(q, problem, tangent)
 
     def reset(self) -> None:
         """Forget the warm start."""
         self._last_q = None
         self._last_factor = None
 
-    def problem(self, tensions, loads=(), gravity=None) -> _Problem:  # noqa: ANN001
+    def problem(self, tensions, loads=(), gravity=None) -> Problem:  # noqa: ANN001
         """Validate the inputs of a solve (see :meth:`solve`)."""
         tension = self.chain.check_tensions(tensions)
         loads, s = check_loads(self.chain, loads)
@@ -272,7 +163,7 @@ class StaticsSolver:
         follower = np.array([load.follower for load in loads], dtype=bool)
         return self._assemble(tension, loads, s, forces, couples, follower, gravity)
 
-    def point_force_problem(self, tensions, arc_lengths, forces, gravity=None) -> _Problem:  # noqa: ANN001
+    def point_force_problem(self, tensions, arc_lengths, forces, gravity=None) -> Problem:  # noqa: ANN001
         """:meth:`problem` for dead point forces given as arrays: (N,) [m] and (N, 3) [N].
 
         For estimators that evaluate many force values at the same points (no
@@ -285,7 +176,7 @@ class StaticsSolver:
         follower = np.zeros(len(s), dtype=bool)
         return self._assemble(tension, (), s, forces, np.zeros_like(forces), follower, gravity)
 
-    def _assemble(self, tension, loads, s, forces, couples, follower, gravity) -> _Problem:  # noqa: ANN001
+    def _assemble(self, tension, loads, s, forces, couples, follower, gravity) -> Problem:  # noqa: ANN001
         chain = self.chain
         g = None if gravity is None else finite_array(gravity, "gravity", [3])
         if g is not None and not np.any(g):
@@ -300,9 +191,7 @@ class StaticsSolver:
             forces = np.vstack([forces, chain.link_masses[:, None] * g])
             couples = np.vstack([couples, np.zeros((chain.n_links, 3))])
             follower = np.concatenate([follower, np.zeros(chain.n_links, dtype=bool)])
-        mask = proximal_mask(chain, link).astype(float)
-        joint_ids = [int(i) if k >= 0 else 0 for k, i in zip(link, chain.link_joint_id(link))]
-        return _Problem(tension, loads, s, g, forces, couples, follower, mask, joint_ids, along)
+        return Problem(tension, loads, s, g, forces, couples, follower, link, along, chain.n_links)
 
     def solve(
         self,
@@ -318,14 +207,16 @@ class StaticsSolver:
             tensions: Proximal tendon tensions, one per tendon [N].
             loads: External point loads.
             gravity: Gravity in the base frame [m/s^2], or ``None``.
-            q0: Initial guess [rad]; default: the previous solution of this solver, or straight.
+            q0: Initial guess [rad], every entry within :data:`JOINT_RANGE`; default: the
+                previous solution of this solver, or straight.
 
         Returns:
-            The converged equilibrium.
+            The converged equilibrium: stable, with every joint within :data:`JOINT_RANGE`.
 
         Raises:
             ParameterError: On invalid inputs.
-            ConvergenceError: If Newton with line search and load continuation fails.
+            ConvergenceError: If no stable equilibrium was found along the load path (Newton
+                with line search, then load continuation from the rest shape).
         """
         start = time.perf_counter()
         problem = self.problem(tensions, loads, gravity)
@@ -333,26 +224,36 @@ class StaticsSolver:
         factor = None
         if q0 is not None:
             q = finite_array(q0, "q0", [chain.nv]).copy()
+            beyond = np.abs(q) > JOINT_RANGE
+            if np.any(beyond):
+                raise ParameterError(
+                    f"q0: every joint angle must lie within +-{JOINT_RANGE:.4g} rad (the range "
+                    f"of one PRB joint), got {q[beyond][0]:g} at index {int(np.argmax(beyond))}"
+                )
         elif self._last_q is not None:
             q, factor = self._last_q.copy(), self._last_factor
         else:
             q = chain.neutral()
-        q, iterations, factor, residual = self._solve_with_continuation(q, problem, factor)
+        q, iterations, factor, evaluation = self._solve_with_continuation(q, problem, factor)
         self._last_q, self._last_factor = q.copy(), factor
-        return Equilibrium(chain, q, problem, iterations, residual, time.perf_counter() - start)
+        residual = float(np.max(np.abs(evaluation.residual)))
+        return Equilibrium(
+            chain, q, problem, iterations, residual, time.perf_counter() - start, evaluation, factor
+        )
 
     # ----------------------------------------------------------------------------- internals
-    def _converged(self, evaluation: _Evaluation) -> bool:
+    def _converged(self, evaluation: Evaluation) -> bool:
         limit = self.tolerance * evaluation.scale + self._floor
         return float(np.max(np.abs(evaluation.residual))) <= limit
 
-    def _newton(self, q: np.ndarray, problem: _Problem, factor):  # noqa: ANN001, ANN202
+    def _newton(self, q: np.ndarray, problem: Problem, factor: TangentFactor | None):  # noqa: ANN202
         """Newton with line search from ``q``; returns (q, iterations, factor, ok, evaluation).
 
-        ``factor`` is an LU factorization of the tangent at a nearby configuration, or ``None``.
+        ``factor`` is a factorization of the tangent at a nearby configuration, or ``None``.
         While one is at hand, chord steps (residual only, no new tangent) are taken as long as
         they contract the residual; a chord step that contracts slowly triggers a fresh tangent
-        for the next step, and one that does not contract is rejected.
+        for the next step, and one that does not contract is rejected. Chord and Newton steps
+        alike are limited to :data:`_MAX_JOINT_STEP` per joint.
         """
         evaluate = self._assembler.evaluate
         current = evaluate(q, problem, tangent=factor is None)
@@ -363,12 +264,12 @@ class StaticsSolver:
             if iteration == self.max_iterations or not np.isfinite(norm):
                 break
             if factor is not None and current.tangent is None:
-                step = -_lu_solve(factor, current.residual)
+                step = _limited(-factor.solve(current.residual))
                 trial_q = q + step
                 trial = evaluate(trial_q, problem, tangent=False)
                 trial_norm = float(np.linalg.norm(trial.residual))
                 ratio = trial_norm / norm if norm > 0.0 else 0.0
-                if np.isfinite(trial_norm) and ratio < _CHORD_ACCEPT:
+                if _valid(trial, trial_norm) and ratio < _CHORD_ACCEPT:
                     q, current, norm = trial_q, trial, trial_norm
                     if ratio > _CHORD_REFRESH:
                         current = evaluate(q, problem, tangent=True)
@@ -378,10 +279,10 @@ class StaticsSolver:
                 current = evaluate(q, problem, tangent=True)
             assert current.tangent is not None
             try:
-                factor = _lu_factor(current.tangent)
+                factor = current.tangent.factor()
+                step = -factor.solve(current.residual)
             except (ValueError, np.linalg.LinAlgError):
                 return q, iteration, None, False, current
-            step = -_lu_solve(factor, current.residual)
             if not np.all(np.isfinite(step)):
                 return q, iteration, None, False, current
             # Trust limit: a Newton step from far away can jump to another equilibrium branch.
@@ -390,7 +291,8 @@ class StaticsSolver:
                 trial_q = q + alpha * step
                 trial = evaluate(trial_q, problem, tangent=False)
                 trial_norm = float(np.linalg.norm(trial.residual))
-                if np.isfinite(trial_norm) and trial_norm <= (1.0 - 1e-4 * alpha) * norm:
+                valid = _valid(trial, trial_norm)
+                if valid and trial_norm <= (1.0 - 1e-4 * alpha) * norm:
                     break
                 alpha *= 0.5
                 if alpha < _MIN_STEP:
@@ -398,32 +300,88 @@ class StaticsSolver:
             q, current, norm = trial_q, trial, trial_norm
         return q, self.max_iterations, factor, False, current
 
-    def _solve_with_continuation(self, q, problem: _Problem, factor):  # noqa: ANN001, ANN202
+    def _verified(self, q: np.ndarray, problem: Problem, evaluation: Evaluation):  # noqa: ANN202
+        """Check a converged ``q``: returns (why it is not acceptable or None, evaluation, factor).
+
+        Acceptable: every joint within :data:`JOINT_RANGE` and the tangent's symmetric part
+        positive definite (a stable equilibrium). The returned evaluation carries the tangent
+        at ``q`` and the factor its factorization, for the sensitivities and the next warm start.
+        """
+        beyond = float(np.max(np.abs(q), initial=0.0))
+        if beyond > JOINT_RANGE:
+            return f"a joint bends by {beyond:.3g} rad, beyond +-{JOINT_RANGE:.3g} rad", None, None
+        if evaluation.tendon_clearance <= 0.0:
+            why = "a bend tighter than one over a tendon's offset (no length left on its side)"
+            return why, None, None
+        if evaluation.tangent is None:
+            evaluation = self._assembler.evaluate(q, problem, tangent=True)
+        assert evaluation.tangent is not None
+        try:
+            factor, stable = evaluation.tangent.factor_checked()
+        except np.linalg.LinAlgError:
+            return "the tangent is singular (a limit or bifurcation point)", None, None
+        if not stable:
+            why = "the equilibrium is unstable (its stiffness is not positive definite)"
+            return why, None, None
+        return None, evaluation, factor
+
+    def _solve_with_continuation(self, q, problem: Problem, factor):  # noqa: ANN001, ANN202
         q_new, iterations, factor_new, ok, current = self._newton(q, problem, factor)
         total = iterations
         if ok:
-            return q_new, total, factor_new, float(np.max(np.abs(current.residual)))
-        # Load continuation from the rest shape: scale tensions, loads and gravity together.
+            reason, evaluation, checked = self._verified(q_new, problem, current)
+            if reason is None:
+                return q_new, total, checked, evaluation
+        # Load continuation from the rest shape: scale tensions, loads and gravity together;
+        # every step must end on a stable equilibrium within range, or the step is shortened.
         q = self.chain.neutral()
-        done, step = 0.0, 0.25
+        done, step, factor_new = 0.0, 0.25, None
+        reason = "Newton did not converge"
+        evaluation = None
         while done < 1.0:
             target = min(1.0, done + step)
             scaled = problem.scaled(target)
-            q_try, iterations, factor_new, ok, current = self._newton(q, scaled, None)
+            q_try, iterations, factor_try, ok, current = self._newton(q, scaled, factor_new)
             total += iterations
             if ok:
-                q, done = q_try, target
+                reason, checked_evaluation, checked = self._verified(q_try, scaled, current)
+                ok = reason is None
+            else:
+                reason = "Newton did not converge"
+                if current.tendon_clearance < _CLEARANCE_WARNING:
+                    reason += (
+                        ", the bend nears one over a tendon's offset, where the inner side of "
+                        "the bend has no length left"
+                    )
+            if ok:
+                q, done, factor_new, evaluation = q_try, target, checked, checked_evaluation
                 step = min(2.0 * step, 1.0)
             else:
                 step *= 0.5
-                if step < 1e-3:
+                if step < _MIN_CONTINUATION_STEP:
                     raise ConvergenceError(
-                        f"statics did not converge (load continuation stalled at {done:.3f} of "
-                        "the load)",
+                        "statics found no stable equilibrium beyond "
+                        f"{done:.3f} of the load along the load path (last try: {reason}); the "
+                        "load may buckle or snap the catheter beyond what continuation can "
+                        "follow, bend it tighter than the tendon channels allow (curvature "
+                        "above one over a tendon's offset), or bend one link beyond its range "
+                        "(use more links or a smaller load)",
                         residual=float(np.max(np.abs(current.residual))),
                         iterations=total,
                     )
-        return q, total, factor_new, float(np.max(np.abs(current.residual)))
+        assert evaluation is not None
+        return q, total, factor_new, evaluation
+
+
+def _valid(evaluation: Evaluation, norm: float) -> bool:
+    """Whether the model holds at a trial point: finite residual, tendon segments of length > 0."""
+    return bool(np.isfinite(norm)) and evaluation.tendon_clearance > 0.0
+
+
+def _limited(step: np.ndarray) -> np.ndarray:
+    """The step scaled so that no joint moves by more than :data:`_MAX_JOINT_STEP`."""
+    largest = float(np.max(np.abs(step), initial=0.0))
+    return step if largest <= _MAX_JOINT_STEP else step * (_MAX_JOINT_STEP / largest)
 
 
 class Equilibrium(Configuration):
@@ -443,7 +401,17 @@ class Equilibrium(Configuration):
         solve_time: Wall time of the solve [s].
     """
 
-    def __init__(self, chain, q, problem, iterations, residual, solve_time) -> None:  # noqa: ANN001
+    def __init__(  # noqa: PLR0913
+        self,
+        chain: PRBChain,
+        q: np.ndarray,
+        problem: Problem,
+        iterations: int,
+        residual: float,
+        solve_time: float,
+        evaluation: Evaluation | None = None,
+        factor: TangentFactor | None = None,
+    ) -> None:
         super().__init__(chain, q)
         self._problem = problem
         self.tensions = problem.tensions
@@ -452,6 +420,8 @@ class Equilibrium(Configuration):
         self.iterations = iterations
         self.residual = residual
         self.solve_time = solve_time
+        if evaluation is not None and evaluation.tangent is not None and factor is not None:
+            self.__dict__["_tangent"] = (evaluation.tangent, factor)
 
     def __repr__(self) -> str:
         tip = np.array2string(self.tip_position * 1e3, precision=3)
@@ -460,17 +430,22 @@ class Equilibrium(Configuration):
     # ------------------------------------------------------------------ sensitivities
     @cached_property
     def _tangent(self):  # noqa: ANN202
-        evaluation = _Assembler(self.chain).evaluate(self.q, self._problem, tangent=True)
-        return evaluation.tangent, _lu_factor(evaluation.tangent)
+        evaluation = Assembler(self.chain).evaluate(self.q, self._problem, tangent=True)
+        assert evaluation.tangent is not None
+        return evaluation.tangent, evaluation.tangent.factor()
 
     @property
     def tangent(self) -> np.ndarray:
-        r"""The tangent :math:`H = \partial r / \partial q` at the solution, (nv, nv) [N*m/rad]."""
-        return self._tangent[0]
+        r"""The tangent :math:`H = \partial r / \partial q` at the solution, (nv, nv) [N*m/rad].
+
+        A dense matrix (O(n^2) memory); :meth:`solve_tangent` needs none.
+        """
+        self.chain.check_dense(1, "the dense tangent")
+        return self._tangent[0].dense()
 
     def solve_tangent(self, rhs: np.ndarray) -> np.ndarray:
         """Solve :math:`H x = rhs` with the cached factorization (rhs (nv,) or (nv, k))."""
-        return _lu_solve(self._tangent[1], rhs)
+        return self._tangent[1].solve(rhs)
 
     def tension_sensitivity(self) -> np.ndarray:
         """:math:`dq/dT`: joint angles by the proximal tensions, (nv, n_tendons)."""

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from models import PointLoad, StaticsSolver, joint_strain
-from models.statics import _Assembler
 
 STEP = 1e-6
 RTOL = 1e-6
@@ -75,10 +74,9 @@ def test_tangent_matches_finite_differences(setting, rng):
     chain, tensions, loads = setting
     solver = StaticsSolver(chain)
     problem = solver.problem(tensions, loads, gravity=[0, -9.81, 0])
-    assembler = _Assembler(chain)
     q = rng.normal(scale=0.1, size=chain.nv)
-    tangent = assembler.evaluate(q, problem, tangent=True).tangent
-    fd = central(lambda x: assembler.evaluate(x, problem, tangent=False).residual, q)
+    tangent = solver.residual(q, problem, tangent=True)[1]
+    fd = central(lambda x: solver.residual(x, problem, tangent=False)[0], q)
     assert_close_to_fd(tangent, fd, "tangent dr/dq")
 
 

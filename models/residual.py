@@ -1,0 +1,274 @@
+r"""Equilibrium residual of the PRB chain and its tangent, both in O(n) time and memory.
+
+Residual (:mod:`models.statics` states it in full): elastic and tendon terms per joint, minus the
+generalized force of the point loads. For coordinate :math:`m` (world axis :math:`a_m`, moment
+:math:`m_m = o_m \times a_m` about the origin) the loads distal to it give
+
+.. math::
+
+    \tau_m = a_m \cdot \Gamma_k + m_m \cdot F_k = a_m \cdot (\Gamma_k - o_k \times F_k),
+
+with :math:`F_k` and :math:`\Gamma_k` the sums of the forces and of their moments about the
+world origin over the loads on links :math:`\ge k` (suffix sums, no (loads x coordinates)
+array). The tangent is returned as a :class:`models.tangent.StructuredTangent`. Its load part
+(the geometric stiffness of :func:`models.kinematics.wrench_torques`) has, for joint blocks
+:math:`j < m` and :math:`j > m` respectively,
+
+.. math::
+
+    \frac{\partial \tau_m}{\partial q_j} = a_j \cdot X_m, \qquad
+    \frac{\partial \tau_m}{\partial q_j} = a_m \cdot Y_j + m_m \cdot Z_j,
+
+with, over the dead loads distal to :math:`m`, :math:`X_m = (G - \mathrm{tr}\,G\, I) a_m + m_m
+\times F + a_m \times C` (:math:`G = \sum p f^T`, :math:`C` the couples), and over all loads
+distal to :math:`j`, :math:`Y_j = (G - \mathrm{tr}\,G\, I) a_j + m_j \times F` less the follower
+loads' :math:`(G_f^T - \mathrm{tr}\,G_f\, I) a_j + C_f \times a_j`, and :math:`Z_j = -F_f \times
+a_j`. The tendon-friction tangent couples each joint to all proximal ones through one column
+per tendon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .chain import PRBChain
+from .kinematics import LinkFrames, chain_frames, cross
+from .loads import PointLoad
+from .strain import joint_strain
+from .tangent import StructuredTangent
+from .tendons import tendon_state
+
+__all__ = ["Assembler", "Evaluation", "Problem"]
+
+
+@dataclass
+class Problem:
+    """Validated inputs of one solve.
+
+    The point-force arrays hold the user's loads first, then (with gravity) the weight of every
+    link at its centre, so that gravity shares the load machinery and its stiffness.
+    """
+
+    tensions: np.ndarray
+    loads: tuple[PointLoad, ...]
+    load_arc_lengths: np.ndarray  # of the user's loads [m]
+    gravity: np.ndarray | None
+    forces: np.ndarray  # (N, 3) [N]
+    couples: np.ndarray  # (N, 3) [N*m]
+    follower: np.ndarray  # (N,) bool
+    load_links: np.ndarray  # link carrying each point, (N,) int (-1: base stub, no effect)
+    load_along: np.ndarray  # distance of each point from its link's origin along the link [m]
+    n_links: int  # of the chain
+
+    def __post_init__(self) -> None:
+        links = np.asarray(self.load_links)
+        body = np.flatnonzero(links >= 0)
+        #: Loads on the body (a load on the base stub goes into the clamp), most distal first.
+        self.order = body[np.argsort(-links[body], kind="stable")]
+        # count_distal[k]: number of loads on links >= k; suffix sums over links >= k are then
+        # prefix sums over `order` read at these counts.
+        self.count_distal = np.searchsorted(
+            -links[self.order], -np.arange(self.n_links), side="right"
+        )
+        follower = self.follower[self.order]
+        self.has_follower = bool(np.any(follower))
+        #: Whether the loads derive from a potential (then the tangent is symmetric): dead
+        #: forces do; follower loads and dead couples (a fixed world moment does no
+        #: path-independent work under finite rotations) do not.
+        self.conservative = not self.has_follower and not np.any(self.couples[self.order])
+
+    def scaled(self, factor: float) -> Problem:
+        """The same problem with tensions, loads and gravity scaled by ``factor``."""
+        return replace(
+            self,
+            tensions=factor * self.tensions,
+            forces=factor * self.forces,
+            couples=factor * self.couples,
+        )
+
+
+@dataclass
+class Evaluation:
+    """Residual (and optionally tangent) at one configuration."""
+
+    residual: np.ndarray  # (nv,) [N*m]
+    tangent: StructuredTangent | None
+    scale: float  # magnitude of the torques that balance, for the relative tolerance [N*m]
+    #: Smallest tendon segment length over its rest length [-]: at 0 a joint bends so far
+    #: that the inner side of the bend has no length left (curvature 1 / offset); the tendon
+    #: model, and the catheter, end there. 1 without tendons.
+    tendon_clearance: float = 1.0
+
+
+def _tendon_clearance(chain: PRBChain, psi: np.ndarray) -> float:
+    r"""Smallest :math:`\beta / h` of the tendon segments (:func:`models.tendons.tendon_state`).
+
+    :math:`\beta = h + \rho \cdot \psi` is the length of a tendon segment along the link
+    axis: it reaches 0 when the joint bends by :math:`h / |r|`, a curvature of one over the
+    channel's offset, where the inner side of the bend has no length left.
+    """
+    if not chain.catheter.n_tendons:
+        return 1.0
+    offsets = chain.tendon_offsets
+    beta = chain.segment_lengths + offsets[..., 1] * psi[:, 0] - offsets[..., 0] * psi[:, 1]
+    ratio = beta / chain.segment_lengths
+    return float(np.min(ratio[chain.tendon_crosses], initial=1.0))
+
+
+class Assembler:
+    """Evaluates the equilibrium residual and tangent of a chain (no Pinocchio data needed)."""
+
+    def __init__(self, chain: PRBChain) -> None:
+        self.chain = chain
+
+    def evaluate(self, q: np.ndarray, problem: Problem, tangent: bool) -> Evaluation:
+        """Residual at ``q`` and, if asked, the tangent as a structured matrix."""
+        chain = self.chain
+        n, d = chain.n_links, chain.dof_per_joint
+        psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
+        assert dpsi is not None  # order >= 1
+        tendons = tendon_state(chain, psi, second_order=tangent)
+        tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
+        clearance = _tendon_clearance(chain, psi)
+        elastic = chain.joint_stiffness * psi
+        tendon_grad = np.einsum("jk,jkc->kc", tension, tendons.gradients)
+        g_psi = elastic + tendon_grad  # dV/dpsi (n, 3)
+        residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
+        scale = float(np.max(np.abs(elastic), initial=0.0))
+        scale = max(scale, float(np.max(np.abs(tendon_grad), initial=0.0)))
+        lower_left, lower_right = [], []
+        upper_left, upper_right = [], []
+        blocks = None
+        if tangent:
+            assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
+            h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
+            h_psi[:, [0, 1, 2], [0, 1, 2]] += chain.joint_stiffness
+            blocks = np.einsum("kai,kab,kbj->kij", dpsi, h_psi, dpsi)
+            blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
+            if tendons.wrap_gradients is not None:
+                pull, wrap = self._friction_generators(tendons, tension, dpsi)
+                # d r_k / d q_i = -sum_j mu_j T_jk C_ki (A_k^T dl_jk)(A_i^T dw_ji)^T, with
+                # C_ki = 1 for i < k (below the diagonal blocks) and 1/2 for i = k.
+                blocks -= 0.5 * np.einsum("jka,jkb->kab", pull, wrap)
+                lower_left.append(-np.transpose(pull, (1, 2, 0)))
+                lower_right.append(np.transpose(wrap, (1, 2, 0)))
+        symmetric = tendons.wrap_gradients is None
+        if len(problem.order):
+            axes, frames = chain_frames(chain, q)
+            tau, generators = self._load_terms(axes, frames, problem, tangent)
+            residual = residual - tau
+            scale = max(scale, float(np.max(np.abs(tau), initial=0.0)))
+            symmetric = symmetric and problem.conservative
+            if tangent:
+                assert blocks is not None and generators is not None
+                X, Y, Z, axes, moments, within = generators
+                blocks -= within
+                lower_left.append(-X)
+                lower_right.append(axes)
+                upper_left.append(axes)
+                upper_right.append(-Y)
+                if Z is not None:
+                    upper_left.append(moments)
+                    upper_right.append(-Z)
+        if not tangent:
+            return Evaluation(residual, None, scale, clearance)
+        assert blocks is not None
+
+        def stack(parts: list[np.ndarray]) -> np.ndarray:
+            return np.concatenate(parts, axis=2) if parts else np.zeros((n, d, 0))
+
+        structured = StructuredTangent(
+            blocks,
+            stack(lower_left),
+            stack(lower_right),
+            stack(upper_left),
+            stack(upper_right),
+            symmetric,
+        )
+        return Evaluation(residual, structured, scale, clearance)
+
+    def _friction_generators(self, tendons, tension, dpsi):  # noqa: ANN001, ANN202
+        """Per tendon: the pull on each coordinate and the wrap-angle rate, (nt, n, d) each."""
+        mu = self.chain.tendon_friction
+        pull = np.einsum("kci,jkc->jki", dpsi, tendons.gradients)
+        pull *= (mu[:, None] * tension)[..., None]
+        wrap = np.einsum("kci,jkc->jki", dpsi, tendons.wrap_gradients)
+        return pull, wrap
+
+    def _load_terms(self, axes, frames: LinkFrames, problem: Problem, tangent: bool):  # noqa: ANN001, ANN202
+        """Generalized load force (nv,) and, with ``tangent``, the generators of its derivative.
+
+        Generators per joint block: X (n, d, 3), Y (n, d, 3), Z (n, d, 3) or None, the axes and
+        moments (n, d, 3), and the within-block part of the derivative (n, d, d).
+        """
+        chain = self.chain
+        n, d = chain.n_links, chain.dof_per_joint
+        order = problem.order
+        link = problem.load_links[order]
+        rotation = frames.rotations[link]
+        points = frames.origins[link] + problem.load_along[order, None] * rotation[:, :, 2]
+        forces, couples = problem.forces[order], problem.couples[order]
+        follower = problem.follower[order]
+        if problem.has_follower:
+            turned = np.einsum("nij,nj->ni", rotation, forces)
+            forces = np.where(follower[:, None], turned, forces)
+            turned = np.einsum("nij,nj->ni", rotation, couples)
+            couples = np.where(follower[:, None], turned, couples)
+        counts = problem.count_distal
+
+        def distal(values: np.ndarray) -> np.ndarray:
+            """Sums over the loads on links >= k, for every block k: (n, ...)."""
+            cumulative = np.zeros((len(values) + 1, *values.shape[1:]))
+            np.cumsum(values, axis=0, out=cumulative[1:])
+            return cumulative[counts]
+
+        columns = [forces, cross(points, forces) + couples]
+        if tangent:
+            dead = ~follower[:, None]
+            outer = (points[:, :, None] * forces[:, None, :]).reshape(-1, 9)  # p f^T
+            columns += [outer, np.where(dead, outer, 0.0), np.where(dead, forces, 0.0)]
+            columns.append(np.where(dead, couples, 0.0))
+        sums = distal(np.concatenate(columns, axis=1))
+        force_sum, moment_sum = sums[:, 0:3], sums[:, 3:6]
+        # tau = a . (moment about the origin) + (o x a) . F = a . (moment about the joint).
+        origins = frames.origins
+        tau = np.einsum("kdc,kc->kd", axes, moment_sum - cross(origins, force_sum)).reshape(-1)
+        if not tangent:
+            return tau, None
+        moments = cross(origins[:, None], axes)  # o x a, (n, d, 3)
+        outer_all = sums[:, 6:15].reshape(n, 3, 3)
+        outer_dead = sums[:, 15:24].reshape(n, 3, 3)
+        force_dead, couple_dead = sums[:, 24:27], sums[:, 27:30]
+
+        def spread(outer_sum: np.ndarray, vector: np.ndarray) -> np.ndarray:
+            """(G - tr(G) I) v for per-block G (n, 3, 3) and per-coordinate v (n, d, 3)."""
+            trace = np.trace(outer_sum, axis1=1, axis2=2)
+            return np.einsum("kab,kdb->kda", outer_sum, vector) - trace[:, None, None] * vector
+
+        X = spread(outer_dead, axes) + cross(moments, force_dead[:, None])
+        X += cross(axes, couple_dead[:, None])
+        Y = spread(outer_all, axes) + cross(moments, force_sum[:, None])
+        Z = None
+        if problem.has_follower:
+            follow = follower[:, None]
+            extra = np.concatenate(
+                [np.where(follow, outer, 0.0), np.where(follow, forces, 0.0)]
+                + [np.where(follow, couples, 0.0)],
+                axis=1,
+            )
+            follow_sums = distal(extra)
+            outer_follow = follow_sums[:, 0:9].reshape(n, 3, 3)
+            force_follow, couple_follow = follow_sums[:, 9:12], follow_sums[:, 12:15]
+            Y -= spread(np.transpose(outer_follow, (0, 2, 1)), axes)
+            Y -= cross(couple_follow[:, None], axes)
+            Z = -cross(force_follow[:, None], axes)
+        # Within one joint block the coordinates are ordered: lower triangle from X, strict
+        # upper from Y and Z.
+        lower = np.einsum("kmc,kjc->kmj", X, axes)
+        upper = np.einsum("kmc,kjc->kmj", axes, Y)
+        if Z is not None:
+            upper += np.einsum("kmc,kjc->kmj", moments, Z)
+        within = np.where(np.tri(d, dtype=bool), lower, upper)
+        return tau, (X, Y, Z, axes, moments, within)

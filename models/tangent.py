@@ -1,0 +1,267 @@
+r"""The equilibrium tangent of a serial chain as a block-semiseparable matrix, factorized in O(n).
+
+The tangent :math:`H = \partial r / \partial q` of the PRB statics couples every joint with
+every other one (a load on the tip stiffens all joints proximal to it), but the coupling has
+low rank across the chain: for joint blocks :math:`k > i` (block = the coordinates of one
+elastic joint)
+
+.. math::
+
+    H_{ki} = U_k V_i^T, \qquad H_{ik} = W_i Z_k^T,
+
+with generators of a few columns per coordinate (the loads' distal force and moment sums, the
+joint axes, and one column per tendon for channel friction), plus dense diagonal blocks
+:math:`D_k`. A block LU without pivoting across blocks then costs O(n):
+after eliminating the blocks before :math:`k`, the trailing matrix is the original minus
+:math:`U_m S_k Z_j^T`, with one small matrix :math:`S_k` carried along,
+
+.. math::
+
+    P_k = D_k - U_k S_k Z_k^T, \quad G_k = V_k^T - S_k Z_k^T, \quad E_k = W_k - U_k S_k,
+    \quad S_{k+1} = S_k + G_k P_k^{-1} E_k .
+
+For a symmetric :math:`H` this is the block :math:`L P L^T` factorization, so by Sylvester's law
+of inertia :math:`H` is positive definite exactly when every pivot block :math:`P_k` is: the
+stability test of an equilibrium in O(n), without a dense eigenvalue problem.
+
+For small chains a dense LAPACK factorization is faster than the Python loop over blocks;
+:meth:`StructuredTangent.factor` picks by size and both agree (tested).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg.lapack
+
+__all__ = ["DENSE_LIMIT", "StructuredTangent", "TangentFactor"]
+
+#: Largest number of coordinates factorized densely: below it one LAPACK LU beats the O(n)
+#: Python loop over joint blocks (measured by ``benchmarks/statics.py``: about 450 coordinates
+#: on one core).
+DENSE_LIMIT = 450
+
+
+@dataclass(frozen=True)
+class StructuredTangent:
+    """Block-semiseparable square matrix of ``n`` blocks of size ``d``.
+
+    Attributes:
+        blocks: Diagonal blocks :math:`D_k`, (n, d, d).
+        lower_left: :math:`U`, (n, d, r_l): entries below the diagonal blocks are
+            ``lower_left[k] @ lower_right[i].T`` for block k > i.
+        lower_right: :math:`V`, (n, d, r_l).
+        upper_left: :math:`W`, (n, d, r_u): entries above are ``upper_left[i] @
+            upper_right[k].T`` for block i < k.
+        upper_right: :math:`Z`, (n, d, r_u).
+        symmetric: Whether the matrix is symmetric (the producer knows: conservative loads).
+    """
+
+    blocks: np.ndarray
+    lower_left: np.ndarray
+    lower_right: np.ndarray
+    upper_left: np.ndarray
+    upper_right: np.ndarray
+    symmetric: bool = False
+
+    @property
+    def size(self) -> int:
+        """Number of rows (= columns)."""
+        return self.blocks.shape[0] * self.blocks.shape[1]
+
+    def dense(self) -> np.ndarray:
+        """The full matrix, (size, size). O(n^2) memory: for inspection and small chains."""
+        n, d, _ = self.blocks.shape
+        U = self.lower_left.reshape(n * d, -1)
+        V = self.lower_right.reshape(n * d, -1)
+        W = self.upper_left.reshape(n * d, -1)
+        Z = self.upper_right.reshape(n * d, -1)
+        block = np.repeat(np.arange(n), d)
+        below = block[:, None] > block[None, :]
+        above = block[:, None] < block[None, :]
+        out = np.where(below, U @ V.T, 0.0) + np.where(above, W @ Z.T, 0.0)
+        index = np.arange(n)
+        full = out.reshape(n, d, n, d)
+        full[index, :, index, :] = self.blocks
+        return out
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """:math:`H x` in O(n), for x (size,) or (size, k)."""
+        n, d, _ = self.blocks.shape
+        X = np.asarray(x, dtype=float).reshape(n, d, -1)
+        out = np.einsum("kab,kbc->kac", self.blocks, X)
+        U, V, W, Z = self.lower_left, self.lower_right, self.upper_left, self.upper_right
+        if U.shape[2]:
+            # Exclusive prefix sums of V^T x over the blocks before k.
+            contributions = np.einsum("kar,kac->krc", V, X)
+            prefix = np.cumsum(contributions, axis=0) - contributions
+            out += np.einsum("kar,krc->kac", U, prefix)
+        if W.shape[2]:
+            contributions = np.einsum("kar,kac->krc", Z, X)
+            suffix = np.cumsum(contributions[::-1], axis=0)[::-1] - contributions
+            out += np.einsum("kar,krc->kac", W, suffix)
+        return out.reshape(np.shape(x))
+
+    def transpose(self) -> StructuredTangent:
+        """:math:`H^T` in the same form (lower and upper generators swap roles)."""
+        return StructuredTangent(
+            self.blocks.transpose(0, 2, 1),
+            self.upper_right,
+            self.upper_left,
+            self.lower_right,
+            self.lower_left,
+            self.symmetric,
+        )
+
+    def symmetric_part(self) -> StructuredTangent:
+        r""":math:`(H + H^T)/2` in the same form (generators side by side, halved)."""
+        U, V, W, Z = self.lower_left, self.lower_right, self.upper_left, self.upper_right
+        blocks = 0.5 * (self.blocks + self.blocks.transpose(0, 2, 1))
+        # Below: (U_k V_i^T + (W_i Z_k^T)^T) / 2 = [U_k, Z_k] [V_i, W_i]^T / 2; above mirrored.
+        lower_left = np.concatenate([U, Z], axis=2)
+        lower_right = 0.5 * np.concatenate([V, W], axis=2)
+        upper_left = np.concatenate([W, V], axis=2)
+        upper_right = 0.5 * np.concatenate([Z, U], axis=2)
+        return StructuredTangent(blocks, lower_left, lower_right, upper_left, upper_right, True)
+
+    def factor(self, structured: bool | None = None) -> TangentFactor:
+        """Factorize for solves; dense LAPACK below :data:`DENSE_LIMIT` coordinates.
+
+        Args:
+            structured: Force the O(n) block factorization (True) or the dense one (False).
+
+        Raises:
+            numpy.linalg.LinAlgError: If the matrix (or a pivot block) is singular.
+        """
+        if structured is None:
+            structured = self.size > DENSE_LIMIT
+        if structured:
+            return _BlockFactor(self)
+        return _DenseFactor(self.dense())
+
+    def factor_checked(self, structured: bool | None = None) -> tuple[TangentFactor, bool]:
+        """Factorize, and tell whether the symmetric part is positive definite.
+
+        The stability test of an equilibrium: its tangent's symmetric part must be positive
+        definite. For a symmetric matrix one factorization (Cholesky, or the block
+        :math:`L P L^T`) answers both.
+
+        Raises:
+            numpy.linalg.LinAlgError: If the matrix is singular.
+        """
+        if structured is None:
+            structured = self.size > DENSE_LIMIT
+        if not structured:
+            matrix = self.dense()
+            if self.symmetric:
+                cholesky, info = scipy.linalg.lapack.dpotrf(matrix, lower=1, clean=0)
+                if info == 0:
+                    return _CholeskyFactor(cholesky), True
+                return _DenseFactor(matrix), False
+            _, info = scipy.linalg.lapack.dpotrf(0.5 * (matrix + matrix.T), lower=1, clean=0)
+            return _DenseFactor(matrix), info == 0
+        factor = _BlockFactor(self)
+        if self.symmetric:
+            return factor, factor.pivots_positive_definite()
+        try:
+            stable = _BlockFactor(self.symmetric_part()).pivots_positive_definite()
+        except np.linalg.LinAlgError:
+            stable = False
+        return factor, stable
+
+
+class TangentFactor:
+    """A factorization of a tangent, for solves with it or its transpose."""
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        """Solve :math:`H x = rhs` (or :math:`H^T x = rhs`) for rhs (size,) or (size, k)."""
+        raise NotImplementedError
+
+
+class _DenseFactor(TangentFactor):
+    def __init__(self, matrix: np.ndarray) -> None:
+        lu, piv, info = scipy.linalg.lapack.dgetrf(matrix)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular tangent (getrf info {info})")
+        self._lu, self._piv = lu, piv
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        x, info = scipy.linalg.lapack.dgetrs(self._lu, self._piv, rhs, trans=int(transpose))
+        if info != 0:
+            raise np.linalg.LinAlgError(f"getrs failed (info {info})")
+        return x
+
+
+class _CholeskyFactor(TangentFactor):
+    def __init__(self, cholesky: np.ndarray) -> None:
+        self._cholesky = cholesky
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:  # noqa: ARG002
+        x, info = scipy.linalg.lapack.dpotrs(self._cholesky, rhs, lower=1)  # H^T = H
+        if info != 0:
+            raise np.linalg.LinAlgError(f"potrs failed (info {info})")
+        return x
+
+
+class _BlockFactor(TangentFactor):
+    """The O(n) block LU of the module docstring."""
+
+    def __init__(self, tangent: StructuredTangent) -> None:
+        D, U, V = tangent.blocks, tangent.lower_left, tangent.lower_right
+        W, Z = tangent.upper_left, tangent.upper_right
+        self._tangent = tangent
+        self._transposed: _BlockFactor | None = None
+        n, d, _ = D.shape
+        rl, ru = U.shape[2], W.shape[2]
+        self._U, self._Z = U, Z
+        self._pivots = np.empty((n, d, d))
+        self._pivot_inverses = np.empty((n, d, d))
+        self._G = np.empty((n, rl, d))
+        self._PE = np.empty((n, d, ru))  # P_k^{-1} E_k
+        S = np.zeros((rl, ru))
+        inv = np.linalg.inv
+        for k in range(n):
+            US = U[k] @ S
+            ZT = Z[k].T
+            P = D[k] - US @ ZT
+            try:
+                P_inv = inv(P)
+            except np.linalg.LinAlgError as error:
+                raise np.linalg.LinAlgError(f"singular pivot block {k} of the tangent") from error
+            G = V[k].T - S @ ZT
+            PE = P_inv @ (W[k] - US)
+            S = S + G @ PE
+            self._pivots[k] = P
+            self._pivot_inverses[k] = P_inv
+            self._G[k] = G
+            self._PE[k] = PE
+        if not np.all(np.isfinite(self._pivot_inverses)):
+            raise np.linalg.LinAlgError("the block factorization of the tangent overflowed")
+
+    def pivots_positive_definite(self) -> bool:
+        """All pivot blocks positive definite (for a symmetric matrix: the matrix is)."""
+        sym = 0.5 * (self._pivots + self._pivots.transpose(0, 2, 1))
+        return bool(np.all(np.linalg.eigvalsh(sym)[:, 0] > 0.0))
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        if transpose and not self._tangent.symmetric:
+            if self._transposed is None:
+                self._transposed = _BlockFactor(self._tangent.transpose())
+            return self._transposed.solve(rhs)
+        n, d = self._pivots.shape[:2]
+        b = np.asarray(rhs, dtype=float)
+        B = b.reshape(n, d, -1)
+        k_rhs = B.shape[2]
+        U, Z, G, PE, P_inv = self._U, self._Z, self._G, self._PE, self._pivot_inverses
+        z = np.empty_like(B)
+        a = np.zeros((G.shape[1], k_rhs))
+        for k in range(n):  # forward: y_k = b_k - U_k a_k, z_k = P_k^{-1} y_k
+            z[k] = P_inv[k] @ (B[k] - U[k] @ a)
+            a += G[k] @ z[k]
+        x = np.empty_like(B)
+        c = np.zeros((Z.shape[2], k_rhs))
+        for k in range(n - 1, -1, -1):  # backward: x_k = z_k - P_k^{-1} E_k c_k
+            x[k] = z[k] - PE[k] @ c
+            c += Z[k].T @ x[k]
+        return x.reshape(b.shape)
