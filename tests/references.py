@@ -678,3 +678,121 @@ def cosserat_rod(
         "base_moment_rod": base_moment_rod,
         "residual": float(np.max(np.abs(residual_of(final[0])))),
     }
+
+
+# ---------------------------------------------------------------------------------------
+# Planar elastica of a clamped-free column: axial dead tip load, optional lateral nudge.
+# ---------------------------------------------------------------------------------------
+
+
+def buckled_column_tip(load_ratio: float) -> dict:
+    """Post-buckled clamped-free column (Euler's elastica) in closed form.
+
+    A cantilever clamped along ``+z`` carries a dead tip force ``P`` along ``-z``. Above the
+    first critical load ``P_cr = pi^2 EI / (4 L^2)`` the stable equilibrium is the first-mode
+    elastica (Timoshenko & Gere, *Theory of Elastic Stability*, 1961, Sec. 2.7): with
+    ``k = sin(theta_0 / 2)`` and ``theta_0`` the tip angle from the undeformed axis,
+
+    * ``L sqrt(P / EI) = K(k)``, i.e. ``load_ratio = P / P_cr = (2 K(k) / pi)^2``;
+    * ``delta / L = 2 k / K(k)`` (lateral tip deflection);
+    * ``z_tip / L = 2 E(k) / K(k) - 1``.
+
+    (``K``, ``E``: complete elliptic integrals of modulus ``k``, scipy's parameter ``k^2``.)
+
+    Args:
+        load_ratio: ``P / P_cr`` [-], > 1.
+
+    Returns:
+        Dict with ``'lateral'`` (delta / L) [-], ``'z'`` (z_tip / L) [-] and ``'tip_angle'``
+        (theta_0) [rad].
+
+    Raises:
+        ValueError: If ``load_ratio <= 1`` (the straight column is then the only equilibrium).
+    """
+    load_ratio = float(load_ratio)
+    if not load_ratio > 1.0:
+        raise ValueError(f"buckled_column_tip needs load_ratio > 1, got {load_ratio}")
+    target = 0.5 * np.pi * np.sqrt(load_ratio)
+    # K(m) increases from pi/2 at m = 0 to infinity at m = 1.
+    m = brentq(lambda m: ellipk(m) - target, 0.0, 1.0 - 1e-16, xtol=1e-300, rtol=1e-15)
+    k = np.sqrt(m)
+    return {
+        "lateral": float(2.0 * k / ellipk(m)),
+        "z": float(2.0 * ellipe(m) / ellipk(m) - 1.0),
+        "tip_angle": float(2.0 * np.arcsin(k)),
+    }
+
+
+def column_elastica_shooting(axial_index: float, lateral_index: float = 0.0) -> dict:
+    """First-mode elastica of a clamped-free column under a dead tip force, by shooting.
+
+    Planar inextensible cantilever of length ``L`` clamped along ``+z``; the dead tip force is
+    ``(F, 0, -P)``. In arc length normalized by ``L``, with ``theta`` the tangent angle from
+    ``+z`` toward ``+x``, moment balance of the distal part gives
+
+    ``theta'' = -(a_x cos(theta) + a_z sin(theta))``, ``a_x = F L^2 / EI``,
+    ``a_z = P L^2 / EI``, ``x' = sin(theta)``, ``z' = cos(theta)``,
+
+    with ``theta(0) = 0`` and ``theta'(1) = 0``. The first-mode branch (``theta' > 0`` on
+    ``[0, 1)``, bending toward ``+x``) is found as in :func:`elastica_shooting`: the shooting
+    function is ``theta'(1)`` while ``theta'`` stays positive and ``-(1 - s*)`` when it first
+    vanishes at ``s* < 1``. First integral: ``theta'(0)^2 = 2 (a_x sin(theta_0) +
+    a_z (1 - cos(theta_0)))``, which bounds the bracket. For ``a_x = 0`` this is the
+    post-buckled column of :func:`buckled_column_tip` (it needs ``a_z > pi^2 / 4``); for
+    ``a_z = 0`` the lateral elastica of :func:`elastica_tip`. Integration: ``solve_ivp``
+    (DOP853, rtol = atol = 1e-12).
+
+    Args:
+        axial_index: ``a_z = P L^2 / EI`` [-], >= 0 (compression).
+        lateral_index: ``a_x = F L^2 / EI`` [-], >= 0.
+
+    Returns:
+        Dict with ``'x'``, ``'z'`` (tip position / L) [-] and ``'tip_angle'`` [rad].
+
+    Raises:
+        ValueError: If the inputs are negative, both zero, or admit no bent first mode.
+    """
+    a_z, a_x = float(axial_index), float(lateral_index)
+    if a_z < 0.0 or a_x < 0.0 or a_z == a_x == 0.0:
+        raise ValueError("column_elastica_shooting needs a_z, a_x >= 0, not both zero")
+    tol = 1e-12
+
+    def rhs(_s, y):
+        theta = y[0]
+        return [y[1], -(a_x * np.cos(theta) + a_z * np.sin(theta)), np.sin(theta), np.cos(theta)]
+
+    def slope_vanishes(_s, y):
+        return y[1]
+
+    slope_vanishes.terminal = True
+    slope_vanishes.direction = -1.0
+
+    def integrate(slope0: float, **options):
+        return solve_ivp(
+            rhs,
+            (0.0, 1.0),
+            [0.0, slope0, 0.0, 0.0],
+            method="DOP853",
+            rtol=tol,
+            atol=tol,
+            **options,
+        )
+
+    def shoot(slope0: float) -> float:
+        sol = integrate(slope0, events=slope_vanishes)
+        if sol.t_events[0].size:
+            return -(1.0 - float(sol.t_events[0][0]))
+        return float(sol.y[1, -1])
+
+    slope_max = np.sqrt(2.0 * (a_x + 2.0 * a_z))
+    lo, hi = 1e-9 * slope_max, slope_max * (1.0 - 1e-12)
+    if shoot(lo) >= 0.0 or shoot(hi) <= 0.0:
+        raise ValueError(f"no bent first mode bracketed for a_z = {a_z}, a_x = {a_x}")
+    slope0 = brentq(shoot, lo, hi, xtol=1e-15, rtol=1e-15)
+    sol = integrate(slope0)
+    if not sol.success:
+        raise RuntimeError(f"column_elastica_shooting integration failed: {sol.message}")
+    return {"x": float(sol.y[2, -1]), "z": float(sol.y[3, -1]), "tip_angle": float(sol.y[0, -1])}
+
+
+__all__ += ["buckled_column_tip", "column_elastica_shooting"]
