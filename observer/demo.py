@@ -13,6 +13,7 @@ Run ``catheter-demo --help`` for the options.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import numpy as np
 from models import PointLoad, StaticsSolver, presets, sensors
 
 from .contact_observer import ContactObserver
+from .exceptions import MissingDependencyError
 from .measurement import ShapeMeasurement
 
 __all__ = ["main", "statics_sweep"]
@@ -119,6 +121,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--meshcat", action="store_true", help="show the sweep in Meshcat")
     args = parser.parse_args(argv)
+    if args.meshcat:
+        try:  # before the sweep: a missing extra is said at once, without a traceback
+            from .viz import Viewer  # noqa: F401
+        except MissingDependencyError as error:
+            print(f"catheter-demo: {error}", file=sys.stderr)
+            return 2
 
     start = time.perf_counter()
     rows = statics_sweep(args.links, tip_load=args.tip_load)

@@ -75,3 +75,19 @@ def test_example_main_returns_2_without_viz_extra(monkeypatch, capsys, tmp_path)
     err = capsys.readouterr().err
     assert all(command in err for command in INSTALL_COMMANDS), err
     assert not (tmp_path / "sweep.html").exists()
+
+
+def test_demo_without_viz_extra_prints_one_line(tmp_path):
+    code = (
+        "import sys\n"
+        "sys.modules['meshcat'] = None\n"
+        "from observer.demo import main\n"
+        "raise SystemExit(main(['--meshcat', '--links', '10']))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 2, f"exit code {result.returncode}:\n{result.stderr}"
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(command in lines[0] for command in INSTALL_COMMANDS), lines
