@@ -17,7 +17,7 @@ from .loads import PointLoad
 from .statics import JOINT_RANGE, Equilibrium, StaticsSolver, tension_jacobian
 from .strain import joint_strain
 from .symbolic import SymbolicChain
-from .tangent import StructuredTangent
+from .tangent import StructuredTangent, TangentFactor
 from .tendons import tendon_lengths
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "StaticsSolver",
     "StructuredTangent",
     "SymbolicChain",
+    "TangentFactor",
     "Tendon",
     "joint_strain",
     "presets",

@@ -211,14 +211,18 @@ def point_jacobians(
     return columns
 
 
+_NEXT = np.array([1, 2, 0])
+_PREVIOUS = np.array([2, 0, 1])
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross products of stacks of 3-vectors (last axis), broadcast.
 
     ``np.cross`` without its per-call axis handling, which dominates for small stacks.
     """
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    return a.take(_NEXT, axis=-1) * b.take(_PREVIOUS, axis=-1) - a.take(
+        _PREVIOUS, axis=-1
+    ) * b.take(_NEXT, axis=-1)
 
 
 def hat(v: np.ndarray) -> np.ndarray:

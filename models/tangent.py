@@ -38,9 +38,9 @@ import scipy.linalg.lapack
 __all__ = ["DENSE_LIMIT", "StructuredTangent", "TangentFactor"]
 
 #: Largest number of coordinates factorized densely: below it one LAPACK LU beats the O(n)
-#: Python loop over joint blocks (measured by ``benchmarks/statics.py``: about 450 coordinates
+#: Python loop over joint blocks (measured by ``benchmarks/statics.py``: about 300 coordinates
 #: on one core).
-DENSE_LIMIT = 450
+DENSE_LIMIT = 300
 
 
 @dataclass(frozen=True)
@@ -215,6 +215,8 @@ class _BlockFactor(TangentFactor):
         n, d, _ = D.shape
         rl, ru = U.shape[2], W.shape[2]
         self._U, self._Z = U, Z
+        self._forward: list[tuple[int, np.ndarray]] | None = None
+        self._backward: list[tuple[int, np.ndarray]] | None = None
         self._pivots = np.empty((n, d, d))
         self._pivot_inverses = np.empty((n, d, d))
         self._G = np.empty((n, rl, d))
@@ -249,19 +251,58 @@ class _BlockFactor(TangentFactor):
             if self._transposed is None:
                 self._transposed = _BlockFactor(self._tangent.transpose())
             return self._transposed.solve(rhs)
+        if self._forward is None:
+            self._prepare_scans()
+        assert self._forward is not None and self._backward is not None
         n, d = self._pivots.shape[:2]
         b = np.asarray(rhs, dtype=float)
         B = b.reshape(n, d, -1)
-        k_rhs = B.shape[2]
-        U, Z, G, PE, P_inv = self._U, self._Z, self._G, self._PE, self._pivot_inverses
-        z = np.empty_like(B)
-        a = np.zeros((G.shape[1], k_rhs))
-        for k in range(n):  # forward: y_k = b_k - U_k a_k, z_k = P_k^{-1} y_k
-            z[k] = P_inv[k] @ (B[k] - U[k] @ a)
-            a += G[k] @ z[k]
-        x = np.empty_like(B)
-        c = np.zeros((Z.shape[2], k_rhs))
-        for k in range(n - 1, -1, -1):  # backward: x_k = z_k - P_k^{-1} E_k c_k
-            x[k] = z[k] - PE[k] @ c
-            c += Z[k].T @ x[k]
-        return x.reshape(b.shape)
+        P_inv, G, PE = self._pivot_inverses, self._G, self._PE
+        # Forward: z_k = P_k^{-1} (b_k - U_k a_k) with a_{k+1} = a_k + G_k z_k, an affine
+        # recurrence a_{k+1} = M_k a_k + G_k P_k^{-1} b_k run as a doubling scan.
+        Pb = P_inv @ B
+        a = np.zeros((n, G.shape[1], B.shape[2]))
+        a[1:] = _run_scan(self._forward, (G @ Pb)[:-1])
+        z = Pb - P_inv @ (self._U @ a)
+        # Backward: x_k = z_k - P_k^{-1} E_k w_k with w_{k-1} = w_k + Z_k^T x_k, likewise.
+        w = np.zeros((n, self._Z.shape[2], B.shape[2]))
+        w[:-1] = _run_scan(self._backward, (self._ZT @ z)[:0:-1])[::-1]
+        return (z - PE @ w).reshape(b.shape)
+
+    def _prepare_scans(self) -> None:
+        """The matrices of both recurrences, multiplied up for a doubling scan (done once)."""
+        eye_l = np.eye(self._G.shape[1])
+        eye_u = np.eye(self._Z.shape[2])
+        self._ZT = self._Z.transpose(0, 2, 1)
+        forward = eye_l - self._G @ self._pivot_inverses @ self._U  # M_k, (n, r_l, r_l)
+        backward = eye_u - self._ZT @ self._PE  # N_k, (n, r_u, r_u)
+        self._forward = _scan_levels(forward[1:-1])
+        self._backward = _scan_levels(backward[1:-1][::-1])
+
+
+def _scan_levels(matrices: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """The products a doubling scan of ``s_{i+1} = A_{i} s_i + v_i`` needs, per level.
+
+    ``matrices[i]`` is the matrix applied between right-hand side ``i`` and ``i + 1``. Each level
+    (shift ``s``) holds, for every position ``i >= s``, the product of the ``s`` matrices that
+    carry ``v_{i-s}`` to position ``i``; they do not depend on the right-hand side.
+    """
+    levels = []
+    current = np.concatenate([np.zeros((1, *matrices.shape[1:])), matrices])  # A before v_0
+    shift = 1
+    while shift < len(current):
+        levels.append((shift, current[shift:].copy()))
+        current[shift:] = current[shift:] @ current[:-shift]
+        shift *= 2
+    return levels
+
+
+def _run_scan(levels: list[tuple[int, np.ndarray]], values: np.ndarray) -> np.ndarray:
+    """States ``s_1 .. s_m`` of ``s_{i+1} = A_i s_i + v_i``, ``s_0 = 0``, from :func:`_scan_levels`.
+
+    Hillis-Steele: log2(m) batched products instead of m sequential ones.
+    """
+    out = values.copy()
+    for shift, products in levels:
+        out[shift:] = out[shift:] + products @ out[:-shift]
+    return out

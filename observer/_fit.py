@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models import Configuration
+from models import Configuration, TangentFactor
 
 from .measurement import MeasurementModel
 
@@ -41,7 +41,7 @@ class Fit:
     search_incomplete: bool = False
     refinement_failure: str = ""
     # For contact proposals: linearization at the solution.
-    factor: tuple | None = None
+    factor: TangentFactor | None = None  # of the tangent at q
     jacobian: np.ndarray | None = None  # measurement Jacobian C (m, nv)
     residual: np.ndarray | None = None  # weighted measurement residual (m,)
     sensitivity: np.ndarray | None = None  # S (m + nt, p), tension prior rows last

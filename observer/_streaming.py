@@ -21,9 +21,8 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
-from models import Catheter, PRBChain, SymbolicChain
+from models import Catheter, PRBChain, SymbolicChain, TangentFactor
 
 from ._fit import AXIAL_PRIOR_FLOOR, Fit, State, bounded, pack, unpack
 from .buffered import BufferedFunction
@@ -68,7 +67,7 @@ class Anchor:
     points: np.ndarray  # contact positions at the point (n_c, 3) [m]
     point_rates: np.ndarray  # their derivatives (n_c, 3, p)
     C: np.ndarray  # dh/dq at q_b, unweighted (size, nv)
-    factor: tuple  # LU of the tangent H at q_b
+    factor: TangentFactor  # factorization of the tangent H at q_b
     sensitivity_theta: np.ndarray  # theta where D, dq, C and H were evaluated
 
 
@@ -298,8 +297,11 @@ class LinearizationReuse:
             return None
         r, raw, tangents, points = out
         h_q = context.model.values_from(raw)
-        dq, info = scipy.linalg.lapack.dgetrs(anchor.factor[0], anchor.factor[1], -r)
-        if info != 0 or not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
+        try:
+            dq = anchor.factor.solve(-r)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(dq)) or not np.all(np.isfinite(h_q)):
             return None
         rows = context.model.rotation_rows
         rotation = raw[-9:].reshape(3, 3, order="F") if len(rows) else anchor.tip_rotation

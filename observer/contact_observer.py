@@ -69,10 +69,10 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-import scipy.linalg
 from scipy.stats import chi2
 
 from models import (
+    JOINT_RANGE,
     Catheter,
     Configuration,
     ModelError,
@@ -674,11 +674,13 @@ class ContactObserver(LinearizationReuse):
             problem = self._statics.point_force_problem(
                 tensions, np.array(arc_lengths), np.array(forces).reshape(-1, 3), self.gravity
             )
-            r, H = self._statics.residual(q, problem, tangent=True)
-            lu, piv, info = scipy.linalg.lapack.dgetrf(H)
+            evaluation = self._statics.evaluate(q, problem)
+            r = evaluation.residual
+            assert evaluation.tangent is not None  # asked for
+            factor, stable = evaluation.tangent.factor_checked()
         except (ModelError, ValueError, np.linalg.LinAlgError):
             return None
-        if info != 0 or not np.all(np.isfinite(r)):
+        if not np.all(np.isfinite(r)):
             return None
         configuration = Configuration(chain, q)
         h, C = model.predict(configuration)
@@ -695,15 +697,23 @@ class ContactObserver(LinearizationReuse):
                 G[:, 4 * c : 4 * c + 3] = -jac[c].T
                 G[:, 4 * c + 3] = -rate[c].T @ forces[c]
         G[:, 4 * n_c :] = tension_jacobian(chain, q)
-        Z, info = scipy.linalg.lapack.dgetrs(lu, piv, np.column_stack([r, G]))
-        if info != 0 or not np.all(np.isfinite(Z)):
+        try:
+            Z = factor.solve(np.column_stack([r, G]))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(Z)):
             return None
         geometry = {
             "h": h,
             "C": C,
             "Zr": Z[:, 0],
             "ZG": Z[:, 1:],
-            "factor": (lu, piv),
+            "factor": factor,
+            # A fitted shape must be a stable equilibrium within the joints' range, like any
+            # the statics return (models.StaticsSolver): the report checks it.
+            "stable": stable
+            and float(np.max(np.abs(q), initial=0.0)) <= JOINT_RANGE
+            and evaluation.tendon_clearance > 0.0,
             "tangents": tangents,
             "points": points,
             "contact_jacobians": jac,
@@ -1132,8 +1142,9 @@ class ContactObserver(LinearizationReuse):
         m = len(fit.residual)
         # X = H^{-T} C^T, so that the sensitivity of the measurements to a force at s is
         # -C H^{-1} J(s)^T = -(J(s) X)^T.
-        X, info = scipy.linalg.lapack.dgetrs(fit.factor[0], fit.factor[1], fit.jacobian.T, trans=1)
-        if info != 0:
+        try:
+            X = fit.factor.solve(fit.jacobian.T, transpose=True)
+        except np.linalg.LinAlgError:
             return None
         jac = configuration.position_jacobians(self.candidates)  # (K, 3, nv)
         K = len(self.candidates)
@@ -1199,6 +1210,14 @@ class ContactObserver(LinearizationReuse):
             message = (
                 "the residual asks for another contact, but its fit did not converge in "
                 f"{self.max_iterations} iterations"
+            )
+        elif fit.linearization is not None and not fit.linearization.get("stable", True):
+            status = EstimateStatus.NOT_CONVERGED
+            message = (
+                "the fitted shape is not a stable equilibrium within the joints' range (its "
+                "stiffness is not positive definite, a joint bends beyond +-pi/2, or a bend is "
+                "tighter than one over a tendon's offset): the data ask for loads the model "
+                "cannot hold"
             )
         else:
             condition = _condition(fit.normal_matrix)
