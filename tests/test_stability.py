@@ -344,3 +344,46 @@ def test_far_initial_guess_gives_the_same_equilibrium_or_raises(
         "reached from straight (an out-of-range representation of the same shape)"
     )
     assert_stable(eq, what)
+
+
+# ----------------------------------------------------------------------------- the observer
+# The observer fits the equilibrium jointly with the contact forces (its own Gauss-Newton on
+# the statics residual), so the same promise is checked there: a fitted shape that is not a
+# stable equilibrium within range is never reported ok.
+
+
+def test_observer_never_calls_a_fit_to_an_impossible_load_ok(catheter, chain):
+    from models import sensors
+    from observer import ContactObserver, EstimateStatus, ShapeMeasurement
+
+    L = catheter.length
+    eq = chain.solve_statics([0.5, 0.0], [PointLoad(L, [0.1, 0.0, 0.0])])
+    s = np.linspace(L / 32, L, 32)
+    positions = sensors.read_positions(eq, s, 1e-4, np.random.default_rng(0))
+    shape = ShapeMeasurement(arc_lengths=s, positions=positions, position_std=1e-4)
+    for tension in (400.0, 2000.0, 1e4, 1e6):  # the tensions that folded the statics
+        observer = ContactObserver(catheter, n_links=50, max_contacts=1, contact_locations=[L])
+        estimate = observer.estimate(tensions=[tension, 0.0], shape=shape)
+        assert estimate.status is not EstimateStatus.OK, (tension, estimate.status)
+    observer = ContactObserver(catheter, n_links=50, max_contacts=1, contact_locations=[L])
+    assert observer.estimate(tensions=[0.5, 0.0], shape=shape).status is EstimateStatus.OK
+
+
+@pytest.mark.parametrize("angle", [0.5 * np.pi + 0.1, np.pi])
+def test_observer_linearization_flags_shapes_out_of_range(catheter, angle):
+    from observer import ContactObserver, ShapeMeasurement
+    from observer.measurement import MeasurementModel
+
+    observer = ContactObserver(catheter, n_links=20, max_contacts=1)
+    chain = observer.chain
+    s = np.linspace(0.002, catheter.length, 8)
+    rest = chain.solve_statics([0.0, 0.0])
+    shape = ShapeMeasurement(arc_lengths=s, positions=rest.positions(s), position_std=1e-4)
+
+    model = MeasurementModel(chain, shape)
+    tensions = np.array([0.1, 0.0])
+    folded = np.full(chain.nv, angle)  # every joint beyond the PRB range
+    geometry = observer._geometry(folded, tensions, [], np.zeros((0, 3)), model)
+    assert geometry is None or not geometry["stable"]
+    straight = observer._geometry(chain.neutral(), tensions, [], np.zeros((0, 3)), model)
+    assert straight is not None and straight["stable"]
