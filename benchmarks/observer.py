@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 import qpsolvers  # noqa: E402
 
 from models import Configuration, PointLoad, presets  # noqa: E402
+from models.kinematics import chain_kinematics  # noqa: E402
 from observer import ContactObserver, ShapeMeasurement, Surface  # noqa: E402
 from tests import scenarios  # noqa: E402
 
@@ -280,6 +281,10 @@ def floor() -> None:
         pin.computeJointJacobians(chain.model, data, q)
     kinematics = (time.perf_counter() - start) / n
     start = time.perf_counter()
+    for _ in range(n):
+        chain_kinematics(chain, q)
+    own_kinematics = (time.perf_counter() - start) / n
+    start = time.perf_counter()
     for _ in range(200):
         Configuration(chain, q).positions(np.linspace(0.001, 0.04, 32))
     shape = (time.perf_counter() - start) / 200
@@ -290,6 +295,10 @@ def floor() -> None:
     h = np.ones(2)
     print("\nPer-frame floor (50 links, 1 core, median)")
     print(f"  Pinocchio computeJointJacobians: {1e6 * kinematics:7.1f} us")
+    print(
+        f"  models.kinematics.chain_kinematics (O(n) memory, what the library uses): "
+        f"{1e6 * own_kinematics:7.1f} us"
+    )
     print(f"  positions at 32 points (kinematics + link frames): {1e6 * shape:7.1f} us")
     for solver in [
         x for x in ("daqp", "quadprog", "proxqp", "osqp") if x in qpsolvers.available_solvers

@@ -105,22 +105,26 @@ def link_frames(chain: PRBChain, data) -> LinkFrames:  # noqa: ANN001 - pinocchi
 def _local_rotations(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rotations :math:`R_x(q_1) R_y(q_2) [R_z(q_3)]` of every elastic joint, (n, 3, 3).
 
-    Also returns the cosines and sines of the angles, (n, 3) each (torsion 0 without it).
+    Also returns the cosines and sines of the angles, (n, dof) each.
     """
     n, dof = q.shape
-    c, s = np.ones((n, 3)), np.zeros((n, 3))
-    np.cos(q, out=c[:, :dof])
-    np.sin(q, out=s[:, :dof])
-    cx, cy, cz = c.T
-    sx, sy, sz = s.T
+    c, s = np.cos(q), np.sin(q)
+    cx, cy, sx, sy = c[:, 0], c[:, 1], s[:, 0], s[:, 1]
+    out = np.empty((n, 3, 3))
+    if dof == 2:  # Rx Ry written out (no per-joint Python work)
+        out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cy, 0.0, sy
+        out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = sx * sy, cx, -sx * cy
+        out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = -cx * sy, sx, cx * cy
+        return out, c, s
+    cz, sz = c[:, 2], s[:, 2]
     sxsy, cxsy = sx * sy, cx * sy
-    # Rx Ry Rz written out, row by row (no per-joint Python work).
-    entries = (
-        (cy * cz, -cy * sz, sy),
-        (cx * sz + sxsy * cz, cx * cz - sxsy * sz, -sx * cy),
-        (sx * sz - cxsy * cz, sx * cz + cxsy * sz, cx * cy),
-    )
-    out = np.stack([entry for row in entries for entry in row], axis=-1).reshape(n, 3, 3)
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cy * cz, -cy * sz, sy
+    out[:, 1, 0] = cx * sz + sxsy * cz
+    out[:, 1, 1] = cx * cz - sxsy * sz
+    out[:, 1, 2] = -sx * cy
+    out[:, 2, 0] = sx * sz - cxsy * cz
+    out[:, 2, 1] = sx * cz + cxsy * sz
+    out[:, 2, 2] = cx * cy
     return out, c, s
 
 

@@ -30,6 +30,7 @@ per tendon.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
@@ -102,19 +103,23 @@ class Evaluation:
     tendon_clearance: float = 1.0
 
 
-def _tendon_clearance(chain: PRBChain, psi: np.ndarray) -> float:
+@cache
+def _lower_triangle(d: int) -> np.ndarray:
+    """Boolean lower triangle, diagonal included, of a (d, d) block."""
+    return np.tri(d, dtype=bool)
+
+
+def _tendon_clearance(chain: PRBChain, axial: np.ndarray | None) -> float:
     r"""Smallest :math:`\beta / h` of the tendon segments (:func:`models.tendons.tendon_state`).
 
     :math:`\beta = h + \rho \cdot \psi` is the length of a tendon segment along the link
     axis: it reaches 0 when the joint bends by :math:`h / |r|`, a curvature of one over the
     channel's offset, where the inner side of the bend has no length left.
     """
-    if not chain.catheter.n_tendons:
+    if axial is None or not axial.size:
         return 1.0
-    offsets = chain.tendon_offsets
-    beta = chain.segment_lengths + offsets[..., 1] * psi[:, 0] - offsets[..., 0] * psi[:, 1]
-    ratio = beta / chain.segment_lengths
-    return float(np.min(ratio[chain.tendon_crosses], initial=1.0))
+    ratio = np.where(chain.tendon_crosses, axial / chain.segment_lengths, np.inf)
+    return min(float(ratio.min()), 1.0)
 
 
 class Assembler:
@@ -131,13 +136,12 @@ class Assembler:
         assert dpsi is not None  # order >= 1
         tendons = tendon_state(chain, psi, second_order=tangent)
         tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
-        clearance = _tendon_clearance(chain, psi)
+        clearance = _tendon_clearance(chain, tendons.axial)
         elastic = chain.joint_stiffness * psi
         tendon_grad = np.einsum("jk,jkc->kc", tension, tendons.gradients)
         g_psi = elastic + tendon_grad  # dV/dpsi (n, 3)
         residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
-        scale = float(np.max(np.abs(elastic), initial=0.0))
-        scale = max(scale, float(np.max(np.abs(tendon_grad), initial=0.0)))
+        scale = max(float(np.abs(elastic).max()), float(np.abs(tendon_grad).max(initial=0.0)))
         lower_left, lower_right = [], []
         upper_left, upper_right = [], []
         blocks = None
@@ -145,7 +149,7 @@ class Assembler:
             assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
             h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
             h_psi[:, [0, 1, 2], [0, 1, 2]] += chain.joint_stiffness
-            blocks = np.einsum("kai,kab,kbj->kij", dpsi, h_psi, dpsi)
+            blocks = dpsi.transpose(0, 2, 1) @ h_psi @ dpsi
             blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
             if tendons.wrap_gradients is not None:
                 pull, wrap = self._friction_generators(tendons, tension, dpsi)
@@ -159,7 +163,7 @@ class Assembler:
             axes, frames = chain_frames(chain, q)
             tau, generators = self._load_terms(axes, frames, problem, tangent)
             residual = residual - tau
-            scale = max(scale, float(np.max(np.abs(tau), initial=0.0)))
+            scale = max(scale, float(np.abs(tau).max()))
             symmetric = symmetric and problem.conservative
             if tangent:
                 assert blocks is not None and generators is not None
@@ -226,10 +230,12 @@ class Assembler:
 
         columns = [forces, cross(points, forces) + couples]
         if tangent:
-            dead = ~follower[:, None]
             outer = (points[:, :, None] * forces[:, None, :]).reshape(-1, 9)  # p f^T
-            columns += [outer, np.where(dead, outer, 0.0), np.where(dead, forces, 0.0)]
-            columns.append(np.where(dead, couples, 0.0))
+            columns += [outer, couples]
+            if problem.has_follower:  # the same sums over the follower loads alone
+                follow = follower[:, None]
+                columns += [np.where(follow, outer, 0.0), np.where(follow, forces, 0.0)]
+                columns.append(np.where(follow, couples, 0.0))
         sums = distal(np.concatenate(columns, axis=1))
         force_sum, moment_sum = sums[:, 0:3], sums[:, 3:6]
         # tau = a . (moment about the origin) + (o x a) . F = a . (moment about the joint).
@@ -239,36 +245,32 @@ class Assembler:
             return tau, None
         moments = cross(origins[:, None], axes)  # o x a, (n, d, 3)
         outer_all = sums[:, 6:15].reshape(n, 3, 3)
-        outer_dead = sums[:, 15:24].reshape(n, 3, 3)
-        force_dead, couple_dead = sums[:, 24:27], sums[:, 27:30]
+        couple_all = sums[:, 15:18]
 
         def spread(outer_sum: np.ndarray, vector: np.ndarray) -> np.ndarray:
             """(G - tr(G) I) v for per-block G (n, 3, 3) and per-coordinate v (n, d, 3)."""
             trace = np.trace(outer_sum, axis1=1, axis2=2)
-            return np.einsum("kab,kdb->kda", outer_sum, vector) - trace[:, None, None] * vector
+            return vector @ outer_sum.transpose(0, 2, 1) - trace[:, None, None] * vector
 
-        X = spread(outer_dead, axes) + cross(moments, force_dead[:, None])
-        X += cross(axes, couple_dead[:, None])
         Y = spread(outer_all, axes) + cross(moments, force_sum[:, None])
         Z = None
         if problem.has_follower:
-            follow = follower[:, None]
-            extra = np.concatenate(
-                [np.where(follow, outer, 0.0), np.where(follow, forces, 0.0)]
-                + [np.where(follow, couples, 0.0)],
-                axis=1,
-            )
-            follow_sums = distal(extra)
-            outer_follow = follow_sums[:, 0:9].reshape(n, 3, 3)
-            force_follow, couple_follow = follow_sums[:, 9:12], follow_sums[:, 12:15]
-            Y -= spread(np.transpose(outer_follow, (0, 2, 1)), axes)
+            outer_follow = sums[:, 18:27].reshape(n, 3, 3)
+            force_follow, couple_follow = sums[:, 27:30], sums[:, 30:33]
+            # X over the dead loads only: all loads less the followers.
+            X = Y - spread(outer_follow, axes) - cross(moments, force_follow[:, None])
+            X += cross(axes, (couple_all - couple_follow)[:, None])
+            Y -= spread(outer_follow.transpose(0, 2, 1), axes)
             Y -= cross(couple_follow[:, None], axes)
             Z = -cross(force_follow[:, None], axes)
+        else:
+            X = Y + cross(axes, couple_all[:, None])
         # Within one joint block the coordinates are ordered: lower triangle from X, strict
         # upper from Y and Z.
-        lower = np.einsum("kmc,kjc->kmj", X, axes)
-        upper = np.einsum("kmc,kjc->kmj", axes, Y)
+        axes_t = axes.transpose(0, 2, 1)
+        lower = X @ axes_t
+        upper = axes @ Y.transpose(0, 2, 1)
         if Z is not None:
-            upper += np.einsum("kmc,kjc->kmj", moments, Z)
-        within = np.where(np.tri(d, dtype=bool), lower, upper)
+            upper += moments @ Z.transpose(0, 2, 1)
+        within = np.where(_lower_triangle(d), lower, upper)
         return tau, (X, Y, Z, axes, moments, within)

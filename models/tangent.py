@@ -31,6 +31,7 @@ For small chains a dense LAPACK factorization is faster than the Python loop ove
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import scipy.linalg.lapack
@@ -73,17 +74,18 @@ class StructuredTangent:
     def dense(self) -> np.ndarray:
         """The full matrix, (size, size). O(n^2) memory: for inspection and small chains."""
         n, d, _ = self.blocks.shape
-        U = self.lower_left.reshape(n * d, -1)
-        V = self.lower_right.reshape(n * d, -1)
-        W = self.upper_left.reshape(n * d, -1)
-        Z = self.upper_right.reshape(n * d, -1)
-        block = np.repeat(np.arange(n), d)
-        below = block[:, None] > block[None, :]
-        above = block[:, None] < block[None, :]
-        out = np.where(below, U @ V.T, 0.0) + np.where(above, W @ Z.T, 0.0)
+        below, above = _block_triangles(n, d)
+        out = np.zeros((n * d, n * d))
+        if self.lower_left.shape[2]:
+            U = self.lower_left.reshape(n * d, -1)
+            V = self.lower_right.reshape(n * d, -1)
+            out[below] = (U @ V.T)[below]
+        if self.upper_left.shape[2]:
+            W = self.upper_left.reshape(n * d, -1)
+            Z = self.upper_right.reshape(n * d, -1)
+            out[above] = (W @ Z.T)[above]
         index = np.arange(n)
-        full = out.reshape(n, d, n, d)
-        full[index, :, index, :] = self.blocks
+        out.reshape(n, d, n, d)[index, :, index, :] = self.blocks
         return out
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
@@ -169,6 +171,17 @@ class StructuredTangent:
         except np.linalg.LinAlgError:
             stable = False
         return factor, stable
+
+
+@cache
+def _block_triangles(n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the entries below and above the diagonal blocks of an (n d, n d) matrix."""
+    block = np.repeat(np.arange(n), d)
+    below = block[:, None] > block[None, :]
+    above = block[:, None] < block[None, :]
+    below.setflags(write=False)
+    above.setflags(write=False)
+    return below, above
 
 
 class TangentFactor:

@@ -59,6 +59,8 @@ class TendonState:
             not run.
         wrap_gradients: :math:`\partial w_k / \partial \psi_k`, (n_tendons, n_links, 3) [-],
             or ``None`` when no tendon has friction.
+        axial: :math:`\beta = h + \rho \cdot \psi`, each segment's extent along the link
+            axis, (n_tendons, n_links) [m]: it reaches 0 when a joint bends by h / |r|.
     """
 
     lengths: np.ndarray
@@ -66,6 +68,7 @@ class TendonState:
     hessians: np.ndarray | None
     attenuation: np.ndarray
     wrap_gradients: np.ndarray | None
+    axial: np.ndarray | None = None
 
 
 def tendon_state(chain: PRBChain, psi: np.ndarray, second_order: bool = True) -> TendonState:
@@ -118,7 +121,7 @@ def tendon_state(chain: PRBChain, psi: np.ndarray, second_order: bool = True) ->
         attenuation = np.exp(-mu[:, None] * accumulated) * mask
     else:
         attenuation = mask
-    return TendonState(length * mask, gradients, hessians, attenuation, wrap_gradients)
+    return TendonState(length * mask, gradients, hessians, attenuation, wrap_gradients, beta)
 
 
 def tendon_lengths(chain: PRBChain, psi: np.ndarray) -> np.ndarray:
