@@ -242,6 +242,9 @@ def streaming(n_frames: int = 200) -> None:
         )
         name = "Yaftian tip contact, 32 positions" + (", full fits" if tolerance == 0 else "")
         _time_stream(name, obs, frames, ">= 2000/s")
+    # A long catheter's discretization: 200 links (600 DoF), the tangent factorized in O(n).
+    obs = ContactObserver(yaftian, n_links=200, max_contacts=1, contact_locations=[yaftian.length])
+    _time_stream("Yaftian tip contact, 32 positions, 200 links", obs, frames, ">= 500/s")
     catheter = scenarios.long_catheter()
     frames = scenarios.multi_contact_stream(n_frames, rng)
     for tolerance in (0.1, 0.0):
