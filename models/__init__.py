@@ -11,33 +11,48 @@ from . import presets, sensors
 from .catheter import Catheter, Section, Tendon
 from .chain import PRBChain
 from .configuration import Configuration
+from .environment import Environment
 from .exceptions import ConvergenceError, ModelError, ModelTooLargeError, ParameterError
 from .kinematics import LinkFrames
 from .loads import PointLoad
+from .obstacles import Obstacle, Plane, Proximity, Sphere, Vessel
+from .simulator import ContactSimulator, SimulatedContact, SimulatedShape, SimulationState
 from .statics import JOINT_RANGE, Equilibrium, StaticsSolver, tension_jacobian
 from .strain import joint_strain
 from .symbolic import SymbolicChain
 from .tangent import StructuredTangent, TangentFactor
 from .tendons import tendon_lengths
+from .tissue import Tissue
 
 __all__ = [
     "Catheter",
     "Configuration",
+    "ContactSimulator",
+    "Environment",
     "ConvergenceError",
     "Equilibrium",
     "LinkFrames",
     "JOINT_RANGE",
     "ModelError",
     "ModelTooLargeError",
+    "Obstacle",
     "ParameterError",
     "PRBChain",
     "PointLoad",
+    "Plane",
+    "Proximity",
     "Section",
+    "SimulatedContact",
+    "SimulatedShape",
+    "SimulationState",
+    "Sphere",
     "StaticsSolver",
     "StructuredTangent",
     "SymbolicChain",
     "TangentFactor",
     "Tendon",
+    "Tissue",
+    "Vessel",
     "joint_strain",
     "presets",
     "sensors",
