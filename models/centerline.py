@@ -63,6 +63,8 @@ _BLOCK = 2_000_000
 #: ~1e-13 m / |p - c|, far below what a contact solver resolves).
 _MAX_ITERATIONS = 60
 _STEP_TOLERANCE = 1e-12
+#: A Newton step below this fraction of |p - c| [-] is the last one the point needs.
+_QUADRATIC = 1e-6
 #: Gauss-Legendre nodes per arc-length sub-interval and sub-intervals per spline interval:
 #: the speed |c'| is smooth within an interval, so the arc length is exact to ~1e-14.
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
@@ -108,13 +110,14 @@ class Centerline:
         radii = _radii(radius, count)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         curve = CubicSpline(knots, nodes, axis=0)
-        # PPoly coefficients, shape (4, K - 1, 3): evaluated by hand (one gather, Horner).
-        self._knots = knots
-        self._curve = curve.c
-        self._constant_radius = bool(np.all(radii == radii[0]))
         slopes = PchipInterpolator(knots, radii).derivative()(knots)
         slopes[[0, -1]] = 0.0  # straight cylindrical extensions join with a continuous slope
-        self._radius_poly = CubicHermiteSpline(knots, radii, slopes).c  # (4, K - 1)
+        radius_poly = CubicHermiteSpline(knots, radii, slopes).c  # (4, K - 1)
+        # Piecewise-polynomial coefficients of (x, y, z, r), shape (4, K - 1, 4), highest
+        # power first, in the local coordinate sigma - knot.
+        self._knots = knots
+        self._coefficients = np.concatenate([curve.c, radius_poly[:, :, None]], axis=2)
+        self._constant_radius = bool(np.all(radii == radii[0]))
         self.points = nodes
         self.radii = radii
         self._check_speed()
@@ -143,17 +146,8 @@ class Centerline:
         Returns:
             :math:`c`, :math:`c'` and :math:`c''`, each shape (M, 3) ([m], [-], [1/m]).
         """
-        inside = np.clip(sigma, 0.0, self._knots[-1])
-        index, x = self._locate(inside)
-        a, b, c, d = (coefficient[index] for coefficient in self._curve)
-        x = x[:, None]
-        position = ((a * x + b) * x + c) * x + d
-        tangent = (3.0 * a * x + 2.0 * b) * x + c
-        second = 6.0 * a * x + 2.0 * b
-        beyond = (sigma - inside)[:, None]
-        position = position + beyond * tangent
-        second = np.where(beyond != 0.0, 0.0, second)
-        return position, tangent, second
+        value, first, second = self._jet(sigma)
+        return value[:, :3], first[:, :3], second[:, :3]
 
     def radius(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Radius and its first and second derivative at parameters ``sigma``.
@@ -165,17 +159,26 @@ class Centerline:
             :math:`r` [m], :math:`r'` [-] and :math:`r''` [1/m], each shape (M,); constant
             beyond the ends.
         """
-        if self._constant_radius:
-            zero = np.zeros_like(sigma)
-            return zero + self.radii[0], zero, zero
-        inside = np.clip(sigma, 0.0, self._knots[-1])
-        index, x = self._locate(inside)
-        a, b, c, d = (coefficient[index] for coefficient in self._radius_poly)
+        value, first, second = self._jet(sigma)
+        return value[:, 3], first[:, 3], second[:, 3]
+
+    def _jet(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centreline and radius (columns x, y, z, r) and their first two derivatives, (M, 4).
+
+        One gather of the cubic coefficients and Horner's rule: the closest-parameter search
+        calls this once per iteration, so its cost is a handful of numpy calls.
+        """
+        knots = self._knots
+        inside = np.minimum(np.maximum(sigma, 0.0), knots[-1])
+        index = np.minimum(knots.searchsorted(inside, "right") - 1, knots.size - 2)
+        x = (inside - knots[index])[:, None]
+        a, b, c, d = self._coefficients.take(index, axis=1)
         value = ((a * x + b) * x + c) * x + d
-        slope = (3.0 * a * x + 2.0 * b) * x + c
-        curvature = 6.0 * a * x + 2.0 * b
-        outside = sigma != inside
-        return value, np.where(outside, 0.0, slope), np.where(outside, 0.0, curvature)
+        first = (3.0 * a * x + 2.0 * b) * x + c
+        second = 6.0 * a * x + 2.0 * b
+        beyond = (sigma - inside)[:, None]
+        # Straight on beyond the ends: linear in sigma, the radius flat (zero end slope).
+        return value + beyond * first, first, np.where(beyond != 0.0, 0.0, second)
 
     def parameter_at(self, arc_length: np.ndarray) -> np.ndarray:
         r"""The parameter :math:`\sigma` at arc lengths in [0, :attr:`length`] [m].
@@ -213,8 +216,9 @@ class Centerline:
         active = np.arange(points.shape[0])
         for _ in range(_MAX_ITERATIONS):
             at, low, high = sigma[active], lo[active], hi[active]
-            center, tangent, second = self.evaluate(at)
-            _, dr, ddr = self.radius(at)
+            value, first, second_all = self._jet(at)
+            center, tangent, second = value[:, :3], first[:, :3], second_all[:, :3]
+            dr, ddr = first[:, 3], second_all[:, 3]
             offset = points[active] - center
             rho = np.maximum(np.sqrt(np.einsum("ij,ij->i", offset, offset)), floor)
             g = np.einsum("ij,ij->i", offset, tangent)
@@ -229,7 +233,10 @@ class Centerline:
             good = (curvature < 0.0) & (newton >= low) & (newton <= high)
             updated = np.where(good, newton, 0.5 * (low + high))
             sigma[active], lo[active], hi[active] = updated, low, high
-            moving = np.abs(updated - at) > tolerance
+            step = np.abs(updated - at)
+            # After a Newton step delta the error is ~ delta^2 / |p - c| (f''' ~ 1 / rho^2,
+            # f'' ~ 1 / rho), so a step below 1e-6 rho leaves the normal exact to ~1e-12.
+            moving = (step > tolerance) & ~(good & (step < _QUADRATIC * rho))
             active = active[moving]
             if active.size == 0:
                 break
@@ -240,6 +247,7 @@ class Centerline:
         samples, sample_r = self._sample_points, self._sample_radius
         count = samples.shape[0]
         best = np.empty(points.shape[0], dtype=np.intp)
+        around = np.empty((points.shape[0], 3))  # scores at the best sample's neighbours
         block = max(1, _BLOCK // count)
         squared_samples = np.einsum("ij,ij->i", samples, samples)
         for start in range(0, points.shape[0], block):  # blocks of points, not one by one
@@ -250,11 +258,24 @@ class Centerline:
                 + squared_samples[None, :]
             )
             score = sample_r[None, :] - np.sqrt(np.maximum(squared, 0.0))
-            best[start : start + block] = np.argmax(score, axis=1)
+            index = np.argmax(score, axis=1)
+            best[start : start + block] = index
+            rows = np.arange(chunk.shape[0])
+            middle = np.minimum(np.maximum(index, 1), count - 2)
+            around[start : start + block] = score[rows[:, None], middle[:, None] + [-1, 0, 1]]
         grid = self._sample_sigma
         sigma = grid[best]
         lo = grid[np.maximum(best - 1, 0)]
         hi = grid[np.minimum(best + 1, count - 1)]
+        # The vertex of the parabola through the best sample and its neighbours: a start
+        # accurate to O(h^3), which saves Newton one or two iterations.
+        centre = np.minimum(np.maximum(best, 1), count - 2)
+        left, mid, right = grid[centre - 1], grid[centre], grid[centre + 1]
+        f0, f1, f2 = around.T
+        d1, d2 = (f1 - f0) / (mid - left), (f2 - f1) / (right - mid)
+        bend = (d2 - d1) / (right - left)
+        vertex = 0.5 * (left + mid) - 0.5 * d1 / np.where(bend < 0.0, bend, -np.inf)
+        sigma = np.where((bend < 0.0) & (vertex > lo) & (vertex < hi), vertex, sigma)
         # On the straight extensions the maximizer is the projection on the end line.
         start_point, start_tangent = self._ends[0]
         end_point, end_tangent = self._ends[1]
@@ -266,12 +287,6 @@ class Centerline:
         sigma = np.where((best == 0) & (before < 0.0), before, sigma)
         sigma = np.where((best == count - 1) & (after > grid[-1]), after, sigma)
         return sigma, lo, hi
-
-    def _locate(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Spline interval of each parameter in [0, end] and the offset into it."""
-        knots = self._knots
-        index = np.clip(np.searchsorted(knots, sigma, side="right") - 1, 0, knots.size - 2)
-        return index, sigma - knots[index]
 
     def _arc_between(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Arc length between parameters lo <= hi of the same sub-interval (Gauss-Legendre)."""
