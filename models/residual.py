@@ -62,6 +62,9 @@ class Problem:
     load_links: np.ndarray  # link carrying each point, (N,) int (-1: base stub, no effect)
     load_along: np.ndarray  # distance of each point from its link's origin along the link [m]
     n_links: int  # of the chain
+    #: Joint stiffness to use instead of the chain's, (n_links, 3) [N*m/rad]; e.g. the joint
+    #: whose segment is partly inside an introducer is stiffer (models.simulator).
+    joint_stiffness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         links = np.asarray(self.load_links)
@@ -137,7 +140,10 @@ class Assembler:
         tendons = tendon_state(chain, psi, second_order=tangent)
         tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
         clearance = _tendon_clearance(chain, tendons.axial)
-        elastic = chain.joint_stiffness * psi
+        stiffness = (
+            chain.joint_stiffness if problem.joint_stiffness is None else problem.joint_stiffness
+        )
+        elastic = stiffness * psi
         tendon_grad = np.einsum("jk,jkc->kc", tension, tendons.gradients)
         g_psi = elastic + tendon_grad  # dV/dpsi (n, 3)
         residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
@@ -148,7 +154,7 @@ class Assembler:
         if tangent:
             assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
             h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
-            h_psi[:, [0, 1, 2], [0, 1, 2]] += chain.joint_stiffness
+            h_psi[:, [0, 1, 2], [0, 1, 2]] += stiffness
             blocks = dpsi.transpose(0, 2, 1) @ h_psi @ dpsi
             blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
             if tendons.wrap_gradients is not None:

@@ -105,6 +105,18 @@ class StructuredTangent:
             out += np.einsum("kar,krc->kac", W, suffix)
         return out.reshape(np.shape(x))
 
+    def trailing(self, first_block: int) -> StructuredTangent:
+        """The trailing principal submatrix from joint block ``first_block`` on (same form)."""
+        k = int(first_block)
+        return StructuredTangent(
+            self.blocks[k:],
+            self.lower_left[k:],
+            self.lower_right[k:],
+            self.upper_left[k:],
+            self.upper_right[k:],
+            self.symmetric,
+        )
+
     def transpose(self) -> StructuredTangent:
         """:math:`H^T` in the same form (lower and upper generators swap roles)."""
         return StructuredTangent(

@@ -1,0 +1,772 @@
+r"""Quasi-static contact simulation: the catheter pushing on walls, vessels and tissue.
+
+The plant for closed-loop steering and a source of realistic contact data. Each call of
+:meth:`ContactSimulator.solve` finds the equilibrium of the PRB chain under its tendon tensions,
+gravity, user loads and the contact forces of the environment (:class:`models.Environment`),
+which the simulator finds itself, anywhere on the body or at the tip.
+
+Formulation. Candidate contact points are sampled along the free part of the backbone (every
+joint, the middle of every link, the tip); the catheter's surface is the tube of its outer
+radius, so a candidate's gap is its centreline distance to an obstacle minus that radius (at the
+tip, the same distance is that of the hemispherical cap). Newton's method on the statics
+residual is combined, at every iteration, with a small convex QP in the contact forces
+:math:`f_c = \lambda_c n_c + f_{t,c}`: with the linearized equilibrium
+:math:`\Delta q = H^{-1}(G^T (f - f_0) - r)`, the gaps and tangential slips after the step are
+:math:`w = A f + b`, :math:`A = G H^{-1} G^T`, and
+
+.. math::
+
+    \min_f \tfrac12 f^T A f + b^T f \quad\text{s.t.}\quad \lambda_c \ge 0, \quad
+    |e_k \cdot f_{t,c}| \le \mu_c \hat\lambda_c
+
+whose optimality conditions are exactly unilateral contact (:math:`0 \le \lambda \perp
+g \ge 0`) and Tresca friction by maximum dissipation (stick, :math:`w_t = 0`, inside the
+friction polygon; slip against the force on its boundary). The friction bound
+:math:`\hat\lambda` is the normal force of the previous iteration, so that at convergence the
+law is Coulomb's. The polygon has eight sides, one of them normal to the current friction
+direction, so the friction bound is exact in the direction of slip. Slip is counted from where
+each contact point was at the previous call (moved with its obstacle), which makes the result
+path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
+:math:`\lambda = F(\delta)` enters the same QP linearized, as :math:`\tfrac12 \lambda^2 / k +
+e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stiffness.
+
+Insertion and roll. The chain is built once for the longest free length the insertion range
+allows; the part still inside the introducer is clamped straight (its joints are removed from
+the unknowns), and the joint whose segment the introducer's exit cuts is stiffened to the
+free part of its segment, so that the shape changes continuously with the insertion. Arc
+lengths given to and returned by the simulator count from the introducer's exit; the catheter's
+material (sensors fixed on it) moves with the insertion. Roll turns the whole catheter about the
+base axis.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ._validation import finite_array, finite_float, positive_float
+from .catheter import Catheter
+from .chain import PRBChain
+from .configuration import Configuration
+from .environment import Environment
+from .exceptions import ConvergenceError, ParameterError
+from .loads import PointLoad, check_loads
+from .statics import JOINT_RANGE, StaticsSolver
+
+__all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
+
+#: Largest change of one joint angle in one iteration [rad] (as in the statics).
+_MAX_JOINT_STEP = 0.2
+#: Directions of the friction polygon of sticking contacts in the tangent plane [rad]: 16
+#: sides (within 2 % of the circle); sliding contacts use the exact bound along the slip.
+_POLYGON = np.arange(8) / 8 * np.pi
+#: A candidate whose normal force is below this share of the largest is not reported [-].
+_FORCE_FLOOR = 1e-9
+
+
+def extended_catheter(catheter: Catheter, extra: float) -> Catheter:
+    """The catheter with ``extra`` [m] more of its proximal section: what insertion pushes out.
+
+    Tendon anchors and helix starts move distally with the material.
+    """
+    if extra == 0.0:
+        return catheter
+    sections = list(catheter.sections)
+    sections[0] = replace(sections[0], length=sections[0].length + extra)
+    tendons = [
+        replace(
+            tendon,
+            anchor=None if tendon.anchor is None else tendon.anchor + extra,
+            helix_start=tendon.helix_start + extra if tendon.helix_pitch else tendon.helix_start,
+        )
+        for tendon in catheter.tendons
+    ]
+    return Catheter(
+        length=catheter.length + extra,
+        outer_diameter=catheter.outer_diameter,
+        sections=tuple(sections),
+        tendons=tuple(tendons),
+        name=catheter.name,
+    )
+
+
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class SimulatedContact:
+    """One contact the simulator found.
+
+    Attributes:
+        arc_length: Where on the catheter, from the introducer's exit [m].
+        position: Centreline point in the base frame [m], (3,).
+        force: Force of the obstacle on the catheter, base frame [N], (3,).
+        normal: Obstacle normal at the contact, into free space, (3,).
+        penetration: Depth of the catheter's surface in the obstacle [m] (0 for rigid walls
+            up to the tolerance; the tissue's indentation for compliant ones).
+        sliding: Whether the contact slips (its friction force is on the cone).
+        obstacle: Index of the obstacle in ``Environment.obstacles``.
+    """
+
+    arc_length: float
+    position: np.ndarray
+    force: np.ndarray
+    normal: np.ndarray
+    penetration: float
+    sliding: bool
+    obstacle: int
+
+
+class SimulatedShape:
+    """The catheter's shape in a simulated state, queried like :class:`models.Equilibrium`.
+
+    Arc lengths count from the introducer's exit, in [0, free_length]; positions and rotations
+    are in the base frame (the exit, before roll).
+
+    Attributes:
+        chain: The chain of the longest free length (its material).
+        q: Joint angles of that chain [rad] (zero inside the introducer).
+        free_length: Length out of the introducer [m].
+        roll: Roll about the base axis [rad].
+    """
+
+    def __init__(self, chain: PRBChain, q: np.ndarray, exit_arc_length: float, roll: float):
+        self.chain = chain
+        self.q = q
+        self.configuration = Configuration(chain, q)
+        self.exit_arc_length = exit_arc_length
+        self.free_length = chain.catheter.length - exit_arc_length
+        self.roll = roll
+        self._rotation = _rotation_z(roll)
+
+    def _chain_arc_lengths(self, arc_lengths: object) -> np.ndarray:
+        ndim = np.ndim(arc_lengths)  # type: ignore[arg-type]  # any input; checked below
+        s = np.atleast_1d(finite_array(arc_lengths, "arc_lengths", [None] * ndim))
+        if s.ndim != 1:
+            raise ParameterError(f"arc_lengths: expected a scalar or 1-D array, got {s.shape}")
+        if np.any(s < 0.0) or np.any(s > self.free_length * (1 + 1e-9)):
+            raise ParameterError(
+                f"arc_lengths: must lie in [0, {self.free_length:g}] m (the free length out of "
+                f"the introducer), got {s[(s < 0) | (s > self.free_length)][0]:g}"
+            )
+        return np.minimum(s, self.free_length) + self.exit_arc_length
+
+    def positions(self, arc_lengths: object) -> np.ndarray:
+        """Backbone positions in the base frame, (N, 3) [m]."""
+        p = self.configuration.positions(self._chain_arc_lengths(arc_lengths))
+        p[:, 2] -= self.exit_arc_length
+        return p @ self._rotation.T
+
+    def rotations(self, arc_lengths: object) -> np.ndarray:
+        """Rotations body-to-base, (N, 3, 3)."""
+        return self._rotation @ self.configuration.rotations(self._chain_arc_lengths(arc_lengths))
+
+    def tangents(self, arc_lengths: object) -> np.ndarray:
+        """Unit backbone tangents, (N, 3)."""
+        return self.rotations(arc_lengths)[:, :, 2]
+
+    def curvatures(self, arc_lengths: object) -> np.ndarray:
+        """Body-frame curvatures (u1, u2, twist), (N, 3) [1/m]."""
+        return self.configuration.curvatures(self._chain_arc_lengths(arc_lengths))
+
+    @property
+    def tip_position(self) -> np.ndarray:
+        """Tip position, (3,) [m]."""
+        return self.positions([self.free_length])[0]
+
+    @property
+    def tip_rotation(self) -> np.ndarray:
+        """Tip rotation, tip frame to base frame, (3, 3)."""
+        return self.rotations([self.free_length])[0]
+
+
+@dataclass
+class SimulationState:
+    """A quasi-static state of the catheter in its environment.
+
+    Attributes:
+        equilibrium: The shape (:class:`SimulatedShape`).
+        contacts: The contacts, each a :class:`SimulatedContact`.
+        converged: Whether every convergence test passed (a state that did not raises
+            :class:`models.ConvergenceError` unless ``solve(..., raise_on_failure=False)``).
+        residual: Infinity norm of the equilibrium residual [N*m].
+        complementarity: Largest violation of unilateral contact: rigid penetration [m] and
+            force times gap over the force scale [m], whichever is larger.
+        cone: Largest excess of a friction force over mu times its normal force [N].
+        iterations: Newton-QP iterations.
+        tensions: Proximal tendon tensions [N].
+        insertion: Insertion [m].
+        roll: Roll [rad].
+        solve_time: Wall time [s].
+    """
+
+    equilibrium: SimulatedShape
+    contacts: list[SimulatedContact]
+    converged: bool
+    residual: float
+    complementarity: float
+    cone: float
+    iterations: int
+    tensions: np.ndarray
+    insertion: float
+    roll: float
+    solve_time: float = 0.0
+    message: str = ""
+
+    @property
+    def total_contact_force(self) -> np.ndarray:
+        """Sum of the contact forces on the catheter, base frame [N], (3,)."""
+        return np.sum([c.force for c in self.contacts], axis=0) if self.contacts else np.zeros(3)
+
+
+@dataclass
+class _Memory:
+    """What a state leaves for the next call: the shape, forces and stick points."""
+
+    q: np.ndarray
+    forces: dict = field(default_factory=dict)  # (sample, obstacle) -> force in the chain frame
+    anchors: dict = field(default_factory=dict)  # (sample, obstacle) -> (world point, pose)
+    poses: list = field(default_factory=list)  # (reference point, rotation) of each obstacle
+
+
+class ContactSimulator:
+    """Quasi-static catheter in an environment: finds the contacts and their forces.
+
+    Args:
+        catheter: The catheter.
+        environment: Its environment (:class:`models.Environment`, or a list of obstacles).
+        n_links: Links over the catheter's nominal length (the chain for the longest
+            insertion has proportionally more).
+        insertion_range: Smallest and largest insertion [m] (free length = length +
+            insertion); ``(0, 0)`` for a fixed free length.
+        gravity: Gravity in the base frame [m/s^2], or ``None``.
+        samples_per_link: Candidate contact points per link (plus the tip).
+        tolerance: Relative tolerance of the equilibrium residual (as
+            :class:`models.StaticsSolver`).
+        max_iterations: Newton-QP iterations per call.
+        qp_solver: qpsolvers backend for the contact QP (dense, small).
+    """
+
+    def __init__(
+        self,
+        catheter: Catheter,
+        environment: Environment | Sequence,
+        n_links: int = 50,
+        *,
+        insertion_range: tuple[float, float] = (0.0, 0.0),
+        gravity: Sequence[float] | np.ndarray | None = None,
+        samples_per_link: int = 2,
+        tolerance: float = 1e-9,
+        max_iterations: int = 60,
+        qp_solver: str = "daqp",
+    ) -> None:
+        if not isinstance(catheter, Catheter):
+            raise ParameterError(f"catheter: expected a Catheter, got {type(catheter).__name__}")
+        if not isinstance(environment, Environment):
+            environment = Environment(list(environment))
+        self.catheter = catheter
+        self.environment = environment
+        low, high = (finite_float(x, "insertion_range") for x in insertion_range)
+        if low > high:
+            raise ParameterError(f"insertion_range: lower {low:g} m above upper {high:g} m")
+        if catheter.length + low <= 0.0:
+            raise ParameterError(
+                f"insertion_range: the free length {catheter.length:g} + {low:g} m must stay > 0"
+            )
+        self.insertion_range = (low, high)
+        if isinstance(n_links, bool) or not isinstance(n_links, int) or n_links < 1:
+            raise ParameterError(f"n_links: expected an integer >= 1, got {n_links!r}")
+        total = max(1, round(n_links * (catheter.length + high) / catheter.length))
+        self.chain = extended_catheter(catheter, high).discretize(total)
+        self._statics = StaticsSolver(self.chain, tolerance=positive_float(tolerance, "tolerance"))
+        self.gravity = None if gravity is None else finite_array(gravity, "gravity", [3])
+        if isinstance(samples_per_link, bool) or not isinstance(samples_per_link, int):
+            raise ParameterError(f"samples_per_link: expected an integer, got {samples_per_link!r}")
+        if samples_per_link < 1:
+            raise ParameterError(f"samples_per_link: must be >= 1, got {samples_per_link}")
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int):
+            raise ParameterError(f"max_iterations: expected an integer, got {max_iterations!r}")
+        if max_iterations < 1:
+            raise ParameterError(f"max_iterations: must be >= 1, got {max_iterations}")
+        self.max_iterations = max_iterations
+        self.qp_solver = str(qp_solver)
+        chain = self.chain
+        fractions = np.arange(samples_per_link) / samples_per_link
+        samples = chain.joint_arc_lengths[:, None] + chain.link_lengths[:, None] * fractions
+        self._samples = np.append(samples.ravel(), chain.catheter.length)  # chain arc lengths
+        self.radius = 0.5 * catheter.outer_diameter
+        self._memory: _Memory | None = None
+
+    def reset(self) -> None:
+        """Forget the previous state (warm start, stick points)."""
+        self._memory = None
+
+    # ------------------------------------------------------------------------------ solve
+    def solve(
+        self,
+        tensions: Sequence[float] | np.ndarray,
+        insertion: float = 0.0,
+        roll: float = 0.0,
+        loads: Sequence[PointLoad] | PointLoad = (),
+        *,
+        raise_on_failure: bool = True,
+    ) -> SimulationState:
+        """Quasi-static equilibrium with the environment, from the previous call's state.
+
+        Args:
+            tensions: Proximal tendon tensions [N].
+            insertion: Catheter pushed out of the introducer [m], within ``insertion_range``.
+            roll: Rotation of the catheter about the base axis [rad].
+            loads: Extra point loads (arc lengths from the introducer's exit, base frame).
+            raise_on_failure: Raise :class:`models.ConvergenceError` when the state does not
+                converge (default); ``False`` returns it with ``converged=False``.
+
+        Returns:
+            The state; it becomes the start (and the stick reference) of the next call.
+        """
+        start = time.perf_counter()
+        setup = self._setup(tensions, insertion, roll, loads)
+        memory = self._memory
+        q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
+        q[: setup.first_coordinate] = 0.0
+        forces = {} if memory is None else dict(memory.forces)
+        self._check_clear(q, setup)
+        anchors = self._anchors(q, memory, setup)
+        state, q, forces, geometry = self._iterate(q, forces, anchors, setup)
+        state.solve_time = time.perf_counter() - start
+        if not state.converged:
+            if raise_on_failure:
+                raise ConvergenceError(
+                    f"contact simulation did not converge: {state.message}",
+                    residual=state.residual,
+                    iterations=state.iterations,
+                )
+            return state
+        self._commit(q, forces, geometry)
+        return state
+
+    # --------------------------------------------------------------------------- internals
+    def _setup(self, tensions, insertion, roll, loads) -> _Setup:  # noqa: ANN001
+        chain = self.chain
+        tension = chain.check_tensions(tensions)
+        insertion = finite_float(insertion, "insertion")
+        low, high = self.insertion_range
+        if not low - 1e-12 <= insertion <= high + 1e-12:
+            raise ParameterError(
+                f"insertion: must lie in the insertion range [{low:g}, {high:g}] m, got "
+                f"{insertion:g} (set insertion_range when building the simulator)"
+            )
+        roll = finite_float(roll, "roll")
+        exit_arc_length = min(max(high - insertion, 0.0), chain.catheter.length)
+        bounds = chain.segment_bounds
+        first = int(np.searchsorted(bounds[1:], exit_arc_length, side="right"))
+        first = min(first, chain.n_links - 1)
+        stiffness = np.array(chain.joint_stiffness)
+        free_part = bounds[first + 1] - max(exit_arc_length, bounds[first])
+        # The joint whose segment the exit cuts bends only over the free part of it.
+        stiffness[first] *= chain.segment_lengths[first] / max(
+            free_part, 1e-9 * chain.catheter.length
+        )
+        rotation = _rotation_z(roll)
+        gravity = None if self.gravity is None else rotation.T @ self.gravity
+        user = []
+        free_length = _FreeLength(chain.catheter.length - exit_arc_length)
+        for load in check_loads(free_length, loads)[0]:  # type: ignore[arg-type]  # duck-typed
+            user.append(
+                replace(
+                    load,
+                    arc_length=load.arc_length + exit_arc_length,
+                    force=load.force if load.follower else rotation.T @ load.force,
+                    moment=load.moment if load.follower else rotation.T @ load.moment,
+                )
+            )
+        active = np.flatnonzero(self._samples >= exit_arc_length)
+        return _Setup(
+            tension,
+            insertion,
+            roll,
+            rotation,
+            exit_arc_length,
+            first * chain.dof_per_joint,
+            stiffness,
+            gravity,
+            tuple(user),
+            active,
+        )
+
+    def _to_world(self, points: np.ndarray, setup: _Setup) -> np.ndarray:
+        shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
+        return shifted @ setup.rotation.T
+
+    def _anchors(self, q: np.ndarray, memory: _Memory | None, setup: _Setup) -> dict:
+        """Where each sample point's slip counts from in this call (per obstacle).
+
+        A contact that held at the previous call slips from where it stuck; any other point
+        from where it was at the start of this call. Both ride along with their obstacle's
+        motion since the previous call, so that slip is relative to the obstacle.
+        """
+        points = self._to_world(Configuration(self.chain, q).positions(self._samples), setup)
+        anchors = {}
+        for o, obstacle in enumerate(self.environment.obstacles):
+            if memory is None:
+                moved = points
+            else:
+                reference0, rotation0 = memory.poses[o]
+                turn = obstacle.rotation @ rotation0.T
+                moved = (points - reference0) @ turn.T + obstacle.reference_point
+            for i in setup.active:
+                anchors[(int(i), o)] = moved[i]
+            if memory is not None:
+                for key, point in memory.anchors.items():
+                    if key[1] == o:
+                        anchors[key] = turn @ (point - reference0) + obstacle.reference_point
+        return anchors
+
+    def _check_clear(self, q: np.ndarray, setup: _Setup) -> None:
+        if self._memory is not None:
+            return  # later calls: obstacles may move into the catheter, contact pushes it out
+        s = self._samples[setup.active]
+        points = self._to_world(Configuration(self.chain, q).positions(s), setup)
+        self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
+
+    def _iterate(self, q, forces: dict, anchors: dict, setup: _Setup):  # noqa: ANN001, ANN202
+        chain = self.chain
+        free = setup.first_coordinate
+        # Candidates: points within the margin of an obstacle. It covers twice the largest
+        # displacement of the last step, at least a quarter of the radius; a point that still
+        # ends up inside an obstacle is a candidate at the next iteration (its negative gap
+        # makes the QP push it out).
+        margin = max(0.25 * self.radius, 2e-4)  # [m]
+        last_step = np.inf
+        previous_points = None
+        directions: dict = {}  # friction direction of each contact, relaxed (_tangent_basis)
+        message = "iteration limit reached"
+        for iteration in range(self.max_iterations + 1):
+            configuration = Configuration(chain, q)
+            points = configuration.positions(self._samples[setup.active])
+            moved = (
+                0.0 if previous_points is None else float(np.max(np.abs(points - previous_points)))
+            )
+            previous_points = points
+            reach = max(margin, 2.0 * moved)
+            keys, geometry = self._candidates(configuration, forces, setup, reach)
+            problem = self._statics.problem(
+                setup.tensions,
+                setup.loads
+                + tuple(
+                    PointLoad(self._samples[k[0]], setup.rotation.T @ forces[k]) for k in forces
+                ),
+                setup.gravity,
+            )
+            problem = replace(problem, joint_stiffness=setup.stiffness)
+            evaluation = self._statics.evaluate(q, problem, tangent=True)
+            residual = evaluation.residual[free:]
+            limit = self._statics.tolerance * evaluation.scale + self._statics._floor
+            metrics = self._metrics(keys, geometry, forces)
+            r_norm = float(np.max(np.abs(residual), initial=0.0))
+            if last_step <= 1e-9 and r_norm <= limit and metrics[0] <= 1e-9 and metrics[1] <= 1e-9:
+                state = self._state(configuration, keys, geometry, forces, setup, iteration)
+                state.residual, state.complementarity, state.cone = r_norm, *metrics[:2]
+                state.converged = True
+                return state, q, forces, geometry
+            if iteration == self.max_iterations:
+                break
+            assert evaluation.tangent is not None
+            try:
+                factor, stable = evaluation.tangent.trailing(
+                    free // chain.dof_per_joint
+                ).factor_checked()
+            except np.linalg.LinAlgError:
+                message = "singular tangent"
+                break
+            if not stable:
+                message = "the catheter is unstable under these loads (buckling)"
+                break
+            step = self._contact_step(
+                configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
+            )
+            if step is None:
+                message = "the contact QP failed"
+                break
+            dq, new_forces = step
+            alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+            q = q.copy()
+            q[free:] += alpha * dq
+            change = 0.0
+            for key in set(forces) | set(new_forces):
+                old = forces.get(key, np.zeros(3))
+                new = old + alpha * (new_forces.get(key, np.zeros(3)) - old)
+                change = max(change, float(np.max(np.abs(new - old))))
+                if np.any(new):
+                    forces[key] = new
+                else:
+                    forces.pop(key, None)
+            scale = max((float(np.linalg.norm(f)) for f in forces.values()), default=0.0)
+            # Converged when neither the shape [rad] nor the forces (relative) still move.
+            last_step = max(
+                alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12)
+            )
+            if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+                message = "a joint left its range"
+                break
+        state = self._state(Configuration(chain, q), keys, geometry, forces, setup, iteration)
+        state.converged, state.message = False, message
+        state.residual = float(np.max(np.abs(residual), initial=0.0))
+        return state, q, forces, geometry
+
+    def _candidates(self, configuration, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
+        """Sample points near an obstacle (or carrying a force): keys and their geometry."""
+        active = setup.active
+        points = self._to_world(configuration.positions(self._samples[active]), setup)
+        keys, geometry = [], {}
+        for o, proximity in enumerate(self.environment.query(points)):
+            gap = proximity.distance - self.radius
+            for i in np.flatnonzero(
+                (gap < margin) | np.array([(int(a), o) in forces for a in active])
+            ):
+                key = (int(active[i]), o)
+                keys.append(key)
+                geometry[key] = (points[i], float(gap[i]), proximity.normal[i])
+        return keys, geometry
+
+    def _metrics(self, keys, geometry, forces) -> tuple[float, float]:  # noqa: ANN001
+        """Complementarity [m] and friction-cone [N] violations of the current iterate.
+
+        Complementarity: for rigid obstacles the penetration, and the gap of a pushing contact
+        weighted by its share of the largest normal force (force times gap over the force
+        scale); for compliant ones the mismatch of the normal force and the tissue law,
+        expressed as an indentation. Cone: how far a friction force exceeds mu times its
+        normal force.
+        """
+        normal_forces = {
+            key: float(geometry[key][2] @ forces.get(key, np.zeros(3))) for key in keys
+        }
+        scale = max([abs(f) for f in normal_forces.values()] + [1e-300])
+        complementarity = cone = 0.0
+        for key in keys:
+            _, gap, normal = geometry[key]
+            obstacle = self.environment.obstacles[key[1]]
+            force = forces.get(key, np.zeros(3))
+            normal_force = normal_forces[key]
+            tangential = float(np.linalg.norm(force - normal_force * normal))
+            if obstacle.tissue is None:
+                violation = max(-gap, max(normal_force, 0.0) * max(gap, 0.0) / scale)
+            else:
+                depth = np.array([max(-gap, 0.0)])
+                law = float(obstacle.tissue.force(depth)[0])
+                stiffness = float(obstacle.tissue.stiffness(np.maximum(depth, 1e-12))[0])
+                violation = abs(normal_force - law) / stiffness
+            complementarity = max(complementarity, violation, -normal_force / scale * 1e-3)
+            cone = max(cone, tangential - obstacle.friction_coefficient * max(normal_force, 0.0))
+        return complementarity, cone
+
+    def _tangent_basis(self, key, normal, force, point, anchors, directions) -> tuple:  # noqa: ANN001
+        """Two tangents at a contact, the first along its friction force (or slip) if any.
+
+        The first tangent is half-way between the last one used and the current friction
+        direction: the polygon's edge follows the friction direction without flipping between
+        two of its vertices (a two-cycle of the fixed point when the catheter is much stiffer
+        in one tangent direction than in the other).
+        """
+        direction = force - (normal @ force) * normal
+        if np.linalg.norm(direction) <= 1e-12 * max(float(np.linalg.norm(force)), 1e-300):
+            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            direction = slip - (normal @ slip) * normal
+        if np.linalg.norm(direction) <= 1e-15:
+            axis = np.eye(3)[int(np.argmin(np.abs(normal)))]
+            direction = axis - (normal @ axis) * normal
+        direction = direction / np.linalg.norm(direction)
+        last = directions.get(key)
+        if last is not None:
+            blend = last + direction - ((last + direction) @ normal) * normal
+            if np.linalg.norm(blend) > 1e-12:
+                direction = blend / np.linalg.norm(blend)
+        directions[key] = direction
+        return direction, np.cross(normal, direction)
+
+    def _contact_step(
+        self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
+    ):  # noqa: ANN001, ANN202, PLR0913
+        """One Newton step with the contact QP: joint step (free coordinates) and new forces."""
+        free = setup.first_coordinate
+        m = len(keys)
+        if m == 0:
+            return -factor.solve(residual), {}
+        s = np.array([self._samples[k[0]] for k in keys])
+        jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
+        jac = np.einsum("ij,mjk->mik", setup.rotation, jac)  # world
+        frames = np.empty((m, 3, 3))  # rows: normal, t1, t2 (world)
+        current = np.zeros(3 * m)
+        slack = np.zeros(3 * m)  # w0: gap and slip since the stick point
+        lam_hat = np.zeros(m)
+        sliding = directions.setdefault("sliding", {})
+        for j, key in enumerate(keys):
+            point, gap, normal = geometry[key]
+            force = forces.get(key, np.zeros(3))
+            if key in sliding:  # the friction direction found at the last iteration
+                t1 = sliding[key] - (sliding[key] @ normal) * normal
+                t1 /= np.linalg.norm(t1)
+                t2 = np.cross(normal, t1)
+            else:
+                t1, t2 = self._tangent_basis(key, normal, force, point, anchors, directions)
+            frames[j] = (normal, t1, t2)
+            current[3 * j : 3 * j + 3] = frames[j] @ force
+            lam_hat[j] = max(current[3 * j], 0.0)
+            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            slack[3 * j : 3 * j + 3] = (gap, t1 @ slip, t2 @ slip)
+        G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
+        X = factor.solve(G.T)  # H^{-1} G^T
+        y = factor.solve(residual)
+        A = G @ X
+        A_sym = 0.5 * (A + A.T)
+        b = slack - A @ current - G @ y + (A - A_sym) @ current
+        P = A_sym + 1e-9 * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300)) * np.eye(3 * m)
+        lower = np.full(3 * m, -np.inf)
+        upper = np.full(3 * m, np.inf)
+        rows, bounds = [], []
+        for j, key in enumerate(keys):
+            obstacle = self.environment.obstacles[key[1]]
+            lower[3 * j] = 0.0
+            if obstacle.tissue is not None:
+                gap = geometry[key][1]
+                depth = max(-gap, 0.0)
+                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
+                law = float(obstacle.tissue.force(np.array([depth]))[0])
+                P[3 * j, 3 * j] += 1.0 / stiffness
+                b[3 * j] += depth - law / stiffness if depth > 0.0 else 0.0
+            mu = obstacle.friction_coefficient
+            if mu == 0.0 or lam_hat[j] <= 0.0:
+                # No friction without a normal force (Tresca bound of the last iterate).
+                lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
+                continue
+            if key in sliding:
+                # Sliding: friction along its direction (against the slip), up to mu lambda;
+                # a polygon edge would let it lean sideways by up to tan(pi/16) of that.
+                lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
+                lower[3 * j + 2] = upper[3 * j + 2] = 0.0
+                continue
+            for angle in _POLYGON:
+                row = np.zeros(3 * m)
+                row[3 * j + 1], row[3 * j + 2] = np.cos(angle), np.sin(angle)
+                rows += [row, -row]
+                bounds += [mu * lam_hat[j]] * 2
+        import qpsolvers
+
+        G_qp = np.array(rows) if rows else None
+        h_qp = np.array(bounds) if rows else None
+        solution = None
+        for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
+            if solver not in qpsolvers.available_solvers:
+                continue
+            solution = qpsolvers.solve_qp(P, b, G_qp, h_qp, lb=lower, ub=upper, solver=solver)
+            if solution is not None and np.all(np.isfinite(solution)):
+                break
+        if solution is None or not np.all(np.isfinite(solution)):
+            return None
+        dq = X @ (solution - current) - y
+        slips = (slack + A @ (solution - current) - G @ y).reshape(m, 3)  # w after the step
+        new = {}
+        largest = float(np.max(solution[0::3], initial=0.0))
+        for j, key in enumerate(keys):
+            local = solution[3 * j : 3 * j + 3]
+            # A normal force at rounding level (of the QP) is no contact.
+            if local[0] > 1e-12 * largest:
+                new[key] = frames[j].T @ local
+            # Stick or slide at the next iteration: a friction force on the bound with a slip
+            # slides, along the slip's opposite; anything else sticks.
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            slip = frames[j, 1:].T @ slips[j, 1:]
+            tangential = float(np.hypot(local[1], local[2]))
+            on_bound = mu > 0 and tangential >= mu * lam_hat[j] * (1 - 1e-9) and lam_hat[j] > 0
+            if on_bound and np.linalg.norm(slip) > 1e-12 * self.chain.catheter.length:
+                sliding[key] = -slip / np.linalg.norm(slip)
+            else:
+                sliding.pop(key, None)
+        return dq, new
+
+    def _state(self, configuration, keys, geometry, forces, setup, iterations) -> SimulationState:  # noqa: ANN001
+        shape = SimulatedShape(
+            self.chain, configuration.q.copy(), setup.exit_arc_length, setup.roll
+        )
+        largest = max((float(np.linalg.norm(f)) for f in forces.values()), default=0.0)
+        contacts = []
+        for key in keys:
+            force = forces.get(key)
+            if force is None:
+                continue
+            point, gap, normal = geometry[key]
+            normal_force = float(normal @ force)
+            if normal_force <= _FORCE_FLOOR * largest or normal_force <= 0.0:
+                continue
+            obstacle = self.environment.obstacles[key[1]]
+            tangential = float(np.linalg.norm(force - normal_force * normal))
+            mu = obstacle.friction_coefficient
+            contacts.append(
+                SimulatedContact(
+                    arc_length=float(self._samples[key[0]] - setup.exit_arc_length),
+                    position=point.copy(),
+                    force=force.copy(),
+                    normal=normal.copy(),
+                    penetration=max(-gap, 0.0),
+                    sliding=bool(mu > 0.0 and tangential >= mu * normal_force * (1.0 - 1e-6)),
+                    obstacle=key[1],
+                )
+            )
+        contacts.sort(key=lambda c: c.arc_length)
+        return SimulationState(
+            shape,
+            contacts,
+            False,
+            np.inf,
+            np.inf,
+            np.inf,
+            iterations,
+            setup.tensions,
+            setup.insertion,
+            setup.roll,
+        )
+
+    def _commit(self, q: np.ndarray, forces: dict, geometry: dict) -> None:
+        """Keep the state for the next call: shape, forces, and where each contact sticks."""
+        kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
+        anchors = {key: geometry[key][0].copy() for key in kept}
+        poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
+        self._memory = _Memory(q.copy(), kept, anchors, poses)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """Validated inputs of one call, in the chain's frame."""
+
+    tensions: np.ndarray
+    insertion: float
+    roll: float
+    rotation: np.ndarray  # roll: chain frame to base frame
+    exit_arc_length: float  # chain arc length at the introducer's exit [m]
+    first_coordinate: int  # first free joint coordinate
+    stiffness: np.ndarray  # joint stiffness with the exit's joint stiffened [N*m/rad]
+    gravity: np.ndarray | None  # chain frame [m/s^2]
+    loads: tuple  # user loads, chain frame and arc lengths
+    active: np.ndarray  # indices of the sample points out of the introducer
+
+
+class _FreeLength:
+    """Validates load arc lengths against the free length (for :func:`check_loads`)."""
+
+    def __init__(self, length: float) -> None:
+        self.length = length
+
+    def check_arc_lengths(self, arc_lengths: object, name: str) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(arc_lengths, dtype=float))
+        bad = (s < 0.0) | (s > self.length * (1 + 1e-9)) | ~np.isfinite(s)
+        if np.any(bad):
+            raise ParameterError(
+                f"{name}: must lie in [0, {self.length:g}] m (from the introducer's exit), "
+                f"got {s[bad][0]:g}"
+            )
+        return np.minimum(s, self.length)
