@@ -41,6 +41,7 @@ base axis.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -90,6 +91,18 @@ def extended_catheter(catheter: Catheter, extra: float) -> Catheter:
         sections=tuple(sections),
         tendons=tuple(tendons),
         name=catheter.name,
+    )
+
+
+def _norm(v: np.ndarray) -> float:
+    """Length of a 3-vector (math.hypot: a tenth of np.linalg.norm's call overhead)."""
+    return math.hypot(v[0], v[1], v[2])
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors without np.cross's per-call axis handling."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
 
 
@@ -300,6 +313,10 @@ class ContactSimulator:
         samples = chain.joint_arc_lengths[:, None] + chain.link_lengths[:, None] * fractions
         self._samples = np.append(samples.ravel(), chain.catheter.length)  # chain arc lengths
         self.radius = 0.5 * catheter.outer_diameter
+        #: Force that bends the stiffest section by about a radian over the length [N]: the
+        #: scale below which a contact force is rounding (1e-12 of it) and against which
+        #: complementarity is weighted.
+        self.force_scale = max(s.bending_stiffness for s in catheter.sections) / catheter.length**2
         self._memory: _Memory | None = None
 
     def reset(self) -> None:
@@ -506,7 +523,7 @@ class ContactSimulator:
                     forces[key] = new
                 else:
                     forces.pop(key, None)
-            scale = max((float(np.linalg.norm(f)) for f in forces.values()), default=0.0)
+            scale = max(((_norm(f)) for f in forces.values()), default=0.0)
             # Converged when neither the shape [rad] nor the forces (relative) still move.
             last_step = max(
                 alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12)
@@ -546,14 +563,14 @@ class ContactSimulator:
         normal_forces = {
             key: float(geometry[key][2] @ forces.get(key, np.zeros(3))) for key in keys
         }
-        scale = max([abs(f) for f in normal_forces.values()] + [1e-300])
+        scale = max([abs(f) for f in normal_forces.values()] + [self.force_scale])
         complementarity = cone = 0.0
         for key in keys:
             _, gap, normal = geometry[key]
             obstacle = self.environment.obstacles[key[1]]
             force = forces.get(key, np.zeros(3))
             normal_force = normal_forces[key]
-            tangential = float(np.linalg.norm(force - normal_force * normal))
+            tangential = _norm(force - normal_force * normal)
             if obstacle.tissue is None:
                 violation = max(-gap, max(normal_force, 0.0) * max(gap, 0.0) / scale)
             else:
@@ -574,20 +591,20 @@ class ContactSimulator:
         in one tangent direction than in the other).
         """
         direction = force - (normal @ force) * normal
-        if np.linalg.norm(direction) <= 1e-12 * max(float(np.linalg.norm(force)), 1e-300):
+        if _norm(direction) <= 1e-12 * max((_norm(force)), 1e-300):
             slip = point - anchors[key] if key in anchors else np.zeros(3)
             direction = slip - (normal @ slip) * normal
-        if np.linalg.norm(direction) <= 1e-15:
+        if _norm(direction) <= 1e-15:
             axis = np.eye(3)[int(np.argmin(np.abs(normal)))]
             direction = axis - (normal @ axis) * normal
-        direction = direction / np.linalg.norm(direction)
+        direction = direction / _norm(direction)
         last = directions.get(key)
         if last is not None:
             blend = last + direction - ((last + direction) @ normal) * normal
-            if np.linalg.norm(blend) > 1e-12:
-                direction = blend / np.linalg.norm(blend)
+            if _norm(blend) > 1e-12:
+                direction = blend / _norm(blend)
         directions[key] = direction
-        return direction, np.cross(normal, direction)
+        return direction, _cross3(normal, direction)
 
     def _contact_step(
         self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
@@ -610,8 +627,8 @@ class ContactSimulator:
             force = forces.get(key, np.zeros(3))
             if key in sliding:  # the friction direction found at the last iteration
                 t1 = sliding[key] - (sliding[key] @ normal) * normal
-                t1 /= np.linalg.norm(t1)
-                t2 = np.cross(normal, t1)
+                t1 /= _norm(t1)
+                t2 = _cross3(normal, t1)
             else:
                 t1, t2 = self._tangent_basis(key, normal, force, point, anchors, directions)
             frames[j] = (normal, t1, t2)
@@ -644,11 +661,14 @@ class ContactSimulator:
                 # No friction without a normal force (Tresca bound of the last iterate).
                 lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
                 continue
-            if key in sliding:
-                # Sliding: friction along its direction (against the slip), up to mu lambda;
-                # a polygon edge would let it lean sideways by up to tan(pi/16) of that.
+            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
+            if key in sliding and slip_norm > 0.0:
+                # Sliding: friction -mu lambda s/|s| against the slip s, linearized: up to
+                # mu lambda along the last direction, and across it the rotation of that
+                # direction, f_t2 = -mu lambda w_t2 / |s| (a compliance |s| / (mu lambda)).
+                # A polygon edge would instead let it lean sideways by up to tan(pi/16).
                 lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
-                lower[3 * j + 2] = upper[3 * j + 2] = 0.0
+                P[3 * j + 2, 3 * j + 2] += slip_norm / (mu * lam_hat[j])
                 continue
             for angle in _POLYGON:
                 row = np.zeros(3 * m)
@@ -671,11 +691,11 @@ class ContactSimulator:
         dq = X @ (solution - current) - y
         slips = (slack + A @ (solution - current) - G @ y).reshape(m, 3)  # w after the step
         new = {}
-        largest = float(np.max(solution[0::3], initial=0.0))
+        floor = 1e-12 * max(float(np.max(solution[0::3], initial=0.0)), self.force_scale)
         for j, key in enumerate(keys):
             local = solution[3 * j : 3 * j + 3]
             # A normal force at rounding level (of the QP) is no contact.
-            if local[0] > 1e-12 * largest:
+            if local[0] > floor:
                 new[key] = frames[j].T @ local
             # Stick or slide at the next iteration: a friction force on the bound with a slip
             # slides, along the slip's opposite; anything else sticks.
@@ -683,8 +703,8 @@ class ContactSimulator:
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
             on_bound = mu > 0 and tangential >= mu * lam_hat[j] * (1 - 1e-9) and lam_hat[j] > 0
-            if on_bound and np.linalg.norm(slip) > 1e-12 * self.chain.catheter.length:
-                sliding[key] = -slip / np.linalg.norm(slip)
+            if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
+                sliding[key] = -slip / _norm(slip)
             else:
                 sliding.pop(key, None)
         return dq, new
@@ -693,7 +713,7 @@ class ContactSimulator:
         shape = SimulatedShape(
             self.chain, configuration.q.copy(), setup.exit_arc_length, setup.roll
         )
-        largest = max((float(np.linalg.norm(f)) for f in forces.values()), default=0.0)
+        largest = max(((_norm(f)) for f in forces.values()), default=0.0)
         contacts = []
         for key in keys:
             force = forces.get(key)
@@ -704,7 +724,7 @@ class ContactSimulator:
             if normal_force <= _FORCE_FLOOR * largest or normal_force <= 0.0:
                 continue
             obstacle = self.environment.obstacles[key[1]]
-            tangential = float(np.linalg.norm(force - normal_force * normal))
+            tangential = _norm(force - normal_force * normal)
             mu = obstacle.friction_coefficient
             contacts.append(
                 SimulatedContact(
