@@ -8,6 +8,7 @@ from .contact_observer import Contact, ContactEstimate, ContactObserver, Estimat
 from .exceptions import InputError, MissingDependencyError, ObserverError
 from .measurement import ShapeMeasurement
 from .qp import QPSolver
+from .settings import ObserverSettings
 
 __all__ = [
     "Contact",
@@ -17,6 +18,7 @@ __all__ = [
     "InputError",
     "MissingDependencyError",
     "ObserverError",
+    "ObserverSettings",
     "QPSolver",
     "ShapeMeasurement",
     "Surface",

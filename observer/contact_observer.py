@@ -65,8 +65,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 from scipy.stats import chi2
@@ -82,13 +80,17 @@ from models import (
     tension_jacobian,
 )
 
-from ._checks import brief, flag, float_array, integer, number, numbers
+from ._checks import brief, numbers
 from ._fit import AXIAL_PRIOR_FLOOR, Context, Fit, State
 from ._streaming import LinearizationReuse
+from .estimate import Contact, ContactEstimate, EstimateStatus
 from .exceptions import InputError
 from .measurement import MeasurementModel, ShapeMeasurement
 from .nlp import ExactConeRefinement
 from .qp import QPSolver
+from .settings import ObserverSettings
+from .sites import ContactSites
+from .surface import Surface
 
 #: Gauss-Newton stops when the next step would change chi^2 by less than this fraction of it
 #: [-] (statistically irrelevant: one unit of chi^2 is one standard deviation of one
@@ -112,126 +114,6 @@ _TRUST_LINKS = 8
 _WARM_ITERATIONS = 6
 
 __all__ = ["Contact", "ContactEstimate", "ContactObserver", "EstimateStatus", "Surface"]
-
-
-class EstimateStatus(StrEnum):
-    """Outcome of one estimate.
-
-    ``poor_fit``: the solve converged, but its residual is beyond what the stated noise
-    allows (chi-square above its ``confidence`` quantile) and no further contact explains it:
-    more contacts than ``max_contacts``, a load the model does not have (a distributed
-    load, a moment), or sensor noise above the stds given. The numbers are the best fit of
-    the model, and their covariance does not include the misfit.
-    """
-
-    OK = "ok"
-    NO_CONTACT = "no_contact"
-    NOT_CONVERGED = "not_converged"
-    ILL_CONDITIONED = "ill_conditioned"
-    SOLVER_FAILED = "solver_failed"
-    POOR_FIT = "poor_fit"
-
-
-@dataclass(frozen=True)
-class Surface:
-    """A known environment surface: a plane through ``point`` with outward ``normal``.
-
-    Contacts within ``capture_distance`` of the plane use its classical friction cone.
-
-    Args:
-        point: A point of the plane, base frame (3,) [m].
-        normal: Normal pointing from the surface toward the catheter (3,) [-].
-        friction_coefficient: Coulomb coefficient of the catheter on this surface [-], >= 0;
-            ``None`` uses the observer's.
-        capture_distance: Distance from the plane within which a contact is on it [m], > 0.
-
-    Raises:
-        InputError: On a point or normal that is not a finite 3-vector, a zero normal, or a
-            coefficient or distance out of range or not a number.
-    """
-
-    point: np.ndarray
-    normal: np.ndarray
-    friction_coefficient: float | None = None
-    capture_distance: float = 2e-3
-
-    def __post_init__(self) -> None:
-        point = float_array(self.point, "Surface.point", [3])
-        normal = float_array(self.normal, "Surface.normal", [3])
-        norm = float(np.linalg.norm(normal))
-        if not norm > 1e-12:  # [-] a normal has length ~1; below this no direction is left
-            raise InputError(f"Surface.normal: must be a nonzero vector, got {normal.tolist()}")
-        normal = normal / norm
-        point.setflags(write=False)
-        normal.setflags(write=False)
-        mu = self.friction_coefficient
-        object.__setattr__(self, "point", point)
-        object.__setattr__(self, "normal", normal)
-        object.__setattr__(
-            self,
-            "friction_coefficient",
-            None if mu is None else number(mu, "Surface.friction_coefficient", low=0.0),
-        )
-        object.__setattr__(
-            self,
-            "capture_distance",
-            number(
-                self.capture_distance, "Surface.capture_distance", low=0.0, low_open=True, unit="m"
-            ),
-        )
-
-
-@dataclass
-class Contact:
-    """One estimated contact.
-
-    Attributes:
-        arc_length: Where it acts, arc length from the base [m].
-        position: Its position in the base frame (3,) [m].
-        force: Force the environment applies, base frame (3,) [N].
-        force_covariance: Covariance of ``force`` (3, 3) [N^2].
-        arc_length_std: Standard deviation of ``arc_length`` [m].
-        surface: Index of the known surface it lies on, or ``None``.
-    """
-
-    arc_length: float
-    position: np.ndarray
-    force: np.ndarray
-    force_covariance: np.ndarray
-    arc_length_std: float
-    surface: int | None = None
-
-
-@dataclass
-class ContactEstimate:
-    r"""Result of :meth:`ContactObserver.estimate`.
-
-    Attributes:
-        status: See :class:`EstimateStatus`; only ``ok`` and ``no_contact`` are trustworthy.
-        contacts: Estimated contacts (empty for ``no_contact``).
-        q: Joint angles of the fitted shape [rad].
-        tensions: Estimated proximal tensions [N].
-        residual: Weighted squared residual :math:`\chi^2` of the fit: measurements and
-            tension prior, not the axial prior [-].
-        dof: Residual degrees of freedom (observations minus parameters).
-        iterations: Gauss-Newton linearizations in this call (0 if a reused one sufficed).
-        solve_time: Wall time of the call [s].
-        message: Why the status is not ``ok``, if it is not.
-        linearized: ``True`` if this frame was fitted on a reused linearization (streaming,
-            see ``linearization_tolerance`` of :class:`ContactObserver`); ``q`` is then the
-            affine prediction of the equilibrium plus one correction step toward it.
-    """
-
-    status: EstimateStatus
-    contacts: list[Contact]
-    q: np.ndarray
-    tensions: np.ndarray
-    residual: float
-    dof: int
-    iterations: int
-    solve_time: float
-    message: str = ""
-    linearized: bool = False
 
 
 class ContactObserver(LinearizationReuse):
@@ -324,70 +206,49 @@ class ContactObserver(LinearizationReuse):
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
-        self.max_contacts = integer(max_contacts, "max_contacts", 0)
-        self.friction_coefficient = number(friction_coefficient, "friction_coefficient", low=0.0)
-        if not isinstance(surfaces, list | tuple):
-            raise InputError(
-                "surfaces: expected a list or tuple of observer.Surface (() for none), got "
-                f"{type(surfaces).__name__} {brief(surfaces)}"
-            )
-        for i, surface in enumerate(surfaces):
-            if not isinstance(surface, Surface):
-                raise InputError(
-                    f"surfaces[{i}]: expected an observer.Surface, got {brief(surface)}"
-                )
-        torsion = flag(torsion, "torsion")
-        self.gravity = None if gravity is None else float_array(gravity, "gravity", [3])
-        self.confidence = number(
-            confidence, "confidence", low=0.5, high=1.0, low_open=True, high_open=True
+        self.settings = settings = ObserverSettings(
+            n_links=n_links,
+            max_contacts=max_contacts,
+            friction_coefficient=friction_coefficient,
+            surfaces=surfaces,
+            qp_solver=qp_solver,
+            torsion=torsion,
+            gravity=gravity,
+            confidence=confidence,
+            merge_distance=merge_distance,
+            max_iterations=max_iterations,
+            max_condition=max_condition,
+            contact_locations=contact_locations,
+            refinement=refinement,
+            linearization_tolerance=linearization_tolerance,
+            axial_prior=axial_prior,
+            axial_memory=axial_memory,
         )
-        self.max_iterations = integer(max_iterations, "max_iterations", 1)
-        # A condition number is >= 1; np.inf turns the ill_conditioned status off on purpose.
-        self.max_condition = number(max_condition, "max_condition", low=1.0, finite=False)
-        if refinement not in ("qp", "nlp"):
-            raise InputError(f'refinement: expected "qp" or "nlp", got {brief(refinement)}')
-        self.linearization_tolerance = number(
-            linearization_tolerance, "linearization_tolerance", low=0.0
-        )
-        self.axial_prior = flag(axial_prior, "axial_prior")
-        self.axial_memory = number(axial_memory, "axial_memory", low=0.0, unit="frames")
-        try:
-            self.chain: PRBChain = catheter.discretize(n_links, torsion=torsion)
-        except ModelError as error:
-            raise InputError(str(error)) from error
+        self.max_contacts = settings.max_contacts
+        self.friction_coefficient = settings.friction_coefficient
+        self.gravity = settings.gravity
+        self.confidence = settings.confidence
+        self.max_iterations = settings.max_iterations
+        self.max_condition = settings.max_condition
+        self.linearization_tolerance = settings.linearization_tolerance
+        self.axial_prior = settings.axial_prior
+        self.axial_memory = settings.axial_memory
+        self.chain: PRBChain = settings.discretize(catheter)
         self.catheter = catheter
-        self.surfaces = tuple(surfaces)
-        self.qp = QPSolver(qp_solver)
-        self.merge_distance = (
-            2.0 * float(np.max(self.chain.link_lengths))
-            if merge_distance is None
-            else number(merge_distance, "merge_distance", low=0.0, low_open=True, unit="m")
-        )
+        self.surfaces = tuple(settings.surfaces)
+        self.qp = QPSolver(settings.qp_solver)
+        self.sites = sites = ContactSites.build(settings, self.chain)
+        self.merge_distance = sites.merge_distance
         self._statics = StaticsSolver(self.chain)
-        if contact_locations is None:
-            # Candidate contact points for proposals: every link midpoint, and the tip.
-            self.candidates = np.append(self.chain.link_midpoints, catheter.length)
-            self.fixed_locations = False
-        else:
-            try:
-                self.candidates = self.chain.check_arc_lengths(
-                    contact_locations, "contact_locations"
-                )
-            except ModelError as error:
-                raise InputError(str(error)) from error
-            if self.candidates.size == 0:
-                raise InputError(
-                    "contact_locations: expected at least one arc length [m], got none "
-                    "(None: contacts anywhere)"
-                )
-            self.fixed_locations = True
-        self.refinement = refinement
+        self.candidates = sites.candidates
+        self.fixed_locations = sites.fixed
+        self.refinement = settings.refinement
         self._exact = (
             ExactConeRefinement(SymbolicChain(self.chain), self.gravity)
             if refinement == "nlp"
             else None
         )
-        self._trust_arc_length = float(np.max(self.chain.link_lengths))  # [m] per iteration
+        self._trust_arc_length = sites.link_length  # [m] per iteration
         self._axial_memory: list[tuple[float, float, float]] = []
         self._state: State | None = None
         self._geometry_cache: tuple | None = None

@@ -1,0 +1,81 @@
+"""What one estimate reports: its status, the contacts found and their uncertainty."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+__all__ = ["Contact", "ContactEstimate", "EstimateStatus"]
+
+
+class EstimateStatus(StrEnum):
+    """Outcome of one estimate.
+
+    ``poor_fit``: the solve converged, but its residual is beyond what the stated noise
+    allows (chi-square above its ``confidence`` quantile) and no further contact explains it:
+    more contacts than ``max_contacts``, a load the model does not have (a distributed
+    load, a moment), or sensor noise above the stds given. The numbers are the best fit of
+    the model, and their covariance does not include the misfit.
+    """
+
+    OK = "ok"
+    NO_CONTACT = "no_contact"
+    NOT_CONVERGED = "not_converged"
+    ILL_CONDITIONED = "ill_conditioned"
+    SOLVER_FAILED = "solver_failed"
+    POOR_FIT = "poor_fit"
+
+
+@dataclass
+class Contact:
+    """One estimated contact.
+
+    Attributes:
+        arc_length: Where it acts, arc length from the base [m].
+        position: Its position in the base frame (3,) [m].
+        force: Force the environment applies, base frame (3,) [N].
+        force_covariance: Covariance of ``force`` (3, 3) [N^2].
+        arc_length_std: Standard deviation of ``arc_length`` [m].
+        surface: Index of the known surface it lies on, or ``None``.
+    """
+
+    arc_length: float
+    position: np.ndarray
+    force: np.ndarray
+    force_covariance: np.ndarray
+    arc_length_std: float
+    surface: int | None = None
+
+
+@dataclass
+class ContactEstimate:
+    r"""Result of :meth:`ContactObserver.estimate`.
+
+    Attributes:
+        status: See :class:`EstimateStatus`; only ``ok`` and ``no_contact`` are trustworthy.
+        contacts: Estimated contacts (empty for ``no_contact``).
+        q: Joint angles of the fitted shape [rad].
+        tensions: Estimated proximal tensions [N].
+        residual: Weighted squared residual :math:`\chi^2` of the fit: measurements and
+            tension prior, not the axial prior [-].
+        dof: Residual degrees of freedom (observations minus parameters).
+        iterations: Gauss-Newton linearizations in this call (0 if a reused one sufficed).
+        solve_time: Wall time of the call [s].
+        message: Why the status is not ``ok``, if it is not.
+        linearized: ``True`` if this frame was fitted on a reused linearization (streaming,
+            see ``linearization_tolerance`` of :class:`ContactObserver`); ``q`` is then the
+            affine prediction of the equilibrium plus one correction step toward it.
+    """
+
+    status: EstimateStatus
+    contacts: list[Contact]
+    q: np.ndarray
+    tensions: np.ndarray
+    residual: float
+    dof: int
+    iterations: int
+    solve_time: float
+    message: str = ""
+    linearized: bool = False

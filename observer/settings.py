@@ -1,0 +1,138 @@
+"""The contact observer's settings: one validated, frozen record of its constructor arguments.
+
+:class:`ObserverSettings` checks every argument that can be checked on its own (types,
+ranges, finiteness) when it is built; what needs the catheter is checked where the catheter
+is at hand: the number of links when the chain is built (:meth:`ObserverSettings.discretize`),
+the contact locations against its length (:class:`observer.sites.ContactSites`), the QP
+backend when it is loaded (:class:`observer.qp.QPSolver`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import Catheter, ModelError, PRBChain
+
+from ._checks import brief, flag, float_array, integer, number
+from .exceptions import InputError
+from .surface import Surface
+
+__all__ = ["ObserverSettings"]
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """Settings of :class:`observer.ContactObserver`; see its arguments for their meaning.
+
+    Attributes:
+        n_links: Links of the observer's PRB chain (checked by :meth:`discretize`).
+        max_contacts: Largest number of simultaneous contacts, >= 0.
+        friction_coefficient: Friction between catheter wall and environment [-], >= 0.
+        surfaces: Known environment surfaces (a tuple once built).
+        qp_solver: qpsolvers backend name, or ``None`` for the fastest installed.
+        torsion: Model torsion in the chain.
+        gravity: Gravity in the base frame (3,) [m/s^2], or ``None``.
+        confidence: Level of the chi-square and Wald tests [-], in (0.5, 1).
+        merge_distance: Contacts closer than this merge [m], > 0; ``None``: two link lengths
+            (resolved by :class:`observer.sites.ContactSites`).
+        max_iterations: Gauss-Newton iterations per fit, >= 1.
+        max_condition: Largest condition number of the normal matrix for ``ok`` [-], >= 1.
+        contact_locations: Known contact arc lengths as given [m], or ``None`` (anywhere);
+            checked against the catheter by :class:`observer.sites.ContactSites`.
+        refinement: ``"qp"`` or ``"nlp"``.
+        linearization_tolerance: Streaming shortcut [standard deviations], >= 0.
+        axial_prior: Give the axial part of wall contacts a prior over the friction cone.
+        axial_memory: Correlation time of the temporal axial prior [frames], finite, >= 0.
+
+    Raises:
+        InputError: On a value of the wrong type or out of its range; the message names the
+            argument.
+    """
+
+    n_links: int = 50
+    max_contacts: int = 3
+    friction_coefficient: float = 0.3
+    surfaces: tuple[Surface, ...] | list[Surface] = ()
+    qp_solver: str | None = None
+    torsion: bool = True
+    gravity: np.ndarray | None = None
+    confidence: float = 0.999
+    merge_distance: float | None = None
+    max_iterations: int = 30
+    max_condition: float = 1e12
+    contact_locations: np.ndarray | list[float] | None = None
+    refinement: str = "qp"
+    linearization_tolerance: float = 0.1
+    axial_prior: bool = True
+    axial_memory: float = 10.0
+
+    def __post_init__(self) -> None:
+        # The order of the checks is the order of the arguments a message names first.
+        self._set("max_contacts", integer(self.max_contacts, "max_contacts", 0))
+        self._set(
+            "friction_coefficient",
+            number(self.friction_coefficient, "friction_coefficient", low=0.0),
+        )
+        self._set("surfaces", _surfaces(self.surfaces))
+        self._set("torsion", flag(self.torsion, "torsion"))
+        self._set(
+            "gravity", None if self.gravity is None else float_array(self.gravity, "gravity", [3])
+        )
+        self._set(
+            "confidence",
+            number(self.confidence, "confidence", low=0.5, high=1.0, low_open=True, high_open=True),
+        )
+        self._set("max_iterations", integer(self.max_iterations, "max_iterations", 1))
+        # A condition number is >= 1; np.inf turns the ill_conditioned status off on purpose.
+        self._set(
+            "max_condition", number(self.max_condition, "max_condition", low=1.0, finite=False)
+        )
+        if self.refinement not in ("qp", "nlp"):
+            raise InputError(f'refinement: expected "qp" or "nlp", got {brief(self.refinement)}')
+        self._set(
+            "linearization_tolerance",
+            number(self.linearization_tolerance, "linearization_tolerance", low=0.0),
+        )
+        self._set("axial_prior", flag(self.axial_prior, "axial_prior"))
+        self._set("axial_memory", number(self.axial_memory, "axial_memory", low=0.0, unit="frames"))
+        if self.merge_distance is not None:
+            self._set(
+                "merge_distance",
+                number(self.merge_distance, "merge_distance", low=0.0, low_open=True, unit="m"),
+            )
+
+    def _set(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+
+    def discretize(self, catheter: Catheter) -> PRBChain:
+        """The observer's PRB chain of ``catheter`` (``n_links`` links, ``torsion``).
+
+        Raises:
+            InputError: If the catheter refuses ``n_links``.
+        """
+        try:
+            return catheter.discretize(self.n_links, torsion=self.torsion)
+        except ModelError as error:
+            raise InputError(str(error)) from error
+
+    @property
+    def reuses_linearizations(self) -> bool:
+        """Whether streaming frames may be fitted on reused linearizations.
+
+        Not with the exact-cone NLP, whose fits are not those of the affine model.
+        """
+        return self.linearization_tolerance > 0 and self.refinement != "nlp"
+
+
+def _surfaces(surfaces: object) -> tuple[Surface, ...]:
+    if not isinstance(surfaces, list | tuple):
+        raise InputError(
+            "surfaces: expected a list or tuple of observer.Surface (() for none), got "
+            f"{type(surfaces).__name__} {brief(surfaces)}"
+        )
+    for i, surface in enumerate(surfaces):
+        if not isinstance(surface, Surface):
+            raise InputError(f"surfaces[{i}]: expected an observer.Surface, got {brief(surface)}")
+    return tuple(surfaces)
