@@ -1,6 +1,6 @@
 r"""Exact-cone refinement of a contact fit: a CasADi NLP solved by IPOPT.
 
-The Gauss-Newton fit of :mod:`observer.contact_observer` linearizes the friction cones; this
+The Gauss-Newton fit of :mod:`observer.gauss_newton` linearizes the friction cones; this
 refinement solves the same estimation problem with the exact ones, starting from that fit and
 keeping its contacts on the links where it found them:
 

@@ -220,7 +220,7 @@ def test_no_contact_on_the_base_stub():
 def test_gauss_newton_survives_coinciding_contacts():
     # Two contacts that meet while a proposal converges share one force: the undamped normal
     # matrix is singular in their difference. The damped step still converges to the sum.
-    from observer._fit import Context
+    from observer.fit import FrameData
     from observer.measurement import MeasurementModel
 
     catheter = presets.yaftian()
@@ -228,9 +228,9 @@ def test_gauss_newton_survives_coinciding_contacts():
     shape = own_model_measurement(catheter, [0.6, 0.0], [(0.03, force)])
     observer = ContactObserver(catheter, max_contacts=2, axial_prior=False)
     tension = np.array([0.6, 0.0])
-    context = Context(MeasurementModel(observer.chain, shape), tension, 0.01 * tension + 1e-3)
+    context = FrameData(MeasurementModel(observer.chain, shape), tension, 0.01 * tension + 1e-3)
     start = observer.chain.neutral()
-    fit = observer._refine(context, start, tension, [0.03, 0.03], [force / 2, force / 2])
+    fit = observer._solver.fit(context, start, tension, [0.03, 0.03], [force / 2, force / 2])
     assert fit.converged and not fit.failed
     np.testing.assert_allclose(np.sum(fit.forces, axis=0), force, atol=1e-6)
 

@@ -383,7 +383,7 @@ def test_observer_linearization_flags_shapes_out_of_range(catheter, angle):
     model = MeasurementModel(chain, shape)
     tensions = np.array([0.1, 0.0])
     folded = np.full(chain.nv, angle)  # every joint beyond the PRB range
-    geometry = observer._geometry(folded, tensions, [], np.zeros((0, 3)), model)
-    assert geometry is None or not geometry["stable"]
-    straight = observer._geometry(chain.neutral(), tensions, [], np.zeros((0, 3)), model)
-    assert straight is not None and straight["stable"]
+    geometry = observer._linearizer.geometry(folded, tensions, [], np.zeros((0, 3)), model)
+    assert geometry is None or not geometry.stable
+    straight = observer._linearizer.geometry(chain.neutral(), tensions, [], np.zeros((0, 3)), model)
+    assert straight is not None and straight.stable

@@ -248,8 +248,8 @@ def test_check_function_equals_the_numeric_model():
         rng = np.random.default_rng(seed)
         q = rng.normal(scale=0.05, size=observer.chain.nv)
         tensions = np.array([0.4, 0.1])
-        function = observer._check_function(model, len(s))  # any links: they are an input
-        links = observer._symbolic.link_selection(s)
+        function = observer._reuse.check.function(model, len(s))  # any links: they are an input
+        links = observer._reuse.check.symbolic.link_selection(s)
         residual, raw, tangents, points = function(q, tensions, forces.ravel(), s, links)
         problem = solver.point_force_problem(tensions, s, forces, gravity)
         expected = solver.residual(q, problem, tangent=False)
@@ -361,7 +361,7 @@ def test_axial_memory_is_forgotten():
     observer = make()
     for tensions, shape in frames[:3]:
         observer.estimate(tensions, shape)
-    assert observer._axial_memory  # noqa: SLF001 (the state under test)
+    assert observer._memory.entries  # noqa: SLF001 (the state under test)
     observer.reset()
     tensions, shape = frames[3]
     again, fresh = observer.estimate(tensions, shape), make().estimate(tensions, shape)
@@ -370,7 +370,7 @@ def test_axial_memory_is_forgotten():
     free.estimate(*frames[2])
     free_space = prb_stream(catheter, [[0.5, 0.0]], [[]], np.random.default_rng(5))[0]
     assert free.estimate(*free_space).status is EstimateStatus.NO_CONTACT
-    assert not free._axial_memory  # noqa: SLF001
+    assert not free._memory.entries  # noqa: SLF001
 
 
 @pytest.mark.parametrize("value", [-1.0, np.nan, np.inf])
@@ -391,7 +391,7 @@ def test_nlp_refinement_keeps_the_temporal_prior():
         assert a.status is b.status is EstimateStatus.OK, (a.message, b.message)
         difference = a.contacts[0].force - b.contacts[0].force
         assert difference @ np.linalg.solve(a.contacts[0].force_covariance, difference) <= 0.01
-    assert abs(qp._ratio_prior(catheter.length)[0]) > 0.05  # noqa: SLF001 (a real offset)
+    assert abs(qp._memory.ratio_prior(catheter.length)[0]) > 0.05  # noqa: SLF001 (a real offset)
 
 
 @pytest.mark.parametrize("seed", [1, 3, 4])
@@ -451,10 +451,10 @@ def test_remembered_prior_is_continuous_in_the_location():
     # A location moves during a Gauss-Newton fit: a prior that jumped where it leaves the
     # remembered contact made a body-contact fit oscillate until it ran out of iterations.
     observer = ContactObserver(long_catheter(), max_contacts=2)
-    observer._axial_memory = [(0.06, 0.2, 0.05)]  # noqa: SLF001 (the state under test)
+    observer._memory.entries = [(0.06, 0.2, 0.05)]  # noqa: SLF001 (the state under test)
     spread = observer.friction_coefficient / np.sqrt(3.0)
     places = 0.06 + np.linspace(0.0, 3.0 * observer.merge_distance, 3001)
-    priors = np.array([observer._ratio_prior(s) for s in places])  # noqa: SLF001
+    priors = np.array([observer._memory.ratio_prior(s) for s in places])  # noqa: SLF001
     np.testing.assert_allclose(priors[0], [0.2, 0.05])
     np.testing.assert_allclose(priors[-1], [0.0, spread])
     assert np.max(np.abs(np.diff(priors, axis=0))) < 2e-3

@@ -1,0 +1,257 @@
+r"""The fit's problem linearized at a point: equilibrium sensitivities, residuals, normal matrix.
+
+At joint angles :math:`q` and parameters :math:`\theta` (:mod:`observer.layout`), the
+equilibrium :math:`r(q; \theta) = 0` linearizes to :math:`\Delta q = -H^{-1}(r + G
+\Delta\theta)` (one factorization of the tangent :math:`H`, :math:`G = \partial r / \partial
+\theta`), so the weighted residual of the data, the tension prior and the axial prior is
+affine in the step: :math:`e_0 + S \Delta\theta`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import (
+    JOINT_RANGE,
+    Configuration,
+    ModelError,
+    PRBChain,
+    StaticsSolver,
+    TangentFactor,
+    tension_jacobian,
+)
+
+from .axial_prior import AxialPrior
+from .fit import FrameData
+from .layout import ParameterLayout
+from .measurement import MeasurementModel
+
+__all__ = ["Geometry", "Linearization", "Linearizer"]
+
+
+@dataclass
+class Geometry:
+    """What depends on the point (q, theta) only, not on the frame's data.
+
+    Attributes:
+        h: Unweighted predictions of the measurements (m,).
+        C: Their Jacobian dh/dq, unweighted (m, nv).
+        Zr: Equilibrium correction H^-1 r (nv,) [rad].
+        ZG: Equilibrium sensitivities H^-1 dr/dtheta (nv, p).
+        factor: Factorization of the tangent H.
+        stable: Whether the point is a stable equilibrium within the joints' range (tangent
+            positive definite, joints within +-pi/2, bends within the tendons' reach).
+        tangents: Backbone tangents at the contacts (n_c, 3) [-].
+        points: Contact positions (n_c, 3) [m].
+        contact_jacobians: Position Jacobians of the contacts (n_c, 3, nv) [m/rad].
+        configuration: The chain at q.
+    """
+
+    h: np.ndarray
+    C: np.ndarray
+    Zr: np.ndarray
+    ZG: np.ndarray
+    factor: TangentFactor
+    stable: bool
+    tangents: np.ndarray
+    points: np.ndarray
+    contact_jacobians: np.ndarray
+    configuration: Configuration
+
+
+@dataclass
+class Linearization:
+    """The frame's least-squares problem linearized at a point.
+
+    Attributes:
+        geometry: What depends on the point only.
+        layout: Layout of the parameters (columns of ``S``).
+        S: Weighted sensitivities of the residual rows: data (m), tension prior (n_t),
+            axial prior (k).
+        e0: Weighted residual of the same rows, equilibrium correction included.
+        e: Weighted data residual at the point itself (m,).
+        C_weighted: Weighted measurement Jacobian (m, nv).
+        N: Normal matrix S^T S (p, p); unit placeholder curvature for known locations.
+        chi2: The objective: data, tension prior and axial prior [-].
+        chi2_data: The tests' chi^2: data and tension prior [-].
+    """
+
+    geometry: Geometry
+    layout: ParameterLayout
+    S: np.ndarray
+    e0: np.ndarray
+    e: np.ndarray
+    C_weighted: np.ndarray
+    N: np.ndarray
+    chi2: float
+    chi2_data: float
+
+
+class Linearizer:
+    """Linearizes the fit at a point, with the last point's geometry cached.
+
+    Args:
+        chain: The observer's PRB chain.
+        gravity: Gravity in the base frame (3,) [m/s^2], or ``None``.
+        fixed_locations: Whether contact locations are known (then not parameters).
+        prior: The axial-force prior of wall contacts.
+    """
+
+    def __init__(
+        self,
+        chain: PRBChain,
+        gravity: np.ndarray | None,
+        fixed_locations: bool,
+        prior: AxialPrior,
+    ) -> None:
+        self.chain = chain
+        self.gravity = gravity
+        self.fixed_locations = fixed_locations
+        self.prior = prior
+        self._statics = StaticsSolver(chain)
+        self._cache: tuple[tuple, Geometry] | None = None
+
+    def forget(self) -> None:
+        """Drop the cached geometry."""
+        self._cache = None
+
+    def geometry(
+        self,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: Sequence[float],
+        forces: Sequence[np.ndarray],
+        model: MeasurementModel,
+    ) -> Geometry | None:
+        """What depends on the point only: equilibrium, its sensitivities, predictions.
+
+        The last one is cached: a streaming frame starts where the previous one ended, so its
+        first linearization costs only the new data's residual. ``None`` where the statics
+        cannot be evaluated or factorized.
+        """
+        key = (
+            q.tobytes(),
+            tensions.tobytes(),
+            np.array(arc_lengths).tobytes(),
+            np.array(forces).tobytes(),
+            model.layout,
+        )
+        cached = self._cache
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        geometry = self._evaluate(q, tensions, arc_lengths, forces, model)
+        if geometry is not None:
+            self._cache = (key, geometry)
+        return geometry
+
+    def _evaluate(
+        self,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: Sequence[float],
+        forces: Sequence[np.ndarray],
+        model: MeasurementModel,
+    ) -> Geometry | None:
+        chain = self.chain
+        n_c = len(arc_lengths)
+        layout = ParameterLayout(n_c, chain.catheter.n_tendons)
+        try:
+            problem = self._statics.point_force_problem(
+                tensions, np.array(arc_lengths), np.array(forces).reshape(-1, 3), self.gravity
+            )
+            evaluation = self._statics.evaluate(q, problem)
+            r = evaluation.residual
+            assert evaluation.tangent is not None  # asked for
+            factor, stable = evaluation.tangent.factor_checked()
+        except (ModelError, ValueError, np.linalg.LinAlgError):
+            return None
+        if not np.all(np.isfinite(r)):
+            return None
+        configuration = Configuration(chain, q)
+        h, C = model.predict(configuration)
+        G = np.empty((chain.nv, layout.size))
+        tangents, points = np.zeros((0, 3)), np.zeros((0, 3))
+        jac = np.zeros((0, 3, chain.nv))
+        if n_c:
+            s = np.array(arc_lengths)
+            jac = configuration.position_jacobians(s)  # (C, 3, nv)
+            rate = configuration.position_jacobian_rates(s)
+            tangents = configuration.tangents(s)
+            points = configuration.positions(s)
+            for c in range(n_c):
+                G[:, layout.force(c)] = -jac[c].T
+                G[:, layout.location(c)] = -rate[c].T @ forces[c]
+        G[:, layout.tensions] = tension_jacobian(chain, q)
+        try:
+            Z = factor.solve(np.column_stack([r, G]))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(Z)):
+            return None
+        return Geometry(
+            h=h,
+            C=C,
+            Zr=Z[:, 0],
+            ZG=Z[:, 1:],
+            factor=factor,
+            # A fitted shape must be a stable equilibrium within the joints' range, like any
+            # the statics return (models.StaticsSolver): the report checks it.
+            stable=stable
+            and float(np.max(np.abs(q), initial=0.0)) <= JOINT_RANGE
+            and evaluation.tendon_clearance > 0.0,
+            tangents=tangents,
+            points=points,
+            contact_jacobians=jac,
+            configuration=configuration,
+        )
+
+    def linearize(
+        self,
+        frame: FrameData,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: Sequence[float],
+        forces: Sequence[np.ndarray],
+    ) -> Linearization | None:
+        """The frame's problem linearized at (q, theta); ``None`` where it cannot be."""
+        geometry = self.geometry(q, tensions, arc_lengths, forces, frame.model)
+        if geometry is None:
+            return None
+        n_c, n_t = len(arc_lengths), self.chain.catheter.n_tendons
+        layout = ParameterLayout(n_c, n_t)
+        model = frame.model
+        e = model.weights * (geometry.h - model.targets)
+        C = model.weights[:, None] * geometry.C
+        Zr, ZG = geometry.Zr, geometry.ZG
+        prior = (tensions - frame.tensions) / frame.tension_std
+        S = np.zeros((model.size + n_t, layout.size))
+        S[: model.size] = -C @ ZG
+        S[model.size :, layout.tensions] = np.diag(1.0 / frame.tension_std)
+        e0 = np.concatenate([e - C @ Zr, prior])
+        rows, values = self.prior.rows(
+            layout, forces, geometry.tangents, geometry.points, arc_lengths
+        )
+        S = np.vstack([S, rows])
+        e0 = np.concatenate([e0, values])
+        N = S.T @ S
+        if self.fixed_locations:
+            # Known locations are not parameters: no sensitivity, unit placeholder curvature.
+            for c in range(n_c):
+                k = layout.location(c)
+                S[:, k] = 0.0
+                N[k, :] = N[:, k] = 0.0
+                N[k, k] = 1.0
+        return Linearization(
+            geometry=geometry,
+            layout=layout,
+            S=S,
+            e0=e0,
+            e=e,
+            C_weighted=C,
+            N=N,
+            chi2=float(e @ e + prior @ prior + values @ values),  # the objective
+            chi2_data=float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
+        )

@@ -1,0 +1,202 @@
+"""Streaming shortcut of the contact observer: frames fitted on reused linearizations.
+
+A streaming frame whose contacts and sensors match a recent linearization (an
+:class:`observer.anchor.Anchor`) is fitted on it: one small QP, no equilibrium solve. Each such
+fit is checked a posteriori against the true model at its parameters
+(:class:`observer.model_check.ModelCheck`), and kept only if the affine model's error would
+move the estimate by at most ``linearization_tolerance`` standard deviations, if its
+sensitivities are still those of the fit (the loads within 5 % of where they were computed,
+:func:`observer.anchor.loads_close`) and if the fit explains the data. A failed check gives a
+secant model through the true predictions (same sensitivities) for a second fit, then a
+relinearization, then the full Gauss-Newton fit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models import PRBChain
+
+from .affine_system import AffineSystems, System
+from .anchor import Anchor, RecentAnchors, Truth, loads_close, make_anchor, secant_anchor
+from .contact_search import ContactSearch
+from .fit import Fit, FrameData, WarmStart
+from .linearization import Linearization, Linearizer
+from .measurement import MeasurementModel
+from .model_check import ModelCheck
+
+__all__ = ["LinearizationReuse"]
+
+
+class LinearizationReuse:
+    """Fits streaming frames on recent linearizations, checked against the true model.
+
+    It holds the streaming state of the shortcut (the recent anchors) and the check
+    functions; the observer passes it the pieces of the problem it needs.
+
+    Args:
+        chain: The observer's PRB chain.
+        linearizer: Relinearizes at a fit whose affine model failed its check.
+        systems: Builds and solves a frame's problem on an affine model.
+        search: Tells whether the full search would keep a contact set.
+        check: Evaluates the true model.
+        merge_distance: Contacts farther apart than this are distinct [m].
+        tolerance: The observer's ``linearization_tolerance`` [standard deviations].
+        fixed_locations: Whether contact locations are known.
+    """
+
+    def __init__(
+        self,
+        chain: PRBChain,
+        linearizer: Linearizer,
+        systems: AffineSystems,
+        search: ContactSearch,
+        check: ModelCheck,
+        merge_distance: float,
+        tolerance: float,
+        fixed_locations: bool,
+    ) -> None:
+        self.chain = chain
+        self.linearizer = linearizer
+        self.systems = systems
+        self.search = search
+        self.check = check
+        self.anchors = RecentAnchors(merge_distance)
+        self.tolerance = tolerance
+        self.fixed_locations = fixed_locations
+
+    def reset(self) -> None:
+        """Forget the recent linearizations (the check functions stay: they need the chain only)."""
+        self.anchors.clear()
+
+    def remember(self, model: MeasurementModel, lin: Linearization, fit: Fit) -> None:
+        """Keep the linearization of a full fit for the next frames."""
+        self.anchors.keep(make_anchor(model, lin, fit, self.fixed_locations))
+
+    def fit(self, frame: FrameData, warm: WarmStart) -> tuple[Fit, int] | None:
+        """This frame's fit on a recent linearization and its linearizations, or ``None``.
+
+        The frame is fitted on the most recently used linearization of its contacts and sensor
+        layout, and the fit is checked a posteriori (:meth:`_check_affine`). If the check
+        fails, the frame is refitted on a secant model through the true predictions at the
+        fit, then relinearized at the fit (one equilibrium linearization, no iterations; a
+        location stopped at a joint goes onto the link beyond it, and one stopped there from
+        both sides is at its optimum), each fit checked again. ``None``: the full fit.
+        """
+        s = np.array(warm.arc_lengths)
+        anchor = self.anchors.usable(frame.model.structure, s)
+        if anchor is None:
+            return None
+        fitted = self.systems.consistent_fit(frame, anchor, warm)
+        if fitted is None:
+            return None
+        fit, system = fitted
+        accepted, truth = self._check_affine(frame, anchor, fit)
+        if accepted:
+            self.anchors.keep(anchor)
+            return (fit, 0) if self.search.holds(frame, fit) else None
+        n_c = len(anchor.arc_lengths)
+        if truth is not None and loads_close(truth.theta, anchor.sensitivity_theta, n_c):
+            # Secant update: the check has just evaluated the true predictions at the fit;
+            # an affine model through them, with the same sensitivities, costs no
+            # linearization, and the frame's problem only changes its data residual.
+            secant = secant_anchor(anchor, truth)
+            self.anchors.keep(secant)
+            shifted = self.systems.shifted(frame, system, secant)
+            refit = self.systems.linear_fit(frame, secant, shifted)
+            if refit is not None and self._check_affine(frame, secant, refit)[0]:
+                return (refit, 0) if self.search.holds(frame, refit) else None
+        return self._relinearized(frame, warm, fit, system)
+
+    def _relinearized(
+        self, frame: FrameData, warm: WarmStart, fit: Fit, system: System
+    ) -> tuple[Fit, int] | None:
+        """Relinearize at ``fit`` and fit the frame again on that, checked; or ``None``.
+
+        A location that stopped at a joint goes onto the link beyond it (a point exactly at a
+        joint belongs to the distal link).
+        """
+        first = self.systems.stops(system, fit.arc_lengths)
+        at = [
+            float(np.nextafter(s, -np.inf)) if stop < 0 else s
+            for s, stop in zip(fit.arc_lengths, first, strict=True)
+        ]
+        fit.arc_lengths = at
+        lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
+        if lin is None:
+            return None
+        renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
+        self.anchors.keep(renewed)
+        fitted = self.systems.consistent_fit(frame, renewed, warm)
+        if fitted is None:
+            return None
+        fit, system = fitted
+        if fit.search_incomplete:
+            # A location that stopped at a joint from one side and stops there again from the
+            # other sits at a kink of the backbone: both links push it into the joint, which
+            # is a local optimum. It is taken only in a smooth stream (loads close to the
+            # warm start's): after a jump, a better place may lie links away (positions
+            # alone leave a body contact's location with several local optima), and the full
+            # fit, whose locations travel, decides.
+            second = self.systems.stops(system, fit.arc_lengths)
+            kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
+            if not loads_close(fit.theta, warm.theta, len(fit.arc_lengths)):
+                kinks[:] = False
+            fit.search_incomplete = bool(np.any(second[~kinks]))
+        if not self._check_affine(frame, renewed, fit)[0]:
+            return None
+        return (fit, 1) if self.search.holds(frame, fit) else None
+
+    def _check_affine(
+        self, frame: FrameData, anchor: Anchor, fit: Fit
+    ) -> tuple[bool, Truth | None]:
+        """Does the affine model hold at this fit? If so, correct ``fit`` to the true model.
+
+        The true model at the fit's parameters (:meth:`ModelCheck.truth`) is evaluated by one
+        CasADi function of :class:`models.SymbolicChain` (the numeric model's numbers). The
+        affine model holds if its prediction error moves the estimate by at most the
+        tolerance (:func:`_shift`) and its sensitivities are still those of the fit
+        (:func:`observer.anchor.loads_close`): equal values at one point do not make the fit
+        a minimum of the true model if its slopes have changed since (a frame far from the
+        last). The fit then reports the corrected joint angles and the true chi^2.
+
+        Returns:
+            Whether it holds, and the true model at the fit, or ``None`` where it could not
+            be evaluated.
+        """
+        if fit.search_incomplete:  # a location reached a joint, where the affine model ends
+            return False, None
+        # Set by AffineSystems.linear_fit: the affine predictions, sensitivities and residual.
+        assert fit.predictions is not None and fit.sensitivity is not None
+        assert fit.augmented_residual is not None
+        model = frame.model
+        theta = fit.theta
+        truth = self.check.truth(model, anchor, theta, fit.q)
+        if truth is None:
+            return False, None
+        h = truth.h + anchor.C @ truth.dq
+        shift = _shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
+        n_c = len(anchor.arc_lengths)
+        if not shift <= self.tolerance or not loads_close(theta, anchor.sensitivity_theta, n_c):
+            return False, truth
+        n_t = self.chain.catheter.n_tendons
+        prior = fit.augmented_residual[model.size : model.size + n_t]
+        error = model.weights * (h - model.targets)
+        fit.q = fit.q + truth.dq
+        fit.chi_square = float(error @ error + prior @ prior)
+        fit.predictions = fit.sensitivity = fit.augmented_residual = None
+        return True, truth
+
+
+def _shift(model: MeasurementModel, mismatch: np.ndarray, S: np.ndarray, N: np.ndarray) -> float:
+    """Shift of a fit [standard deviations] that an error of its predictions causes.
+
+    An error m of the (unweighted) predictions moves the least-squares estimate by
+    N^-1 S^T W m, which is sqrt(m^T W S N^-1 S^T W m) standard deviations in the metric of
+    its covariance N^-1.
+    """
+    b = S[: model.size].T @ (model.weights * mismatch)
+    try:
+        return float(np.sqrt(max(b @ np.linalg.solve(N, b), 0.0)))
+    except np.linalg.LinAlgError:
+        return np.inf
