@@ -47,6 +47,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.linalg.lapack
 
 from ._validation import finite_array, finite_float, positive_float
 from .catheter import Catheter
@@ -56,6 +57,7 @@ from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
 from .statics import JOINT_RANGE, StaticsSolver
+from .tangent import DENSE_LIMIT
 
 __all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
 
@@ -64,6 +66,15 @@ _MAX_JOINT_STEP = 0.2
 #: Directions of the friction polygon of sticking contacts in the tangent plane [rad]: 16
 #: sides (within 2 % of the circle); sliding contacts use the exact bound along the slip.
 _POLYGON = np.arange(8) / 8 * np.pi
+#: Converged when the last step moved no joint by more than this [rad] and no contact force
+#: by more than this share of the largest.
+_STEP_TOLERANCE = 1e-8
+#: Compliance added to the contact QP, relative to its largest diagonal entry [-].
+_REGULARIZATION = 1e-7
+#: Largest penetration of a rigid wall (or force-gap mismatch) in a converged state [m].
+_GAP_TOLERANCE = 1e-9
+#: Largest excess of a friction force over mu times its normal force in a converged state [N].
+_CONE_TOLERANCE = 1e-9
 #: A candidate whose normal force is below this share of the largest is not reported [-].
 _FORCE_FLOOR = 1e-9
 
@@ -403,6 +414,12 @@ class ContactSimulator:
                 )
             )
         active = np.flatnonzero(self._samples >= exit_arc_length)
+        user_arrays = (
+            np.array([load.arc_length for load in user], dtype=float),
+            np.array([load.force for load in user]).reshape(-1, 3),
+            np.array([load.moment for load in user]).reshape(-1, 3),
+            np.array([load.follower for load in user], dtype=bool),
+        )
         return _Setup(
             tension,
             insertion,
@@ -414,6 +431,7 @@ class ContactSimulator:
             gravity,
             tuple(user),
             active,
+            user_arrays,
         )
 
     def _to_world(self, points: np.ndarray, setup: _Setup) -> np.ndarray:
@@ -462,6 +480,7 @@ class ContactSimulator:
         last_step = np.inf
         previous_points = None
         directions: dict = {}  # friction direction of each contact, relaxed (_tangent_basis)
+        normals: dict = {}  # the obstacle normal each contact force was found with
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
             configuration = Configuration(chain, q)
@@ -470,39 +489,37 @@ class ContactSimulator:
                 0.0 if previous_points is None else float(np.max(np.abs(points - previous_points)))
             )
             previous_points = points
-            reach = max(margin, 2.0 * moved)
+            reach = max(margin, min(2.0 * moved, 8.0 * margin))
             keys, geometry = self._candidates(configuration, forces, setup, reach)
-            problem = self._statics.problem(
-                setup.tensions,
-                setup.loads
-                + tuple(
-                    PointLoad(self._samples[k[0]], setup.rotation.T @ forces[k]) for k in forces
-                ),
-                setup.gravity,
-            )
-            problem = replace(problem, joint_stiffness=setup.stiffness)
+            forces = self._reseated(forces, normals, geometry)
+            problem = self._problem(forces, setup)
+            maybe_done = last_step <= _STEP_TOLERANCE
             evaluation = self._statics.evaluate(q, problem, tangent=True)
             residual = evaluation.residual[free:]
             limit = self._statics.tolerance * evaluation.scale + self._statics._floor
             metrics = self._metrics(keys, geometry, forces)
             r_norm = float(np.max(np.abs(residual), initial=0.0))
-            if last_step <= 1e-9 and r_norm <= limit and metrics[0] <= 1e-9 and metrics[1] <= 1e-9:
+            feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
+            if maybe_done and r_norm <= limit and feasible:
+                unstable = self._unstable(configuration, evaluation, keys, geometry, forces, setup)
+                if unstable:
+                    message = unstable
+                    break
                 state = self._state(configuration, keys, geometry, forces, setup, iteration)
                 state.residual, state.complementarity, state.cone = r_norm, *metrics[:2]
                 state.converged = True
                 return state, q, forces, geometry
+            if evaluation.tangent is None:
+                evaluation = self._statics.evaluate(q, problem, tangent=True)
             if iteration == self.max_iterations:
                 break
             assert evaluation.tangent is not None
             try:
-                factor, stable = evaluation.tangent.trailing(
-                    free // chain.dof_per_joint
-                ).factor_checked()
+                # Plain LU: pressed on by its contacts, the catheter may be stable with a free
+                # tangent that is not (pushed into a bend); stability is checked at the end.
+                factor = evaluation.tangent.trailing(free // chain.dof_per_joint).factor()
             except np.linalg.LinAlgError:
                 message = "singular tangent"
-                break
-            if not stable:
-                message = "the catheter is unstable under these loads (buckling)"
                 break
             step = self._contact_step(
                 configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
@@ -511,6 +528,7 @@ class ContactSimulator:
                 message = "the contact QP failed"
                 break
             dq, new_forces = step
+            normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
             q = q.copy()
             q[free:] += alpha * dq
@@ -536,6 +554,46 @@ class ContactSimulator:
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         return state, q, forces, geometry
 
+    @staticmethod
+    def _reseated(forces: dict, normals: dict, geometry: dict) -> dict:
+        """Contact forces carried over to their points' current normals.
+
+        On a curved obstacle the normal turns as the point moves: the normal force follows it
+        (a frictionless contact stays frictionless) and the friction force is turned into the
+        new tangent plane with its magnitude kept.
+        """
+        out = {}
+        for key, force in forces.items():
+            old = normals.get(key)
+            if old is None or key not in geometry:
+                out[key] = force
+                continue
+            new = geometry[key][2]
+            normal_force = float(old @ force)
+            tangential = force - normal_force * old
+            turned = tangential - float(new @ tangential) * new
+            size, turned_size = _norm(tangential), _norm(turned)
+            if turned_size > 0.0:
+                turned *= size / turned_size
+            out[key] = normal_force * new + turned
+        return out
+
+    def _problem(self, forces: dict, setup: _Setup):  # noqa: ANN202
+        """The statics problem with the current contact forces as dead point loads."""
+        user = setup.user_arrays
+        s = np.array([self._samples[k[0]] for k in forces])
+        f = np.array([forces[k] for k in forces]).reshape(-1, 3) @ setup.rotation  # R^T f
+        problem = self._statics._assemble(
+            setup.tensions,
+            setup.loads,
+            np.concatenate([user[0], s]),
+            np.vstack([user[1], f]),
+            np.vstack([user[2], np.zeros_like(f)]),
+            np.concatenate([user[3], np.zeros(len(s), dtype=bool)]),
+            setup.gravity,
+        )
+        return replace(problem, joint_stiffness=setup.stiffness)
+
     def _candidates(self, configuration, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
         """Sample points near an obstacle (or carrying a force): keys and their geometry."""
         active = setup.active
@@ -543,9 +601,11 @@ class ContactSimulator:
         keys, geometry = [], {}
         for o, proximity in enumerate(self.environment.query(points)):
             gap = proximity.distance - self.radius
-            for i in np.flatnonzero(
-                (gap < margin) | np.array([(int(a), o) in forces for a in active])
-            ):
+            near = gap < margin
+            loaded = [k[0] for k in forces if k[1] == o]
+            if loaded:
+                near |= np.isin(active, loaded)
+            for i in np.flatnonzero(near):
                 key = (int(active[i]), o)
                 keys.append(key)
                 geometry[key] = (points[i], float(gap[i]), proximity.normal[i])
@@ -637,12 +697,16 @@ class ContactSimulator:
             slip = point - anchors[key] if key in anchors else np.zeros(3)
             slack[3 * j : 3 * j + 3] = (gap, t1 @ slip, t2 @ slip)
         G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
-        X = factor.solve(G.T)  # H^{-1} G^T
-        y = factor.solve(residual)
+        X, y = self._solves(keys, geometry, lam_hat, jac, frames, factor, residual)
         A = G @ X
         A_sym = 0.5 * (A + A.T)
         b = slack - A @ current - G @ y + (A - A_sym) @ current
-        P = A_sym + 1e-9 * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300)) * np.eye(3 * m)
+        # A proximal term eps |f - f_current|^2 / 2 keeps the QP strictly convex (candidates on
+        # one rigid link make A singular, and active-set solvers turn inexact on singular
+        # problems) without biasing the converged forces (f = f_current there).
+        eps = _REGULARIZATION * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300))
+        P = A_sym + eps * np.eye(3 * m)
+        b = b - eps * current
         lower = np.full(3 * m, -np.inf)
         upper = np.full(3 * m, np.inf)
         rows, bounds = [], []
@@ -683,7 +747,10 @@ class ContactSimulator:
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
             if solver not in qpsolvers.available_solvers:
                 continue
-            solution = qpsolvers.solve_qp(P, b, G_qp, h_qp, lb=lower, ub=upper, solver=solver)
+            try:
+                solution = qpsolvers.solve_qp(P, b, G_qp, h_qp, lb=lower, ub=upper, solver=solver)
+            except Exception:  # noqa: BLE001 - a backend's own error is a failed QP here
+                solution = None
             if solution is not None and np.all(np.isfinite(solution)):
                 break
         if solution is None or not np.all(np.isfinite(solution)):
@@ -708,6 +775,110 @@ class ContactSimulator:
             else:
                 sliding.pop(key, None)
         return dq, new
+
+    def _unstable(self, configuration, evaluation, keys, geometry, forces, setup) -> str:  # noqa: ANN001, PLR0913
+        """Why a converged state is not a stable equilibrium, or "" if it is.
+
+        Stable: the stiffness, with the contact forces turning with the obstacles' normals and
+        the tissues' springs, is positive definite on the motions that keep every pushing
+        rigid contact on its wall (the null space of their normal rows). Dense up to
+        :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
+        whole stiffness is positive definite.
+        """
+        chain = self.chain
+        free = setup.first_coordinate
+        assert evaluation.tangent is not None
+        tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
+        pushing = [k for k in keys if k in forces and geometry[k][2] @ forces[k] > 0.0]
+        if tangent.size > DENSE_LIMIT or not pushing:
+            try:
+                _, stable = tangent.factor_checked()
+            except np.linalg.LinAlgError:
+                stable = False
+            return "" if stable else "the catheter is unstable under these loads (buckling)"
+        H = tangent.dense()
+        H = 0.5 * (H + H.T)
+        rigid_rows = []
+        if pushing:
+            s = np.array([self._samples[k[0]] for k in pushing])
+            jac = configuration.position_jacobians(s)[:, :, free:]
+            jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
+            lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
+            M = self._curvature_stiffness(pushing, geometry, lam)
+            J = jac.reshape(3 * len(pushing), -1)
+            if M is not None:
+                H = H - J.T @ M @ J
+            for j, key in enumerate(pushing):
+                normal = geometry[key][2]
+                obstacle = self.environment.obstacles[key[1]]
+                if obstacle.tissue is None:
+                    rigid_rows.append(normal @ jac[j])
+                else:
+                    depth = np.array([max(-geometry[key][1], 1e-12)])
+                    spring = float(obstacle.tissue.stiffness(depth)[0])
+                    row = normal @ jac[j]
+                    H = H + spring * np.outer(row, row)
+        if rigid_rows:
+            N = np.array(rigid_rows)
+            basis, _ = np.linalg.qr(N.T, mode="complete")
+            rank = np.linalg.matrix_rank(N)
+            Z = basis[:, rank:]
+            H = Z.T @ H @ Z
+        if H.size == 0:
+            return ""
+        # Positive definite within rounding: Cholesky of H plus 1e-12 of its scale.
+        scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
+        _, info = scipy.linalg.lapack.dpotrf(H + 1e-12 * scale * np.eye(len(H)), lower=1)
+        if info != 0:
+            return "the catheter is unstable under these loads (buckling against its contacts)"
+        return ""
+
+    def _solves(self, keys, geometry, lam_hat, jac, frames, factor, residual):  # noqa: ANN001, ANN202, PLR0913
+        r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
+
+        A normal force :math:`\lambda n(x)` turns with the obstacle's normal as its point
+        moves: :math:`H_c = H - J^T M J`, :math:`M = \mathrm{diag}(\lambda_c\,
+        \partial n / \partial x)`, whose inverse follows from :math:`H`'s factorization by the
+        push-through identity :math:`H_c^{-1} = H^{-1} + H^{-1} J^T (I - M S)^{-1} M J H^{-1}`,
+        :math:`S = J H^{-1} J^T` (small: three rows per contact). Without it, Newton diverges
+        when the catheter presses on a curved wall harder than its own lateral stiffness (the
+        tip pushed into a vessel's bend).
+        """
+        m = len(keys)
+        J = jac.reshape(3 * m, -1)
+        XJ = factor.solve(J.T)
+        y = factor.solve(residual)
+        M = self._curvature_stiffness(keys, geometry, lam_hat)
+        F = np.zeros((3 * m, 3 * m))
+        for j in range(m):
+            F[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = frames[j]
+        if M is None:
+            return XJ @ F.T, y
+        S = J @ XJ
+        W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
+        X = XJ @ W @ F.T
+        y = y + XJ @ (W @ (M @ (J @ y)))
+        return X, y
+
+    def _curvature_stiffness(self, keys, geometry, lam_hat):  # noqa: ANN001, ANN202
+        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None."""
+        m = len(keys)
+        pushing = [j for j in range(m) if lam_hat[j] > 0.0]
+        if not pushing:
+            return None
+        step = 1e-6 * self.chain.catheter.length  # [m]: dn/dx to ~1e-6 relative, smooth walls
+        M = np.zeros((3 * m, 3 * m))
+        for o in {keys[j][1] for j in pushing}:
+            rows = [j for j in pushing if keys[j][1] == o]
+            points = np.array([geometry[keys[j]][0] for j in rows])
+            offsets = np.concatenate([step * np.eye(3), -step * np.eye(3)])
+            probes = (points[:, None, :] + offsets[None]).reshape(-1, 3)
+            normals = self.environment.obstacles[o].query(probes).normal.reshape(len(rows), 6, 3)
+            gradient = (normals[:, :3] - normals[:, 3:]) / (2 * step)  # [c, k, i] = dn_i/dx_k
+            for c, j in enumerate(rows):
+                D = gradient[c].T
+                M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)
+        return M
 
     def _state(self, configuration, keys, geometry, forces, setup, iterations) -> SimulationState:  # noqa: ANN001
         shape = SimulatedShape(
@@ -773,6 +944,7 @@ class _Setup:
     gravity: np.ndarray | None  # chain frame [m/s^2]
     loads: tuple  # user loads, chain frame and arc lengths
     active: np.ndarray  # indices of the sample points out of the introducer
+    user_arrays: tuple  # the user loads as arrays: arc lengths, forces, moments, follower
 
 
 class _FreeLength:

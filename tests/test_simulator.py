@@ -1,5 +1,7 @@
-"""The contact simulator against references it does not share: beam theory, an elastica
-shooting written here, a spring wall, Coulomb stick and slip; and its residuals and errors.
+"""The contact simulator against references it does not share.
+
+Beam theory, an elastica shooting written here, a spring wall, Coulomb stick and slip; and
+its residuals and errors.
 
 Set-up of the wall cases: Yaftian's catheter (40 mm, EI = 7.237e-4 N*m^2) bent toward +x by
 its first tendon (a pure end moment M = T r along the whole length), with a rigid frictionless
@@ -22,6 +24,7 @@ from models import (
     PointLoad,
     Sphere,
     Tissue,
+    Vessel,
     presets,
 )
 
@@ -37,9 +40,9 @@ def wall(x_wall: float, **kwargs) -> Plane:
 
 
 def elastica_with_tip_force(moment: float, x_tip: float) -> tuple[float, np.ndarray]:
-    """Force F (pushing the tip toward -x) that holds the tip of a clamped planar elastica
-    bent by an end moment at x = x_tip, and the shape (x, z) at 201 points.
+    """Tip force of a clamped planar elastica bent by an end moment, with its tip held at x_tip.
 
+    Returns the force F (pushing the tip toward -x) and the shape (x, z) at 201 points.
     theta(s) from the z axis toward x; the internal moment at s is M - F (z_L - z(s)).
     """
 
@@ -205,3 +208,28 @@ def test_bad_inputs_say_what_is_wrong():
     inside = Environment([Sphere(center=[0.0, 0.0, 0.02], radius=5e-3)])
     with pytest.raises(ParameterError, match="obstacle"):
         ContactSimulator(CATHETER, inside, n_links=20).solve([0.0, 0.0])
+
+
+def test_insertion_into_a_bent_vessel_follows_the_wall():
+    # Straight for 30 mm, then a 90 degree bend of radius 12 mm; the catheter (radius 1.5 mm)
+    # runs in a 3 mm lumen. Pushed 10 mm in, its tip meets the bend's outer wall and must
+    # slide along it: body and tip contacts, the contact forces turning with the wall.
+    straight = np.column_stack([np.zeros(7), np.zeros(7), np.linspace(-0.01, 0.02, 7)])
+    angles = np.linspace(0.0, np.pi / 2, 12)[1:]
+    arc = np.column_stack(
+        [0.012 * (1 - np.cos(angles)), np.zeros(11), 0.02 + 0.012 * np.sin(angles)]
+    )
+    vessel = Vessel(np.vstack([straight, arc]), radius=3e-3, friction_coefficient=0.1)
+    sim = ContactSimulator(
+        CATHETER, Environment([vessel]), n_links=40, insertion_range=(-0.02, 0.01)
+    )
+    for insertion in np.linspace(-0.02, -0.005, 31):
+        state = sim.solve([0.0, 0.0], insertion=insertion)
+        assert state.complementarity < 1e-9 and state.cone < 1e-9
+        s = np.linspace(0.0, state.equilibrium.free_length, 60)
+        inside = vessel.query(state.equilibrium.positions(s)).distance
+        # The tube stays in the lumen; between two sample points 0.6 mm apart a straight link
+        # may cut the curved wall by its sagitta, h^2 / (8 * 3 mm) ~ 2e-5 m at most.
+        assert np.all(inside > R - 2e-5)
+    assert len(state.contacts) >= 2
+    assert state.equilibrium.tip_position[0] > 5e-3  # turned into the bend
