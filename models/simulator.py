@@ -117,6 +117,12 @@ def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def _indefinite(matrix: np.ndarray) -> bool:
+    """Whether a symmetric matrix has an eigenvalue below -1e-9 of its largest."""
+    values = np.linalg.eigvalsh(matrix)
+    return bool(values[0] < -1e-9 * max(abs(values[-1]), 1e-300))
+
+
 def _rotation_z(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -700,6 +706,17 @@ class ContactSimulator:
         X, y = self._solves(keys, geometry, lam_hat, jac, frames, factor, residual)
         A = G @ X
         A_sym = 0.5 * (A + A.T)
+        if _indefinite(A_sym):
+            # Pressed hard by its walls, the catheter's free stiffness may be indefinite though
+            # the contacts hold it: add a spring along each pushing rigid contact's normal, on
+            # both sides of the linearized equilibrium (zero once those contacts stay on
+            # their walls, so the converged state is unchanged), until the force-space QP is
+            # convex again.
+            X, y = self._solves(keys, geometry, lam_hat, jac, frames, factor, residual, True)
+            A = G @ X
+            A_sym = 0.5 * (A + A.T)
+            if _indefinite(A_sym):
+                return None
         b = slack - A @ current - G @ y + (A - A_sym) @ current
         # A proximal term eps |f - f_current|^2 / 2 keeps the QP strictly convex (candidates on
         # one rigid link make A singular, and active-set solvers turn inexact on singular
@@ -833,7 +850,7 @@ class ContactSimulator:
             return "the catheter is unstable under these loads (buckling against its contacts)"
         return ""
 
-    def _solves(self, keys, geometry, lam_hat, jac, frames, factor, residual):  # noqa: ANN001, ANN202, PLR0913
+    def _solves(self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False):  # noqa: ANN001, ANN202, PLR0913, FBT002
         r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
 
         A normal force :math:`\lambda n(x)` turns with the obstacle's normal as its point
@@ -849,6 +866,17 @@ class ContactSimulator:
         XJ = factor.solve(J.T)
         y = factor.solve(residual)
         M = self._curvature_stiffness(keys, geometry, lam_hat)
+        if augment:
+            # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
+            M = np.zeros((3 * m, 3 * m)) if M is None else M
+            rho = 1e3 * self.force_scale / self.catheter.length  # [N/m]
+            spring = np.zeros(3 * m)
+            for j, key in enumerate(keys):
+                if lam_hat[j] > 0.0 and self.environment.obstacles[key[1]].tissue is None:
+                    normal = geometry[key][2]
+                    M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] -= rho * np.outer(normal, normal)
+                    spring[3 * j : 3 * j + 3] = rho * geometry[key][1] * normal
+            y = factor.solve(residual + J.T @ spring)
         F = np.zeros((3 * m, 3 * m))
         for j in range(m):
             F[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = frames[j]
