@@ -7,7 +7,7 @@ Example:
     >>> eq.tip_position  # doctest: +SKIP
 """
 
-from . import presets, sensors
+from . import presets, scenarios, sensors
 from .catheter import Catheter, Section, Tendon
 from .chain import PRBChain
 from .configuration import Configuration
@@ -55,6 +55,7 @@ __all__ = [
     "Vessel",
     "joint_strain",
     "presets",
+    "scenarios",
     "sensors",
     "tendon_lengths",
     "tension_jacobian",
