@@ -56,6 +56,7 @@ from .configuration import Configuration
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
+from .obstacles import Plane
 from .statics import JOINT_RANGE, StaticsSolver
 from .tangent import DENSE_LIMIT
 
@@ -897,6 +898,8 @@ class ContactSimulator:
         step = 1e-6 * self.chain.catheter.length  # [m]: dn/dx to ~1e-6 relative, smooth walls
         M = np.zeros((3 * m, 3 * m))
         for o in {keys[j][1] for j in pushing}:
+            if isinstance(self.environment.obstacles[o], Plane):
+                continue  # a plane's normal does not turn
             rows = [j for j in pushing if keys[j][1] == o]
             points = np.array([geometry[keys[j]][0] for j in rows])
             offsets = np.concatenate([step * np.eye(3), -step * np.eye(3)])
