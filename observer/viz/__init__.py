@@ -21,6 +21,15 @@ from typing import TYPE_CHECKING, Any
 
 from .backbone import Backbone, chain_nodes, joint_strains, sample_arc_lengths, smooth_backbone
 from .colors import ESTIMATED_COLOR, SECTION_PALETTE, TRUE_COLOR
+from .environment import (
+    ObstacleMesh,
+    contact_force_arrows,
+    obstacle_mesh,
+    obstacle_pose,
+    simulated_chain_pose,
+    transported_frames,
+    vessel_mesh,
+)
 from .forces import ForceArrow, as_force_arrows, force_arrows_from_loads
 from .geometry import (
     ArrowPoses,
@@ -49,6 +58,7 @@ __all__ = [
     "ESTIMATED_COLOR",
     "ForceArrow",
     "MirrorWindow",
+    "ObstacleMesh",
     "Recording",
     "SECTION_PALETTE",
     "SceneTree",
@@ -59,19 +69,25 @@ __all__ = [
     "as_force_arrows",
     "chain_nodes",
     "cone_mesh",
+    "contact_force_arrows",
     "cylinder_mesh",
     "ellipsoid_pose",
     "force_arrows_from_loads",
     "joint_strains",
+    "obstacle_mesh",
+    "obstacle_pose",
     "plane_mesh",
     "rotation_to",
     "sample_arc_lengths",
+    "simulated_chain_pose",
     "smooth_backbone",
     "sphere_mesh",
     "tendon_polyline",
     "transform_points",
+    "transported_frames",
     "tube_faces",
     "tube_mesh",
+    "vessel_mesh",
 ]
 
 # Names that need meshcat, and their module: imported on first access (PEP 562).

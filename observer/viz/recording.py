@@ -61,6 +61,8 @@ class Recording:
         self.fps = positive(fps, "fps")
         self.name = name
         self.n_frames = 0
+        # Obstacle poses per frame (add_state with an environment): animated as transforms.
+        self._obstacle_poses: dict[str, list[tuple[int, np.ndarray]]] = {}
         viewer.visualizer[name].delete()  # a new recording under the same name replaces it
         viewer.visualizer["live"].set_property("visible", False)
 
@@ -129,6 +131,40 @@ class Recording:
         self.n_frames += 1
         return index
 
+    def add_state(
+        self,
+        state: Any,
+        *,
+        estimated_contacts: Iterable[Any] | None = (),
+        environment: Any = None,
+    ) -> int:
+        """Record a frame of a simulated state (same arguments as :meth:`Viewer.show_state`).
+
+        With ``environment`` (drawn by :meth:`Viewer.add_environment`), the obstacles' poses
+        are recorded too and play back with the frames (a moving wall).
+
+        Returns:
+            The index of the frame.
+        """
+        from .environment import obstacle_pose
+        from .viewer import _Drawing
+
+        viewer = self.viewer
+        frame, pose = viewer._state_frame(state, estimated_contacts)
+        index = self.n_frames
+        handle = viewer.visualizer[f"{self.name}/{index:05d}"]
+        _Drawing(handle, viewer).draw(frame)
+        handle.set_transform(pose)
+        if index > 0:
+            viewer.visualizer[f"{self.name}/{index - 1:05d}"].set_property("visible", False)
+        if environment is not None:
+            viewer.update_environment(environment)
+            for i, obstacle in enumerate(getattr(environment, "obstacles", environment)):
+                path = f"environment/obstacle_{i}"
+                self._obstacle_poses.setdefault(path, []).append((index, obstacle_pose(obstacle)))
+        self.n_frames += 1
+        return index
+
     def animation(self) -> Any:
         """The ``meshcat.animation.Animation`` that shows frame k during [k, k + 1) / fps."""
         n = self.n_frames
@@ -140,6 +176,10 @@ class Recording:
             for time, visible in sorted(keys.items()):
                 clip.set_property(time, "visible", "boolean", bool(visible))
             animation.clips[root[f"{self.name}/{k:05d}"].path] = clip
+        for path, poses in self._obstacle_poses.items():
+            for k, pose in poses:
+                with animation.at_frame(root, k) as frame:
+                    frame[path].set_transform(pose)
         return animation
 
     def play(self, repetitions: int = 1, autoplay: bool = True) -> None:

@@ -45,6 +45,12 @@ from .colors import (
     moment_colors,
     section_colors,
 )
+from .environment import (
+    contact_force_arrows,
+    obstacle_mesh,
+    obstacle_pose,
+    simulated_chain_pose,
+)
 from .forces import ForceArrow, as_force_arrows, force_arrows_from_loads
 from .geometry import (
     arrow_poses,
@@ -452,6 +458,113 @@ class Viewer:
                 origins_in_base, rotations_link_to_base, true_contacts, estimated_contacts, tensions
             )
         )
+
+    def show_state(
+        self,
+        state: Any,
+        *,
+        estimated_contacts: Iterable[Any] | None = (),
+        environment: Any = None,
+    ) -> None:
+        """Draw a simulated state: its shape, its contact forces as arrows, moved obstacles.
+
+        Args:
+            state: A :class:`models.SimulationState` of a simulator built on this viewer's
+                chain (``Viewer(simulator.chain)``).
+            estimated_contacts: Estimated contacts to draw next to the simulated ones.
+            environment: The :class:`models.Environment` drawn by :meth:`add_environment`,
+                to re-send its obstacles' poses (a moving wall); ``None`` to leave them.
+        """
+        frame, pose = self._state_frame(state, estimated_contacts)
+        self._live.draw(frame)
+        self._root["live"].set_transform(pose)
+        if environment is not None:
+            self.update_environment(environment)
+
+    def _state_frame(self, state: Any, estimated_contacts: Iterable[Any] | None) -> tuple:
+        """The frame of a simulated state in the chain's frame, and that frame's pose."""
+        shape = getattr(state, "equilibrium", None)
+        if shape is None or not hasattr(state, "contacts"):
+            raise InputError(
+                f"state: expected a models.SimulationState, got {type(state).__name__}"
+            )
+        configuration = getattr(shape, "configuration", None)
+        if configuration is None:
+            raise InputError(
+                f"state.equilibrium: expected a models.SimulatedShape, got {type(shape).__name__}"
+            )
+        self._check_chain(configuration)  # the chain and link frames of the simulated shape
+        pose = simulated_chain_pose(shape)
+        rotation, translation = pose[:3, :3], pose[:3, 3]
+
+        def to_chain(arrows: list[ForceArrow]) -> list[ForceArrow]:
+            return [
+                ForceArrow(
+                    rotation.T @ (a.position - translation),
+                    rotation.T @ a.force,
+                    None
+                    if a.force_covariance is None
+                    else rotation.T @ a.force_covariance @ rotation,
+                    a.arc_length,
+                )
+                for a in arrows
+            ]
+
+        simulated = contact_force_arrows(state.contacts, self._layout.radius)
+        estimated = as_force_arrows(estimated_contacts, "estimated_contacts")
+        frames = configuration.frames
+        frame = self._frame(
+            frames.origins,
+            frames.rotations,
+            to_chain(simulated),
+            to_chain(estimated),
+            getattr(state, "tensions", None),
+        )
+        return frame, pose
+
+    def add_environment(
+        self,
+        environment: Any,
+        *,
+        size: float | None = None,
+        color: Sequence[float] = _ENVIRONMENT_RGB,
+        opacity: float = 0.3,
+        n_sides: int = 24,
+    ) -> list[str]:
+        """Draw the obstacles of a :class:`models.Environment`, semi-transparent.
+
+        Planes are squares of side ``size`` around their point, spheres UV spheres, vessels
+        tubes of their lumen radius along the centreline (:mod:`observer.viz.environment`).
+        Each is meshed once at its initial geometry and placed at its current pose;
+        :meth:`update_environment` moves them.
+
+        Args:
+            environment: The environment (or a sequence of obstacles).
+            size: Side of a plane's square [m]; ``None`` for the catheter's length.
+            color: RGB colour in [0, 1].
+            opacity: Opacity in (0, 1].
+            n_sides: Resolution of spheres and vessels.
+
+        Returns:
+            The names of the objects (``obstacle_0``, ...), for :meth:`remove`.
+        """
+        obstacles = list(getattr(environment, "obstacles", environment))
+        side = self._layout.length if size is None else positive(size, "size")
+        material = _material(color, opacity)  # drawn on both sides (meshcat's default)
+        names = []
+        for index, obstacle in enumerate(obstacles):
+            mesh = obstacle_mesh(obstacle, side, n_sides)
+            name = f"obstacle_{index}"
+            handle = self._environment(name)
+            handle.set_object(BufferMesh.from_arrays(mesh.vertices, mesh.faces), material)
+            handle.set_transform(obstacle_pose(obstacle))
+            names.append(name)
+        return names
+
+    def update_environment(self, environment: Any) -> None:
+        """Re-send the poses of the obstacles drawn by :meth:`add_environment` (moved walls)."""
+        for index, obstacle in enumerate(getattr(environment, "obstacles", environment)):
+            self._environment(f"obstacle_{index}").set_transform(obstacle_pose(obstacle))
 
     def show_straight(self) -> None:
         """Draw the chain straight, at rest, with no forces."""
