@@ -70,6 +70,9 @@ _POLYGON = np.arange(8) / 8 * np.pi
 #: Converged when the last step moved no joint by more than this [rad] and no contact force
 #: by more than this share of the largest.
 _STEP_TOLERANCE = 1e-8
+#: Shifts of the tangent tried when its contact QP is not convex, relative to its largest
+#: diagonal entry [-].
+_SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
 #: Compliance added to the contact QP, relative to its largest diagonal entry [-].
 _REGULARIZATION = 1e-7
 #: Largest penetration of a rigid wall (or force-gap mismatch) in a converged state [m].
@@ -336,10 +339,15 @@ class ContactSimulator:
         #: complementarity is weighted.
         self.force_scale = max(s.bending_stiffness for s in catheter.sections) / catheter.length**2
         self._memory: _Memory | None = None
+        #: Inputs of the last converged call: tensions [N], insertion [m], roll [rad] (at rest:
+        #: no tension, the insertion in range nearest to none, no roll).
+        self._inputs = (np.zeros(catheter.n_tendons), min(max(0.0, low), high), 0.0)
 
     def reset(self) -> None:
         """Forget the previous state (warm start, stick points)."""
         self._memory = None
+        low, high = self.insertion_range
+        self._inputs = (np.zeros(self.catheter.n_tendons), min(max(0.0, low), high), 0.0)
 
     # ------------------------------------------------------------------------------ solve
     def solve(
@@ -366,13 +374,28 @@ class ContactSimulator:
         """
         start = time.perf_counter()
         setup = self._setup(tensions, insertion, roll, loads)
-        memory = self._memory
-        q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
-        q[: setup.first_coordinate] = 0.0
-        forces = {} if memory is None else dict(memory.forces)
-        self._check_clear(q, setup)
-        anchors = self._anchors(q, memory, setup)
-        state, q, forces, geometry = self._iterate(q, forces, anchors, setup)
+        state = self._advance(setup)
+        if not state.converged:
+            # A large change of the inputs in one call (an insertion step that drives the tip
+            # deep into a wall) can defeat the linearization: go there in smaller steps from
+            # the previous state, the inputs interpolated (obstacles stay where they are now).
+            previous = self._inputs
+            for pieces in (2, 4, 8):
+                saved = self._memory
+                for k in range(1, pieces + 1):
+                    t = k / pieces
+                    part = self._setup(
+                        previous[0] + t * (setup.tensions - previous[0]),
+                        previous[1] + t * (setup.insertion - previous[1]),
+                        previous[2] + t * (setup.roll - previous[2]),
+                        loads,
+                    )
+                    state = self._advance(part)
+                    if not state.converged:
+                        break
+                if state.converged:
+                    break
+                self._memory = saved
         state.solve_time = time.perf_counter() - start
         if not state.converged:
             if raise_on_failure:
@@ -382,7 +405,20 @@ class ContactSimulator:
                     iterations=state.iterations,
                 )
             return state
-        self._commit(q, forces, geometry)
+        self._inputs = (setup.tensions.copy(), setup.insertion, setup.roll)
+        return state
+
+    def _advance(self, setup: _Setup) -> SimulationState:
+        """One quasi-static step from the previous state; commits it when it converged."""
+        memory = self._memory
+        q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
+        q[: setup.first_coordinate] = 0.0
+        forces = {} if memory is None else dict(memory.forces)
+        self._check_clear(q, setup)
+        anchors = self._anchors(q, memory, setup)
+        state, q, forces, geometry = self._iterate(q, forces, anchors, setup)
+        if state.converged:
+            self._commit(q, forces, geometry)
         return state
 
     # --------------------------------------------------------------------------- internals
@@ -521,22 +557,43 @@ class ContactSimulator:
             if iteration == self.max_iterations:
                 break
             assert evaluation.tangent is not None
-            try:
-                # Plain LU: pressed on by its contacts, the catheter may be stable with a free
-                # tangent that is not (pushed into a bend); stability is checked at the end.
-                factor = evaluation.tangent.trailing(free // chain.dof_per_joint).factor()
-            except np.linalg.LinAlgError:
-                message = "singular tangent"
-                break
-            step = self._contact_step(
-                configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
-            )
+            tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
+            step = None
+            # Plain LU: pressed on by its contacts, the catheter may be stable with a free
+            # tangent that is not (pushed into a bend); stability is checked at the end. Far
+            # from equilibrium (the first step of a big change), a tangent too indefinite for
+            # the force-space QP is shifted, Levenberg-Marquardt fashion: only the step
+            # changes, not the state it converges to.
+            # Tendon friction makes the tangent unsymmetric; its symmetric part (an exact
+            # residual with an approximate Newton matrix) is tried when that spoils convexity.
+            candidates = [(tangent, s) for s in _SHIFTS]
+            if not tangent.symmetric:
+                candidates += [(tangent.symmetric_part(), s) for s in _SHIFTS]
+            for matrix, shift in candidates:
+                try:
+                    factor = matrix.shifted(shift).factor() if shift else matrix.factor()
+                except np.linalg.LinAlgError:
+                    continue
+                step = self._contact_step(
+                    configuration,
+                    keys,
+                    geometry,
+                    forces,
+                    anchors,
+                    directions,
+                    residual,
+                    factor,
+                    setup,
+                )
+                if step is not None:
+                    break
             if step is None:
-                message = "the contact QP failed"
+                message = "the contact QP failed (the linearized problem is not convex)"
                 break
             dq, new_forces = step
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+            alpha = self._penetration_search(q, dq, alpha, geometry, setup)
             q = q.copy()
             q[free:] += alpha * dq
             change = 0.0
@@ -560,6 +617,36 @@ class ContactSimulator:
         state.converged, state.message = False, message
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         return state, q, forces, geometry
+
+    def _penetration_search(self, q, dq, alpha, geometry, setup) -> float:  # noqa: ANN001
+        """Shorten a step that would push the catheter deep into a rigid wall.
+
+        The contact QP keeps the linearized gaps open; a large step (a big change of the
+        inputs) can still land far inside a curved or distant wall, where the next
+        linearization is poor (the catheter then looks buckled by a huge contact force). The
+        step is halved, at most six times, until no sample point ends more than a tenth of
+        the radius deeper than the deepest one now.
+        """
+        current = min((g for _, g, _ in geometry.values()), default=0.0)
+        allowed = min(current, 0.0) - 0.1 * self.radius
+        s = self._samples[setup.active]
+        free = setup.first_coordinate
+        for _ in range(6):
+            trial = q.copy()
+            trial[free:] += alpha * dq
+            points = self._to_world(Configuration(self.chain, trial).positions(s), setup)
+            deepest = min(
+                (
+                    float(np.min(p.distance)) - self.radius
+                    for o, p in zip(self.environment.obstacles, self.environment.query(points))
+                    if o.tissue is None
+                ),
+                default=0.0,
+            )
+            if deepest >= allowed:
+                break
+            alpha *= 0.5
+        return alpha
 
     @staticmethod
     def _reseated(forces: dict, normals: dict, geometry: dict) -> dict:

@@ -30,7 +30,7 @@ For small chains a dense LAPACK factorization is faster than the Python loop ove
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 
 import numpy as np
@@ -116,6 +116,13 @@ class StructuredTangent:
             self.upper_right[k:],
             self.symmetric,
         )
+
+    def shifted(self, relative: float) -> StructuredTangent:
+        """The matrix plus ``relative`` times its largest diagonal entry times the identity."""
+        diagonal = np.diagonal(self.blocks, axis1=1, axis2=2)
+        shift = float(relative) * float(np.max(np.abs(diagonal), initial=0.0))
+        blocks = self.blocks + shift * np.eye(self.blocks.shape[1])
+        return replace(self, blocks=blocks)
 
     def transpose(self) -> StructuredTangent:
         """:math:`H^T` in the same form (lower and upper generators swap roles)."""

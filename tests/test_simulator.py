@@ -233,3 +233,20 @@ def test_insertion_into_a_bent_vessel_follows_the_wall():
         assert np.all(inside > R - 2e-5)
     assert len(state.contacts) >= 2
     assert state.equilibrium.tip_position[0] > 5e-3  # turned into the bend
+
+
+def test_a_large_step_into_a_curved_wall_is_taken_in_pieces():
+    # Back's soft catheter bent inside an atrium (a 20 mm sphere seen from inside, mu = 0.1)
+    # and pushed 1.75 mm per call: the first step that reaches the wall starts 1.7 mm inside
+    # it; the simulator gets there in sub-steps from the previous state.
+    catheter = presets.back2016()
+    low = 0.015 - catheter.length
+    atrium = Sphere([0.0, 0.0, 0.012], 0.02, inside=True, friction_coefficient=0.1)
+    sim = ContactSimulator(catheter, Environment([atrium]), 50, insertion_range=(low, 0.0))
+    for k in range(12):
+        u = k / 20
+        state = sim.solve([min(1.0, 2 * u) * 0.8, 0.0, 0.0, 0.0], insertion=low * (1 - u))
+        assert state.complementarity < 1e-9 and state.cone < 1e-9
+    assert state.contacts
+    tip = state.equilibrium.tip_position
+    assert np.linalg.norm(tip - [0.0, 0.0, 0.012]) <= 0.02 - 0.5 * catheter.outer_diameter + 1e-6
