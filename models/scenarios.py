@@ -599,8 +599,10 @@ def atrium(
     whose centre is on the +z axis; the catheter is pushed from ``start_free_length`` to
     ``final_insertion`` while its tendon tension ramps to ``max_tension`` over the first half,
     so the tip sweeps onto the wall and then slides along it. The wall is frictionless by
-    default (with friction, the simulator does not converge yet where the tip first meets the
-    sphere); steps of 1 mm of insertion keep each step's change of contact small.
+    default; with friction up to 0.1 the run converges too, with 0.2 one of its steps is
+    reported unstable (the stability test counts a sliding contact as holding the catheter
+    only along the wall's normal); steps of 1 mm of insertion keep each step's change of
+    contact small.
 
     Args:
         catheter: The catheter; ``None`` for :func:`models.presets.back2016`.

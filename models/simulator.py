@@ -916,18 +916,26 @@ class ContactSimulator:
             for j, key in enumerate(pushing):
                 normal = geometry[key][2]
                 obstacle = self.environment.obstacles[key[1]]
+                force = forces[key]
+                normal_force = float(normal @ force)
+                tangential = _norm(force - normal_force * normal)
+                sticking = tangential < obstacle.friction_coefficient * normal_force * (1 - 1e-6)
                 if obstacle.tissue is None:
                     rigid_rows.append(normal @ jac[j])
-                else:
+                if sticking:
+                    # A sticking contact holds the point in its tangent plane too.
+                    basis = np.linalg.svd(normal[None])[2][1:]  # two tangents
+                    rigid_rows.extend(basis @ jac[j])
+                if obstacle.tissue is not None:
                     depth = np.array([max(-geometry[key][1], 1e-12)])
                     spring = float(obstacle.tissue.stiffness(depth)[0])
                     row = normal @ jac[j]
                     H = H + spring * np.outer(row, row)
         if rigid_rows:
             N = np.array(rigid_rows)
-            basis, _ = np.linalg.qr(N.T, mode="complete")
-            rank = np.linalg.matrix_rank(N)
-            Z = basis[:, rank:]
+            _, values, vt = np.linalg.svd(N)
+            rank = int(np.sum(values > 1e-10 * max(values[0], 1e-300)))
+            Z = vt[rank:].T  # the motions that keep the held points where they are
             H = Z.T @ H @ Z
         if H.size == 0:
             return ""
