@@ -815,6 +815,10 @@ class ContactSimulator:
         lower = np.full(3 * m, -np.inf)
         upper = np.full(3 * m, np.inf)
         rows, bounds = [], []
+        # The contact laws' own terms, kept for the active-set solve: tissue compliance and
+        # offset on the normal, the sliding direction's rotation compliance on t2.
+        compliance = np.zeros(3 * m)
+        offset = np.zeros(3 * m)
         for j, key in enumerate(keys):
             obstacle = self.environment.obstacles[key[1]]
             lower[3 * j] = 0.0
@@ -823,8 +827,10 @@ class ContactSimulator:
                 depth = max(-gap, 0.0)
                 stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
                 law = float(obstacle.tissue.force(np.array([depth]))[0])
-                P[3 * j, 3 * j] += 1.0 / stiffness
-                b[3 * j] += depth - law / stiffness if depth > 0.0 else 0.0
+                compliance[3 * j] = 1.0 / stiffness
+                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
+                P[3 * j, 3 * j] += compliance[3 * j]
+                b[3 * j] += offset[3 * j]
             mu = obstacle.friction_coefficient
             if mu == 0.0 or lam_hat[j] <= 0.0:
                 # No friction without a normal force (Tresca bound of the last iterate).
@@ -837,7 +843,8 @@ class ContactSimulator:
                 # direction, f_t2 = -mu lambda w_t2 / |s| (a compliance |s| / (mu lambda)).
                 # A polygon edge would instead let it lean sideways by up to tan(pi/16).
                 lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
-                P[3 * j + 2, 3 * j + 2] += slip_norm / (mu * lam_hat[j])
+                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
+                P[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
                 continue
             for angle in _POLYGON:
                 row = np.zeros(3 * m)
@@ -846,10 +853,20 @@ class ContactSimulator:
                 bounds += [mu * lam_hat[j]] * 2
         import qpsolvers
 
+        states = directions.setdefault("states", {})
+        # Once every contact's state (off, sticking, sliding) held over an iteration, solve the
+        # contact laws as equations in that state: exact Coulomb friction without the Tresca
+        # bound's lag, so Newton converges quadratically; if the answer leaves the state
+        # (a contact pulls, a sticking force leaves the cone, a gap closes), the QP decides.
+        linear = slack - A @ current - G @ y
+        solution = None
+        if keys and all(key in states for key in keys):
+            solution = self._state_solution(keys, states, A, linear, compliance, offset)
         G_qp = np.array(rows) if rows else None
         h_qp = np.array(bounds) if rows else None
-        solution = None
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
+            if solution is not None:
+                break
             if solver not in qpsolvers.available_solvers:
                 continue
             try:
@@ -874,12 +891,72 @@ class ContactSimulator:
             mu = self.environment.obstacles[key[1]].friction_coefficient
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
-            on_bound = mu > 0 and tangential >= mu * lam_hat[j] * (1 - 1e-9) and lam_hat[j] > 0
+            bound = mu * max(lam_hat[j], local[0])
+            on_bound = mu > 0 and tangential >= bound * (1 - 1e-9) and local[0] > floor
             if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
                 sliding[key] = -slip / _norm(slip)
             else:
                 sliding.pop(key, None)
+            if local[0] <= floor:
+                states[key] = "off"
+            else:
+                states[key] = "slide" if key in sliding else "stick"
         return dq, new
+
+    def _state_solution(self, keys, states, A, linear, compliance, offset):  # noqa: ANN001, ANN202, PLR0913
+        """Contact forces from the contact laws as equations in the given states, or None.
+
+        Rows per contact (its frame: normal, t1, t2, t1 along a sliding friction force):
+        off, f = 0; sticking, w = 0 (no gap, no slip; a tissue's law on the normal); sliding,
+        w_n = 0, f_t1 = mu lambda and w_t2 + c f_t2 = 0. ``w = A f + linear`` is the
+        linearized gap and slip after the step. None when the system is singular or its
+        answer leaves the states.
+        """
+        m = len(keys)
+        E = np.zeros((3 * m, 3 * m))
+        h = np.zeros(3 * m)
+        for j, key in enumerate(keys):
+            r = slice(3 * j, 3 * j + 3)
+            state = states[key]
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            if state == "off":
+                E[r, r] = np.eye(3)
+                continue
+            E[3 * j] = A[3 * j]
+            E[3 * j, 3 * j] += compliance[3 * j]
+            h[3 * j] = -linear[3 * j] - offset[3 * j]
+            if mu == 0.0:
+                E[3 * j + 1, 3 * j + 1] = E[3 * j + 2, 3 * j + 2] = 1.0
+            elif state == "stick":
+                E[3 * j + 1 : 3 * j + 3] = A[3 * j + 1 : 3 * j + 3]
+                h[3 * j + 1 : 3 * j + 3] = -linear[3 * j + 1 : 3 * j + 3]
+            else:
+                E[3 * j + 1, 3 * j + 1], E[3 * j + 1, 3 * j] = 1.0, -mu
+                E[3 * j + 2] = A[3 * j + 2]
+                E[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
+                h[3 * j + 2] = -linear[3 * j + 2]
+        try:
+            if np.linalg.cond(E) > 1e12:
+                return None
+            f = np.linalg.solve(E, h)
+        except np.linalg.LinAlgError:
+            return None
+        w = A @ f + linear
+        scale = max(float(np.max(np.abs(f[0::3]), initial=0.0)), self.force_scale)
+        for j, key in enumerate(keys):
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            normal, t1, t2 = f[3 * j : 3 * j + 3]
+            if states[key] == "off":
+                if w[3 * j] < -1e-12 * self.catheter.length:
+                    return None  # it would close on the wall
+                continue
+            if normal < -1e-12 * scale:
+                return None  # it would pull
+            if states[key] == "stick" and math.hypot(t1, t2) > mu * normal:
+                return None  # it would leave the cone
+            if states[key] == "slide" and w[3 * j + 1] > 1e-12 * self.catheter.length:
+                return None  # it would slip along its friction, not against it
+        return f
 
     def _unstable(self, configuration, evaluation, keys, geometry, forces, setup) -> str:  # noqa: ANN001, PLR0913
         """Why a converged state is not a stable equilibrium, or "" if it is.
