@@ -414,9 +414,11 @@ class ContactSimulator:
         q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
         q[: setup.first_coordinate] = 0.0
         forces = {} if memory is None else dict(memory.forces)
-        self._check_clear(q, setup)
-        anchors = self._anchors(q, memory, setup)
-        state, q, forces, geometry = self._iterate(q, forces, anchors, setup)
+        # One forward kinematics serves the clearance check, the anchors and the first iterate.
+        configuration = Configuration(self.chain, q)
+        self._check_clear(configuration, setup)
+        anchors = self._anchors(configuration, memory, setup)
+        state, q, forces, geometry = self._iterate(configuration, forces, anchors, setup)
         if state.converged:
             self._commit(q, forces, geometry)
         return state
@@ -481,14 +483,14 @@ class ContactSimulator:
         shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
         return shifted @ setup.rotation.T
 
-    def _anchors(self, q: np.ndarray, memory: _Memory | None, setup: _Setup) -> dict:
+    def _anchors(self, configuration: Configuration, memory: _Memory | None, setup: _Setup) -> dict:
         """Where each sample point's slip counts from in this call (per obstacle).
 
         A contact that held at the previous call slips from where it stuck; any other point
         from where it was at the start of this call. Both ride along with their obstacle's
         motion since the previous call, so that slip is relative to the obstacle.
         """
-        points = self._to_world(Configuration(self.chain, q).positions(self._samples), setup)
+        points = self._to_world(configuration.positions(self._samples), setup)
         anchors = {}
         for o, obstacle in enumerate(self.environment.obstacles):
             if memory is None:
@@ -505,15 +507,16 @@ class ContactSimulator:
                         anchors[key] = turn @ (point - reference0) + obstacle.reference_point
         return anchors
 
-    def _check_clear(self, q: np.ndarray, setup: _Setup) -> None:
+    def _check_clear(self, configuration: Configuration, setup: _Setup) -> None:
         if self._memory is not None:
             return  # later calls: obstacles may move into the catheter, contact pushes it out
         s = self._samples[setup.active]
-        points = self._to_world(Configuration(self.chain, q).positions(s), setup)
+        points = self._to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
-    def _iterate(self, q, forces: dict, anchors: dict, setup: _Setup):  # noqa: ANN001, ANN202
+    def _iterate(self, configuration, forces: dict, anchors: dict, setup: _Setup):  # noqa: ANN001, ANN202
         chain = self.chain
+        q = configuration.q
         free = setup.first_coordinate
         # Candidates: points within the margin of an obstacle. It covers twice the largest
         # displacement of the last step, at least a quarter of the radius; a point that still
@@ -521,19 +524,22 @@ class ContactSimulator:
         # makes the QP push it out).
         margin = max(0.25 * self.radius, 2e-4)  # [m]
         last_step = np.inf
-        previous_points = None
+        points = previous_points = None
         directions: dict = {}  # friction direction of each contact, relaxed (_tangent_basis)
         normals: dict = {}  # the obstacle normal each contact force was found with
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
-            configuration = Configuration(chain, q)
-            points = configuration.positions(self._samples[setup.active])
+            if configuration is None:
+                configuration = Configuration(chain, q)
+                points = configuration.positions(self._samples[setup.active])
+            elif points is None:
+                points = configuration.positions(self._samples[setup.active])
             moved = (
                 0.0 if previous_points is None else float(np.max(np.abs(points - previous_points)))
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
-            keys, geometry = self._candidates(configuration, forces, setup, reach)
+            keys, geometry = self._candidates(points, forces, setup, reach)
             forces = self._reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
@@ -593,7 +599,7 @@ class ContactSimulator:
             dq, new_forces = step
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
-            alpha = self._penetration_search(q, dq, alpha, geometry, setup)
+            alpha, configuration, points = self._penetration_search(q, dq, alpha, geometry, setup)
             q = q.copy()
             q[free:] += alpha * dq
             change = 0.0
@@ -618,7 +624,7 @@ class ContactSimulator:
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         return state, q, forces, geometry
 
-    def _penetration_search(self, q, dq, alpha, geometry, setup) -> float:  # noqa: ANN001
+    def _penetration_search(self, q, dq, alpha, geometry, setup):  # noqa: ANN001, ANN202
         """Shorten a step that would push the catheter deep into a rigid wall.
 
         The contact QP keeps the linearized gaps open; a large step (a big change of the
@@ -626,6 +632,10 @@ class ContactSimulator:
         linearization is poor (the catheter then looks buckled by a huge contact force). The
         step is halved, at most six times, until no sample point ends more than a tenth of
         the radius deeper than the deepest one now.
+
+        Returns:
+            The step length and the configuration at the end of the step with its sample
+            points (chain frame), or ``None, None`` if the last halving was not tried.
         """
         current = min((g for _, g, _ in geometry.values()), default=0.0)
         allowed = min(current, 0.0) - 0.1 * self.radius
@@ -634,7 +644,9 @@ class ContactSimulator:
         for _ in range(6):
             trial = q.copy()
             trial[free:] += alpha * dq
-            points = self._to_world(Configuration(self.chain, trial).positions(s), setup)
+            configuration = Configuration(self.chain, trial)
+            positions = configuration.positions(s)
+            points = self._to_world(positions, setup)
             deepest = min(
                 (
                     float(np.min(p.distance)) - self.radius
@@ -644,9 +656,9 @@ class ContactSimulator:
                 default=0.0,
             )
             if deepest >= allowed:
-                break
+                return alpha, configuration, positions
             alpha *= 0.5
-        return alpha
+        return alpha, None, None
 
     @staticmethod
     def _reseated(forces: dict, normals: dict, geometry: dict) -> dict:
@@ -688,10 +700,13 @@ class ContactSimulator:
         )
         return replace(problem, joint_stiffness=setup.stiffness)
 
-    def _candidates(self, configuration, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
-        """Sample points near an obstacle (or carrying a force): keys and their geometry."""
+    def _candidates(self, positions, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
+        """Sample points near an obstacle (or carrying a force): keys and their geometry.
+
+        ``positions`` are the active sample points in the chain frame [m].
+        """
         active = setup.active
-        points = self._to_world(configuration.positions(self._samples[active]), setup)
+        points = self._to_world(positions, setup)
         keys, geometry = [], {}
         for o, proximity in enumerate(self.environment.query(points)):
             gap = proximity.distance - self.radius
