@@ -56,7 +56,7 @@ from .configuration import Configuration
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .obstacles import Plane
+from .obstacles import Plane, Sphere
 from .statics import JOINT_RANGE, StaticsSolver
 from .tangent import DENSE_LIMIT
 
@@ -599,7 +599,9 @@ class ContactSimulator:
             dq, new_forces = step
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
-            alpha, configuration, points = self._penetration_search(q, dq, alpha, geometry, setup)
+            alpha, configuration, points = self._penetration_search(
+                q, dq, alpha, geometry, points, setup
+            )
             q = q.copy()
             q[free:] += alpha * dq
             change = 0.0
@@ -624,14 +626,17 @@ class ContactSimulator:
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         return state, q, forces, geometry
 
-    def _penetration_search(self, q, dq, alpha, geometry, setup):  # noqa: ANN001, ANN202
+    def _penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
         """Shorten a step that would push the catheter deep into a rigid wall.
 
         The contact QP keeps the linearized gaps open; a large step (a big change of the
         inputs) can still land far inside a curved or distant wall, where the next
         linearization is poor (the catheter then looks buckled by a huge contact force). The
         step is halved, at most six times, until no sample point ends more than a tenth of
-        the radius deeper than the deepest one now.
+        the radius deeper than the deepest one now. ``start`` holds the sample points now
+        (chain frame) [m]: a step that moves none of them by a tenth of the radius cannot
+        land that deep in a plane or a sphere (their signed distances change no faster than
+        the point moves), so it is taken without querying them.
 
         Returns:
             The step length and the configuration at the end of the step with its sample
@@ -641,11 +646,21 @@ class ContactSimulator:
         allowed = min(current, 0.0) - 0.1 * self.radius
         s = self._samples[setup.active]
         free = setup.first_coordinate
+        rigid = [o for o in self.environment.obstacles if o.tissue is None]
+        # Exact types: a subclass may redefine the distance.
+        lipschitz = all(type(o) in (Plane, Sphere) for o in rigid)
         for _ in range(6):
             trial = q.copy()
             trial[free:] += alpha * dq
             configuration = Configuration(self.chain, trial)
             positions = configuration.positions(s)
+            if not rigid:
+                return alpha, configuration, positions
+            if lipschitz:
+                moved = positions - start
+                # 0.09, not 0.1: a margin for the rounding of the distances [-].
+                if float(np.max(np.einsum("ij,ij->i", moved, moved))) < (0.09 * self.radius) ** 2:
+                    return alpha, configuration, positions
             points = self._to_world(positions, setup)
             deepest = min(
                 (
