@@ -713,7 +713,9 @@ class ContactSimulator:
             np.concatenate([user[3], np.zeros(len(s), dtype=bool)]),
             setup.gravity,
         )
-        return replace(problem, joint_stiffness=setup.stiffness)
+        # Set on the fresh problem, not dataclasses.replace: that would validate it again.
+        problem.joint_stiffness = setup.stiffness
+        return problem
 
     def _candidates(self, positions, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
@@ -726,9 +728,11 @@ class ContactSimulator:
         for o, proximity in enumerate(self.environment.query(points)):
             gap = proximity.distance - self.radius
             near = gap < margin
-            loaded = [k[0] for k in forces if k[1] == o]
-            if loaded:
-                near |= np.isin(active, loaded)
+            loaded = np.array([k[0] for k in forces if k[1] == o], dtype=int)
+            if len(loaded):
+                # np.isin(active, loaded) for the sorted active indices, without its sort.
+                where = np.minimum(np.searchsorted(active, loaded), len(active) - 1)
+                near[where[active[where] == loaded]] = True
             for i in np.flatnonzero(near):
                 key = (int(active[i]), o)
                 keys.append(key)
