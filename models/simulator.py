@@ -67,6 +67,10 @@ _MAX_JOINT_STEP = 0.2
 #: Directions of the friction polygon of sticking contacts in the tangent plane [rad]: 16
 #: sides (within 2 % of the circle); sliding contacts use the exact bound along the slip.
 _POLYGON = np.arange(8) / 8 * np.pi
+#: Rows of the friction polygon in the (t1, t2) plane, each direction and its opposite in turn.
+_POLYGON_ROWS = np.array(
+    [sign * np.array([np.cos(a), np.sin(a)]) for a in _POLYGON for sign in (1.0, -1.0)]
+)
 #: Converged when the last step moved no joint by more than this [rad] and no contact force
 #: by more than this share of the largest.
 _STEP_TOLERANCE = 1e-8
@@ -880,11 +884,10 @@ class ContactSimulator:
                 compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
                 P[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
                 continue
-            for angle in _POLYGON:
-                row = np.zeros(3 * m)
-                row[3 * j + 1], row[3 * j + 2] = np.cos(angle), np.sin(angle)
-                rows += [row, -row]
-                bounds += [mu * lam_hat[j]] * 2
+            block = np.zeros((len(_POLYGON_ROWS), 3 * m))
+            block[:, 3 * j + 1 : 3 * j + 3] = _POLYGON_ROWS
+            rows.append(block)
+            bounds.append(np.full(len(_POLYGON_ROWS), mu * lam_hat[j]))
         import qpsolvers
 
         states = directions.setdefault("states", {})
@@ -896,8 +899,8 @@ class ContactSimulator:
         solution = None
         if keys and all(key in states for key in keys):
             solution = self._state_solution(keys, states, A, linear, compliance, offset)
-        G_qp = np.array(rows) if rows else None
-        h_qp = np.array(bounds) if rows else None
+        G_qp = np.vstack(rows) if rows else None
+        h_qp = np.concatenate(bounds) if rows else None
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
             if solution is not None:
                 break
