@@ -495,7 +495,8 @@ class ContactSimulator:
         motion since the previous call, so that slip is relative to the obstacle.
         """
         points = self._to_world(configuration.positions(self._samples), setup)
-        anchors = {}
+        anchors: dict = {}
+        active = setup.active.tolist()
         for o, obstacle in enumerate(self.environment.obstacles):
             if memory is None:
                 moved = points
@@ -503,8 +504,7 @@ class ContactSimulator:
                 reference0, rotation0 = memory.poses[o]
                 turn = obstacle.rotation @ rotation0.T
                 moved = (points - reference0) @ turn.T + obstacle.reference_point
-            for i in setup.active:
-                anchors[(int(i), o)] = moved[i]
+            anchors.update(zip([(i, o) for i in active], moved[setup.active]))
             if memory is not None:
                 for key, point in memory.anchors.items():
                     if key[1] == o:
@@ -973,7 +973,10 @@ class ContactSimulator:
                 E[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
                 h[3 * j + 2] = -linear[3 * j + 2]
         try:
-            if np.linalg.cond(E) > 1e12:
+            # np.linalg.cond(E) > 1e12 without its generic-norm overhead: the same SVD ratio.
+            values = np.linalg.svd(E, compute_uv=False)
+            largest, smallest = float(values[0]), float(values[-1])
+            if smallest == 0.0 or largest / smallest > 1e12:
                 return None
             f = np.linalg.solve(E, h)
         except np.linalg.LinAlgError:
