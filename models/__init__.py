@@ -8,6 +8,18 @@ Example:
 """
 
 from . import presets, scenarios, sensors
+from .calibration import (
+    FrictionEstimate,
+    LoadDeflectionTrial,
+    MotorConstantEstimate,
+    StiffnessEstimate,
+    TrackerRegistration,
+    fit_channel_friction,
+    fit_motor_constant,
+    fit_section_stiffness,
+    register_tracker,
+    wrap_angle,
+)
 from .catheter import Catheter, Section, Tendon
 from .chain import PRBChain
 from .configuration import Configuration
@@ -25,6 +37,16 @@ from .tendons import tendon_lengths
 from .tissue import Tissue
 
 __all__ = [
+    "FrictionEstimate",
+    "LoadDeflectionTrial",
+    "MotorConstantEstimate",
+    "StiffnessEstimate",
+    "TrackerRegistration",
+    "fit_channel_friction",
+    "fit_motor_constant",
+    "fit_section_stiffness",
+    "register_tracker",
+    "wrap_angle",
     "Catheter",
     "Configuration",
     "ContactSimulator",
