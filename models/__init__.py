@@ -7,7 +7,7 @@ Example:
     >>> eq.tip_position  # doctest: +SKIP
 """
 
-from . import presets, scenarios, sensors
+from . import presets, recording, scenarios, sensors
 from .calibration import (
     FrictionEstimate,
     LoadDeflectionTrial,
@@ -77,6 +77,7 @@ __all__ = [
     "Vessel",
     "joint_strain",
     "presets",
+    "recording",
     "scenarios",
     "sensors",
     "tendon_lengths",
