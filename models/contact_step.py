@@ -1,0 +1,460 @@
+r"""The contact laws of one Newton step of the contact simulation, as a small convex QP.
+
+:class:`ContactStep` holds what the step needs of the simulator's set-up (environment, chain,
+sample points, scales) and turns the linearized statics of an iterate into the next contact
+forces and joint step (:meth:`ContactStep.contact_step`), measures how well the contact laws
+hold (:meth:`ContactStep.metrics`) and tests a converged state's stability
+(:meth:`ContactStep.unstable`). The formulation is in :mod:`models.simulator`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg.lapack
+
+from .chain import PRBChain
+from .environment import Environment
+from .obstacles import Plane
+from .tangent import DENSE_LIMIT
+
+__all__ = ["ContactStep"]
+
+#: Directions of the friction polygon of sticking contacts in the tangent plane [rad]: 16
+#: sides (within 2 % of the circle); sliding contacts use the exact bound along the slip.
+_POLYGON = np.arange(8) / 8 * np.pi
+#: Rows of the friction polygon in the (t1, t2) plane, each direction and its opposite in turn.
+_POLYGON_ROWS = np.array(
+    [sign * np.array([np.cos(a), np.sin(a)]) for a in _POLYGON for sign in (1.0, -1.0)]
+)
+#: Compliance added to the contact QP, relative to its largest diagonal entry [-].
+_REGULARIZATION = 1e-7
+
+
+def _norm(v: np.ndarray) -> float:
+    """Length of a 3-vector (math.hypot: a tenth of np.linalg.norm's call overhead)."""
+    return math.hypot(v[0], v[1], v[2])
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors without np.cross's per-call axis handling."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def _indefinite(matrix: np.ndarray) -> bool:
+    """Whether a symmetric matrix has an eigenvalue below -1e-9 of its largest."""
+    values = np.linalg.eigvalsh(matrix)
+    return bool(values[0] < -1e-9 * max(abs(values[-1]), 1e-300))
+
+
+class ContactStep:
+    """The contact laws of one iteration (see the module docstring).
+
+    Args:
+        environment: The obstacles.
+        chain: The simulator's chain (of the longest free length).
+        samples: Chain arc lengths of the candidate contact points [m].
+        radius: Outer radius of the catheter [m].
+        force_scale: Force below which (times 1e-12) a contact force is rounding [N].
+        qp_solver: qpsolvers backend of the contact QP.
+    """
+
+    def __init__(
+        self,
+        environment: Environment,
+        chain: PRBChain,
+        samples: np.ndarray,
+        radius: float,
+        force_scale: float,
+        qp_solver: str,
+    ) -> None:
+        self.environment = environment
+        self.chain = chain
+        self.catheter = chain.catheter
+        self.samples = samples
+        self.radius = radius
+        self.force_scale = force_scale
+        self.qp_solver = qp_solver
+
+    def metrics(self, keys, geometry, forces) -> tuple[float, float]:  # noqa: ANN001
+        """Complementarity [m] and friction-cone [N] violations of the current iterate.
+
+        Complementarity: for rigid obstacles the penetration, and the gap of a pushing contact
+        weighted by its share of the largest normal force (force times gap over the force
+        scale); for compliant ones the mismatch of the normal force and the tissue law,
+        expressed as an indentation. Cone: how far a friction force exceeds mu times its
+        normal force.
+        """
+        normal_forces = {
+            key: float(geometry[key][2] @ forces.get(key, np.zeros(3))) for key in keys
+        }
+        scale = max([abs(f) for f in normal_forces.values()] + [self.force_scale])
+        complementarity = cone = 0.0
+        for key in keys:
+            _, gap, normal = geometry[key]
+            obstacle = self.environment.obstacles[key[1]]
+            force = forces.get(key, np.zeros(3))
+            normal_force = normal_forces[key]
+            tangential = _norm(force - normal_force * normal)
+            if obstacle.tissue is None:
+                violation = max(-gap, max(normal_force, 0.0) * max(gap, 0.0) / scale)
+            else:
+                depth = np.array([max(-gap, 0.0)])
+                law = float(obstacle.tissue.force(depth)[0])
+                stiffness = float(obstacle.tissue.stiffness(np.maximum(depth, 1e-12))[0])
+                violation = abs(normal_force - law) / stiffness
+            complementarity = max(complementarity, violation, -normal_force / scale * 1e-3)
+            cone = max(cone, tangential - obstacle.friction_coefficient * max(normal_force, 0.0))
+        return complementarity, cone
+
+    def tangent_basis(self, key, normal, force, point, anchors, directions) -> tuple:  # noqa: ANN001
+        """Two tangents at a contact, the first along its friction force (or slip) if any.
+
+        The first tangent is half-way between the last one used and the current friction
+        direction: the polygon's edge follows the friction direction without flipping between
+        two of its vertices (a two-cycle of the fixed point when the catheter is much stiffer
+        in one tangent direction than in the other).
+        """
+        direction = force - (normal @ force) * normal
+        if _norm(direction) <= 1e-12 * max((_norm(force)), 1e-300):
+            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            direction = slip - (normal @ slip) * normal
+        if _norm(direction) <= 1e-15:
+            axis = np.eye(3)[int(np.argmin(np.abs(normal)))]
+            direction = axis - (normal @ axis) * normal
+        direction = direction / _norm(direction)
+        last = directions.get(key)
+        if last is not None:
+            blend = last + direction - ((last + direction) @ normal) * normal
+            if _norm(blend) > 1e-12:
+                direction = blend / _norm(blend)
+        directions[key] = direction
+        return direction, _cross3(normal, direction)
+
+    def contact_step(
+        self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
+    ):  # noqa: ANN001, ANN202, PLR0913
+        """One Newton step with the contact QP: joint step (free coordinates) and new forces."""
+        free = setup.first_coordinate
+        m = len(keys)
+        if m == 0:
+            return -factor.solve(residual), {}
+        s = np.array([self.samples[k[0]] for k in keys])
+        jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
+        jac = np.einsum("ij,mjk->mik", setup.rotation, jac)  # world
+        frames = np.empty((m, 3, 3))  # rows: normal, t1, t2 (world)
+        current = np.zeros(3 * m)
+        slack = np.zeros(3 * m)  # w0: gap and slip since the stick point
+        lam_hat = np.zeros(m)
+        sliding = directions.setdefault("sliding", {})
+        for j, key in enumerate(keys):
+            point, gap, normal = geometry[key]
+            force = forces.get(key, np.zeros(3))
+            if key in sliding:  # the friction direction found at the last iteration
+                t1 = sliding[key] - (sliding[key] @ normal) * normal
+                t1 /= _norm(t1)
+                t2 = _cross3(normal, t1)
+            else:
+                t1, t2 = self.tangent_basis(key, normal, force, point, anchors, directions)
+            frames[j] = (normal, t1, t2)
+            current[3 * j : 3 * j + 3] = frames[j] @ force
+            lam_hat[j] = max(current[3 * j], 0.0)
+            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            slack[3 * j : 3 * j + 3] = (gap, t1 @ slip, t2 @ slip)
+        G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
+        X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual)
+        A = G @ X
+        A_sym = 0.5 * (A + A.T)
+        if _indefinite(A_sym):
+            # Pressed hard by its walls, the catheter's free stiffness may be indefinite though
+            # the contacts hold it: add a spring along each pushing rigid contact's normal, on
+            # both sides of the linearized equilibrium (zero once those contacts stay on
+            # their walls, so the converged state is unchanged), until the force-space QP is
+            # convex again.
+            X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual, True)
+            A = G @ X
+            A_sym = 0.5 * (A + A.T)
+            if _indefinite(A_sym):
+                return None
+        b = slack - A @ current - G @ y + (A - A_sym) @ current
+        # A proximal term eps |f - f_current|^2 / 2 keeps the QP strictly convex (candidates on
+        # one rigid link make A singular, and active-set solvers turn inexact on singular
+        # problems) without biasing the converged forces (f = f_current there).
+        eps = _REGULARIZATION * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300))
+        P = A_sym + eps * np.eye(3 * m)
+        b = b - eps * current
+        lower = np.full(3 * m, -np.inf)
+        upper = np.full(3 * m, np.inf)
+        rows, bounds = [], []
+        # The contact laws' own terms, kept for the active-set solve: tissue compliance and
+        # offset on the normal, the sliding direction's rotation compliance on t2.
+        compliance = np.zeros(3 * m)
+        offset = np.zeros(3 * m)
+        for j, key in enumerate(keys):
+            obstacle = self.environment.obstacles[key[1]]
+            lower[3 * j] = 0.0
+            if obstacle.tissue is not None:
+                gap = geometry[key][1]
+                depth = max(-gap, 0.0)
+                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
+                law = float(obstacle.tissue.force(np.array([depth]))[0])
+                compliance[3 * j] = 1.0 / stiffness
+                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
+                P[3 * j, 3 * j] += compliance[3 * j]
+                b[3 * j] += offset[3 * j]
+            mu = obstacle.friction_coefficient
+            if mu == 0.0 or lam_hat[j] <= 0.0:
+                # No friction without a normal force (Tresca bound of the last iterate).
+                lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
+                continue
+            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
+            if key in sliding and slip_norm > 0.0:
+                # Sliding: friction -mu lambda s/|s| against the slip s, linearized: up to
+                # mu lambda along the last direction, and across it the rotation of that
+                # direction, f_t2 = -mu lambda w_t2 / |s| (a compliance |s| / (mu lambda)).
+                # A polygon edge would instead let it lean sideways by up to tan(pi/16).
+                lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
+                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
+                P[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
+                continue
+            block = np.zeros((len(_POLYGON_ROWS), 3 * m))
+            block[:, 3 * j + 1 : 3 * j + 3] = _POLYGON_ROWS
+            rows.append(block)
+            bounds.append(np.full(len(_POLYGON_ROWS), mu * lam_hat[j]))
+        import qpsolvers
+
+        states = directions.setdefault("states", {})
+        # Once every contact's state (off, sticking, sliding) held over an iteration, solve the
+        # contact laws as equations in that state: exact Coulomb friction without the Tresca
+        # bound's lag, so Newton converges quadratically; if the answer leaves the state
+        # (a contact pulls, a sticking force leaves the cone, a gap closes), the QP decides.
+        linear = slack - A @ current - G @ y
+        solution = None
+        if keys and all(key in states for key in keys):
+            solution = self.state_solution(keys, states, A, linear, compliance, offset)
+        G_qp = np.vstack(rows) if rows else None
+        h_qp = np.concatenate(bounds) if rows else None
+        for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
+            if solution is not None:
+                break
+            if solver not in qpsolvers.available_solvers:
+                continue
+            try:
+                solution = qpsolvers.solve_qp(P, b, G_qp, h_qp, lb=lower, ub=upper, solver=solver)
+            except Exception:  # noqa: BLE001 - a backend's own error is a failed QP here
+                solution = None
+            if solution is not None and np.all(np.isfinite(solution)):
+                break
+        if solution is None or not np.all(np.isfinite(solution)):
+            return None
+        dq = X @ (solution - current) - y
+        slips = (slack + A @ (solution - current) - G @ y).reshape(m, 3)  # w after the step
+        new = {}
+        floor = 1e-12 * max(float(np.max(solution[0::3], initial=0.0)), self.force_scale)
+        for j, key in enumerate(keys):
+            local = solution[3 * j : 3 * j + 3]
+            # A normal force at rounding level (of the QP) is no contact.
+            if local[0] > floor:
+                new[key] = frames[j].T @ local
+            # Stick or slide at the next iteration: a friction force on the bound with a slip
+            # slides, along the slip's opposite; anything else sticks.
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            slip = frames[j, 1:].T @ slips[j, 1:]
+            tangential = float(np.hypot(local[1], local[2]))
+            bound = mu * max(lam_hat[j], local[0])
+            on_bound = mu > 0 and tangential >= bound * (1 - 1e-9) and local[0] > floor
+            if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
+                sliding[key] = -slip / _norm(slip)
+            else:
+                sliding.pop(key, None)
+            if local[0] <= floor:
+                states[key] = "off"
+            else:
+                states[key] = "slide" if key in sliding else "stick"
+        return dq, new
+
+    def state_solution(self, keys, states, A, linear, compliance, offset):  # noqa: ANN001, ANN202, PLR0913
+        """Contact forces from the contact laws as equations in the given states, or None.
+
+        Rows per contact (its frame: normal, t1, t2, t1 along a sliding friction force):
+        off, f = 0; sticking, w = 0 (no gap, no slip; a tissue's law on the normal); sliding,
+        w_n = 0, f_t1 = mu lambda and w_t2 + c f_t2 = 0. ``w = A f + linear`` is the
+        linearized gap and slip after the step. None when the system is singular or its
+        answer leaves the states.
+        """
+        m = len(keys)
+        E = np.zeros((3 * m, 3 * m))
+        h = np.zeros(3 * m)
+        for j, key in enumerate(keys):
+            r = slice(3 * j, 3 * j + 3)
+            state = states[key]
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            if state == "off":
+                E[r, r] = np.eye(3)
+                continue
+            E[3 * j] = A[3 * j]
+            E[3 * j, 3 * j] += compliance[3 * j]
+            h[3 * j] = -linear[3 * j] - offset[3 * j]
+            if mu == 0.0:
+                E[3 * j + 1, 3 * j + 1] = E[3 * j + 2, 3 * j + 2] = 1.0
+            elif state == "stick":
+                E[3 * j + 1 : 3 * j + 3] = A[3 * j + 1 : 3 * j + 3]
+                h[3 * j + 1 : 3 * j + 3] = -linear[3 * j + 1 : 3 * j + 3]
+            else:
+                E[3 * j + 1, 3 * j + 1], E[3 * j + 1, 3 * j] = 1.0, -mu
+                E[3 * j + 2] = A[3 * j + 2]
+                E[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
+                h[3 * j + 2] = -linear[3 * j + 2]
+        try:
+            # np.linalg.cond(E) > 1e12 without its generic-norm overhead: the same SVD ratio.
+            values = np.linalg.svd(E, compute_uv=False)
+            largest, smallest = float(values[0]), float(values[-1])
+            if smallest == 0.0 or largest / smallest > 1e12:
+                return None
+            f = np.linalg.solve(E, h)
+        except np.linalg.LinAlgError:
+            return None
+        w = A @ f + linear
+        scale = max(float(np.max(np.abs(f[0::3]), initial=0.0)), self.force_scale)
+        for j, key in enumerate(keys):
+            mu = self.environment.obstacles[key[1]].friction_coefficient
+            normal, t1, t2 = f[3 * j : 3 * j + 3]
+            if states[key] == "off":
+                if w[3 * j] < -1e-12 * self.catheter.length:
+                    return None  # it would close on the wall
+                continue
+            if normal < -1e-12 * scale:
+                return None  # it would pull
+            if states[key] == "stick" and math.hypot(t1, t2) > mu * normal:
+                return None  # it would leave the cone
+            if states[key] == "slide" and w[3 * j + 1] > 1e-12 * self.catheter.length:
+                return None  # it would slip along its friction, not against it
+        return f
+
+    def unstable(self, configuration, evaluation, keys, geometry, forces, setup) -> str:  # noqa: ANN001, PLR0913
+        """Why a converged state is not a stable equilibrium, or "" if it is.
+
+        Stable: the stiffness, with the contact forces turning with the obstacles' normals and
+        the tissues' springs, is positive definite on the motions that keep every pushing
+        rigid contact on its wall (the null space of their normal rows). Dense up to
+        :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
+        whole stiffness is positive definite.
+        """
+        chain = self.chain
+        free = setup.first_coordinate
+        assert evaluation.tangent is not None
+        tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
+        pushing = [k for k in keys if k in forces and geometry[k][2] @ forces[k] > 0.0]
+        if tangent.size > DENSE_LIMIT or not pushing:
+            try:
+                _, stable = tangent.factor_checked()
+            except np.linalg.LinAlgError:
+                stable = False
+            return "" if stable else "the catheter is unstable under these loads (buckling)"
+        H = tangent.dense()
+        H = 0.5 * (H + H.T)
+        rigid_rows = []
+        if pushing:
+            s = np.array([self.samples[k[0]] for k in pushing])
+            jac = configuration.position_jacobians(s)[:, :, free:]
+            jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
+            lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
+            M = self.curvature_stiffness(pushing, geometry, lam)
+            J = jac.reshape(3 * len(pushing), -1)
+            if M is not None:
+                H = H - J.T @ M @ J
+            for j, key in enumerate(pushing):
+                normal = geometry[key][2]
+                obstacle = self.environment.obstacles[key[1]]
+                force = forces[key]
+                normal_force = float(normal @ force)
+                tangential = _norm(force - normal_force * normal)
+                sticking = tangential < obstacle.friction_coefficient * normal_force * (1 - 1e-6)
+                if obstacle.tissue is None:
+                    rigid_rows.append(normal @ jac[j])
+                if sticking:
+                    # A sticking contact holds the point in its tangent plane too.
+                    basis = np.linalg.svd(normal[None])[2][1:]  # two tangents
+                    rigid_rows.extend(basis @ jac[j])
+                if obstacle.tissue is not None:
+                    depth = np.array([max(-geometry[key][1], 1e-12)])
+                    spring = float(obstacle.tissue.stiffness(depth)[0])
+                    row = normal @ jac[j]
+                    H = H + spring * np.outer(row, row)
+        if rigid_rows:
+            N = np.array(rigid_rows)
+            _, values, vt = np.linalg.svd(N)
+            rank = int(np.sum(values > 1e-10 * max(values[0], 1e-300)))
+            Z = vt[rank:].T  # the motions that keep the held points where they are
+            H = Z.T @ H @ Z
+        if H.size == 0:
+            return ""
+        # Positive definite within rounding: Cholesky of H plus 1e-12 of its scale.
+        scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
+        _, info = scipy.linalg.lapack.dpotrf(H + 1e-12 * scale * np.eye(len(H)), lower=1)
+        if info != 0:
+            return "the catheter is unstable under these loads (buckling against its contacts)"
+        return ""
+
+    def solves(self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False):  # noqa: ANN001, ANN202, PLR0913, FBT002
+        r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
+
+        A normal force :math:`\lambda n(x)` turns with the obstacle's normal as its point
+        moves: :math:`H_c = H - J^T M J`, :math:`M = \mathrm{diag}(\lambda_c\,
+        \partial n / \partial x)`, whose inverse follows from :math:`H`'s factorization by the
+        push-through identity :math:`H_c^{-1} = H^{-1} + H^{-1} J^T (I - M S)^{-1} M J H^{-1}`,
+        :math:`S = J H^{-1} J^T` (small: three rows per contact). Without it, Newton diverges
+        when the catheter presses on a curved wall harder than its own lateral stiffness (the
+        tip pushed into a vessel's bend).
+        """
+        m = len(keys)
+        J = jac.reshape(3 * m, -1)
+        XJ = factor.solve(J.T)
+        y = factor.solve(residual)
+        M = self.curvature_stiffness(keys, geometry, lam_hat)
+        if augment:
+            # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
+            M = np.zeros((3 * m, 3 * m)) if M is None else M
+            rho = 1e3 * self.force_scale / self.catheter.length  # [N/m]
+            spring = np.zeros(3 * m)
+            for j, key in enumerate(keys):
+                if lam_hat[j] > 0.0 and self.environment.obstacles[key[1]].tissue is None:
+                    normal = geometry[key][2]
+                    M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] -= rho * np.outer(normal, normal)
+                    spring[3 * j : 3 * j + 3] = rho * geometry[key][1] * normal
+            y = factor.solve(residual + J.T @ spring)
+        F = np.zeros((3 * m, 3 * m))
+        for j in range(m):
+            F[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = frames[j]
+        if M is None:
+            return XJ @ F.T, y
+        S = J @ XJ
+        W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
+        X = XJ @ W @ F.T
+        y = y + XJ @ (W @ (M @ (J @ y)))
+        return X, y
+
+    def curvature_stiffness(self, keys, geometry, lam_hat):  # noqa: ANN001, ANN202
+        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None."""
+        m = len(keys)
+        pushing = [j for j in range(m) if lam_hat[j] > 0.0]
+        if not pushing:
+            return None
+        step = 1e-6 * self.chain.catheter.length  # [m]: dn/dx to ~1e-6 relative, smooth walls
+        M = np.zeros((3 * m, 3 * m))
+        for o in {keys[j][1] for j in pushing}:
+            if isinstance(self.environment.obstacles[o], Plane):
+                continue  # a plane's normal does not turn
+            rows = [j for j in pushing if keys[j][1] == o]
+            points = np.array([geometry[keys[j]][0] for j in rows])
+            offsets = np.concatenate([step * np.eye(3), -step * np.eye(3)])
+            probes = (points[:, None, :] + offsets[None]).reshape(-1, 3)
+            normals = self.environment.obstacles[o].query(probes).normal.reshape(len(rows), 6, 3)
+            gradient = (normals[:, :3] - normals[:, 3:]) / (2 * step)  # [c, k, i] = dn_i/dx_k
+            for c, j in enumerate(rows):
+                D = gradient[c].T
+                M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)
+        return M
