@@ -424,7 +424,7 @@ class Recording:
         item = self._dataset(name)
         self._shape(name, item, (frames, m))
         kind = "force" if has_t else "current"
-        scale = self._scale(name, item, kind)
+        scale: float | np.ndarray = self._scale(name, item, kind)
         relative = self._std(name, item, [(m,)], "relative_std")
         if has_i:
             # Tension from current (Yaftian et al.): T = K_t i / r, per motor.
@@ -856,7 +856,7 @@ def simulate_recording(
                     f"scenario: inserts the catheter by {state.insertion:g} m at {time:g} s; a "
                     "recording holds the catheter's fixed length"
                 )
-            r = read_state(state, s, s_fbg, rng=rng, **options)
+            r = read_state(state, s, s_fbg, rng=rng, **options)  # type: ignore[arg-type]  # floats
             out.append(
                 time,
                 r.tensions,
