@@ -4,6 +4,7 @@ The Meshcat viewer lives in :mod:`observer.viz` and is imported on first use, so
 ``import observer`` works without the ``viz`` extra.
 """
 
+from .camera import CameraShape, ImageFrame, extract_centerline, render_catheter_image
 from .contact_observer import Contact, ContactEstimate, ContactObserver, EstimateStatus, Surface
 from .exceptions import InputError, MissingDependencyError, ObserverError
 from .measurement import ShapeMeasurement
@@ -11,6 +12,10 @@ from .qp import QPSolver
 from .settings import ObserverSettings
 
 __all__ = [
+    "CameraShape",
+    "ImageFrame",
+    "extract_centerline",
+    "render_catheter_image",
     "Contact",
     "ContactEstimate",
     "ContactObserver",
