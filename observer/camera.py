@@ -244,8 +244,8 @@ def _skeleton_path(skimage, mask: np.ndarray, frame: ImageFrame) -> np.ndarray: 
     # Extend the image beyond its borders by repetition, so that a catheter leaving the
     # image through an edge (at its base) keeps a straight skeleton through it instead of the
     # fork that skeletonize draws at a cut end.
-    pad = int(max(4, np.count_nonzero(mask[0]), np.count_nonzero(mask[-1])))
-    pad = int(max(pad, np.count_nonzero(mask[:, 0]), np.count_nonzero(mask[:, -1]))) + 2
+    borders = (mask[0], mask[-1], mask[:, 0], mask[:, -1])
+    pad = max(4, *(int(np.count_nonzero(border)) for border in borders)) + 2
     from scipy.ndimage import distance_transform_edt
 
     padded = np.pad(mask, pad, mode="edge")
@@ -345,7 +345,8 @@ def render_catheter_image(  # noqa: PLR0913
     along = np.concatenate([[0.0], np.cumsum(steps)])
     fine = np.linspace(0.0, along[-1], max(2, int(np.ceil(along[-1] / 0.1)) + 1))
     samples = np.stack([np.interp(fine, along, points[:, k]) for k in range(2)], axis=1)
-    grid = np.stack(np.mgrid[0:height, 0:width], axis=-1).reshape(-1, 2).astype(float)
+    rows, cols = np.mgrid[0:height, 0:width]
+    grid = np.stack([rows.ravel(), cols.ravel()], axis=1).astype(float)
     distance = cKDTree(samples).query(grid)[0].reshape(height, width)
     coverage = np.clip(radius + 0.5 - distance, 0.0, 1.0)
     image = 0.8 - 0.6 * coverage
