@@ -4,7 +4,10 @@ Builds Yaftian's catheter (``models.presets.yaftian``), sweeps the tendon tensio
 1.5 N in free space and with a 0.2 N tip load, and prints the tip positions. For the loaded
 shapes, simulated sensors read 32 positions (0.1 mm), 32 FBG curvatures (0.05 1/m) and the
 tensions (1 %), and the contact observer estimates where the contact is and its force,
-location unknown. Writes the chain's URDF. ``--meshcat`` opens the live viewer (needs the
+location unknown. Then the contact simulation presses the tip on a rigid wall by a tension
+ramp (``models.ContactSimulator``: the wall's force is found, not given), simulated sensors read
+the simulated shape, and the observer estimates the wall's force from them, against the
+simulated truth. Writes the chain's URDF. ``--meshcat`` opens the live viewer (needs the
 ``viz`` extra).
 
 Run ``catheter-demo --help`` for the options.
@@ -19,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from models import PointLoad, StaticsSolver, presets, sensors
+from models import ContactSimulator, Environment, Plane, PointLoad, StaticsSolver, presets, sensors
 
 from .contact_observer import ContactObserver
 from .exceptions import MissingDependencyError
 from .measurement import ShapeMeasurement
 
-__all__ = ["main", "statics_sweep"]
+__all__ = ["main", "statics_sweep", "wall_sweep"]
 
 
 def statics_sweep(
@@ -89,6 +92,65 @@ def statics_sweep(
     return rows
 
 
+def wall_sweep(n_links: int = 50, wall_distance: float = 3e-3) -> list[dict[str, float]]:
+    """The tip pressed on a rigid wall by a tension ramp, simulated, then estimated.
+
+    Args:
+        n_links: Links of the simulator's and the observer's chains.
+        wall_distance: Lateral distance of the wall from the straight catheter's surface [m].
+
+    Returns:
+        One row per tension: the simulated contact force and tip, and the observer's estimate
+        of the wall's force from simulated positions, FBG and tensions [N], [mm], [ms].
+    """
+    catheter = presets.yaftian()
+    radius = 0.5 * catheter.outer_diameter
+    wall = Plane(point=[wall_distance + radius, 0.0, 0.0], normal=[-1.0, 0.0, 0.0])
+    simulator = ContactSimulator(catheter, Environment([wall]), n_links=n_links)
+    observer = ContactObserver(catheter, n_links=n_links, max_contacts=2)
+    rng = np.random.default_rng(1)
+    s = np.linspace(catheter.length / 32, catheter.length, 32)
+    s_fbg = np.linspace(catheter.length / 64, catheter.length * (1 - 1 / 64), 32)
+    rows = []
+    for tension in np.linspace(0.0, 3.0, 13):
+        state = simulator.solve([tension, 0.0])
+        readings = sensors.read_state(state, s, s_fbg, rng=rng)
+        shape = ShapeMeasurement(**readings.shape_measurement(tip=False))
+        estimate = observer.estimate(readings.tensions, shape)
+        truth = state.total_contact_force
+        found = np.sum([c.force for c in estimate.contacts], axis=0) if estimate.contacts else 0
+        rows.append(
+            {
+                "tension": float(tension),
+                "tip_x": 1e3 * state.equilibrium.tip_position[0],
+                "true_x": float(truth[0]),
+                "estimated_x": float(np.asarray(found + np.zeros(3))[0]),
+                "status": estimate.status.value,
+                "contacts": len(estimate.contacts),
+                "simulate_ms": 1e3 * state.solve_time,
+                "estimate_ms": 1e3 * estimate.solve_time,
+            }
+        )
+    return rows
+
+
+def _print_wall_table(rows: list[dict[str, float]]) -> None:
+    print("\nContact simulation: the tip pressed on a rigid wall 3 mm away by the tension ramp;")
+    print("the observer estimates the wall's force from simulated positions + FBG + tensions")
+    header = (
+        f"{'T [N]':>6} | {'tip x [mm]':>10} | {'true f_x [N]':>12} {'est. f_x [N]':>12} "
+        f"{'status':>10} | {'simulate, est. [ms]':>19}"
+    )
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        print(
+            f"{row['tension']:6.2f} | {row['tip_x']:10.3f} | {row['true_x']:12.4f} "
+            f"{row['estimated_x']:12.4f} {row['status']:>10} | "
+            f"{row['simulate_ms']:8.1f} {row['estimate_ms']:10.1f}"
+        )
+
+
 def _print_table(rows: list[dict[str, float]], tip_load: float) -> None:
     print("Yaftian catheter (L = 40 mm, EI = 723.7 N*mm^2), tendon 1 pulled")
     print(
@@ -131,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     rows = statics_sweep(args.links, tip_load=args.tip_load)
     _print_table(rows, args.tip_load)
+    _print_wall_table(wall_sweep(args.links))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     urdf = presets.yaftian().discretize(args.links).to_urdf(args.output_dir / "yaftian.urdf")
     print(f"\nURDF written to {urdf}; total {time.perf_counter() - start:.2f} s")

@@ -18,6 +18,7 @@ def test_demo_runs_and_writes_urdf(tmp_path, capsys):
     assert main(["--links", "20", "--output-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "tip load" in out and (tmp_path / "yaftian.urdf").is_file()
+    assert "rigid wall" in out  # the contact simulation part
 
 
 def test_demo_sweep_is_physical():
@@ -91,3 +92,19 @@ def test_demo_without_viz_extra_prints_one_line(tmp_path):
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and all(command in lines[0] for command in INSTALL_COMMANDS), lines
+
+
+def test_demo_wall_sweep_estimates_the_simulated_force():
+    # The simulator finds the wall's force; the observer, from noisy simulated sensors
+    # (0.1 mm, 0.05 1/m, 1 %), must agree with it: about 1 mN of lateral error is this sensor
+    # set's accuracy (README), 5 mN allows five of it.
+    from observer.demo import wall_sweep
+
+    rows = wall_sweep(n_links=30)
+    touching = [row for row in rows if row["true_x"] < 0.0]
+    free = [row for row in rows if row["true_x"] == 0.0]
+    assert touching and free
+    assert all(row["status"] == "no_contact" for row in free)
+    for row in touching:
+        assert row["status"] == "ok"
+        assert abs(row["estimated_x"] - row["true_x"]) < 5e-3, row
