@@ -233,61 +233,31 @@ class _Channel:
     std: float | np.ndarray
 
 
-class Recording:
-    """A recording file opened for reading; validated on opening, frames streamed.
+class _HDF5Reader:
+    """Opening and validation helpers shared by the readers of HDF5 layouts (this module, trials).
 
-    Args:
-        path: The HDF5 file.
-
-    Attributes:
-        path: The file.
-        catheter: The catheter of the recording (from the ``catheter`` attribute).
-        n_frames: Number of frames F.
-        n_tendons: Number of tendons m.
-        times: Frame times, (F,) [s], strictly increasing.
-        arc_lengths: Tracked points, (N,) [m], or ``None``.
-        curvature_arc_lengths: FBG gratings, (M,) [m], or ``None``.
-        tension_source: ``"tensions"`` or ``"motor_current"``.
-
-    Raises:
-        RecordingError: If the file is missing, not HDF5 or truncated, an attribute or dataset
-            is missing or has a wrong shape, a unit is unknown, the times are not finite and
-            strictly increasing, or the catheter YAML does not validate.
+    Errors are ``_error_type`` with the file name first; ``_open`` sets ``_file`` and ``_where``.
     """
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    _error_type: type[ParameterError] = ParameterError
+
+    def _open(self, path: str | os.PathLike) -> None:
         h5py = _h5py()
         if not isinstance(path, str | os.PathLike):
-            raise RecordingError(f"path: expected a file path, got {type(path).__name__}")
+            raise self._error_type(f"path: expected a file path, got {type(path).__name__}")
         self.path = Path(path)
         self._where = brief_text(str(self.path), 300)
         if not self.path.is_file():
-            raise RecordingError(f"{self._where}: no such file")
+            raise self._error_type(f"{self._where}: no such file")
         try:
             self._file = h5py.File(self.path, "r")
         except OSError as error:
-            raise RecordingError(
+            raise self._error_type(
                 f"{self._where}: not a readable HDF5 file (truncated or another format: {error})"
             ) from None
-        try:
-            self._validate()
-        except Exception:
-            self._file.close()
-            raise
 
-    # -- context manager
-    def __enter__(self) -> Recording:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the file."""
-        self._file.close()
-
-    def _error(self, message: str) -> RecordingError:
-        return RecordingError(f"{self._where}: {message}")
+    def _error(self, message: str) -> ParameterError:
+        return self._error_type(f"{self._where}: {message}")
 
     def _dataset(self, name: str, required: bool = True) -> Any:
         h5py = _h5py()
@@ -351,6 +321,50 @@ class Recording:
         if np.any(np.isnan(std)) or np.any(std <= 0.0):
             raise self._error(f"{name}.attrs[{attribute!r}]: expected values > 0, got {std}")
         return float(std) if std.shape == () else std
+
+
+class Recording(_HDF5Reader):
+    """A recording file opened for reading; validated on opening, frames streamed.
+
+    Args:
+        path: The HDF5 file.
+
+    Attributes:
+        path: The file.
+        catheter: The catheter of the recording (from the ``catheter`` attribute).
+        n_frames: Number of frames F.
+        n_tendons: Number of tendons m.
+        times: Frame times, (F,) [s], strictly increasing.
+        arc_lengths: Tracked points, (N,) [m], or ``None``.
+        curvature_arc_lengths: FBG gratings, (M,) [m], or ``None``.
+        tension_source: ``"tensions"`` or ``"motor_current"``.
+
+    Raises:
+        RecordingError: If the file is missing, not HDF5 or truncated, an attribute or dataset
+            is missing or has a wrong shape, a unit is unknown, the times are not finite and
+            strictly increasing, or the catheter YAML does not validate.
+    """
+
+    _error_type = RecordingError
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self._open(path)
+        try:
+            self._validate()
+        except Exception:
+            self._file.close()
+            raise
+
+    # -- context manager
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._file.close()
 
     def _validate(self) -> None:
         attrs = self._file.attrs
