@@ -115,7 +115,14 @@ def wall_sweep(n_links: int = 50, wall_distance: float = 3e-3) -> list[dict[str,
     for tension in np.linspace(0.0, 3.0, 13):
         state = simulator.solve([tension, 0.0])
         readings = sensors.read_state(state, s, s_fbg, rng=rng)
-        shape = ShapeMeasurement(**readings.shape_measurement(tip=False))
+        shape = ShapeMeasurement(
+            arc_lengths=readings.arc_lengths,
+            positions=readings.positions,
+            position_std=readings.position_std,
+            curvature_arc_lengths=readings.curvature_arc_lengths,
+            curvatures=readings.curvatures,
+            curvature_std=readings.curvature_std,
+        )
         estimate = observer.estimate(readings.tensions, shape)
         truth = state.total_contact_force
         found = np.sum([c.force for c in estimate.contacts], axis=0) if estimate.contacts else 0
