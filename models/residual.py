@@ -131,8 +131,18 @@ class Assembler:
     def __init__(self, chain: PRBChain) -> None:
         self.chain = chain
 
-    def evaluate(self, q: np.ndarray, problem: Problem, tangent: bool) -> Evaluation:
-        """Residual at ``q`` and, if asked, the tangent as a structured matrix."""
+    def evaluate(
+        self,
+        q: np.ndarray,
+        problem: Problem,
+        tangent: bool,
+        kinematics: tuple[np.ndarray, LinkFrames] | None = None,
+    ) -> Evaluation:
+        """Residual at ``q`` and, if asked, the tangent as a structured matrix.
+
+        ``kinematics``: the joint axes (n_links, dof, 3) and link frames at ``q``, if the
+        caller has them already (:func:`models.kinematics.chain_frames`).
+        """
         chain = self.chain
         n, d = chain.n_links, chain.dof_per_joint
         psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
@@ -166,7 +176,7 @@ class Assembler:
                 lower_right.append(np.transpose(wrap, (1, 2, 0)))
         symmetric = tendons.wrap_gradients is None
         if len(problem.order):
-            axes, frames = chain_frames(chain, q)
+            axes, frames = chain_frames(chain, q) if kinematics is None else kinematics
             tau, generators = self._load_terms(axes, frames, problem, tangent)
             residual = residual - tau
             scale = max(scale, float(np.abs(tau).max()))

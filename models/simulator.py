@@ -521,7 +521,9 @@ class ContactSimulator:
             forces = self._reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
-            evaluation = self._statics.evaluate(q, problem, tangent=True)
+            jacobian = configuration.joint_jacobian
+            kinematics = (jacobian[3:].T.reshape(chain.n_links, -1, 3), configuration.frames)
+            evaluation = self._statics.evaluate(q, problem, tangent=True, kinematics=kinematics)
             residual = evaluation.residual[free:]
             limit = self._statics.tolerance * evaluation.scale + self._statics._floor
             metrics = self._contact.metrics(keys, geometry, forces)

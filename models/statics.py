@@ -145,9 +145,19 @@ class StaticsSolver:
         dense = None if evaluation.tangent is None else evaluation.tangent.dense()
         return evaluation.residual, dense
 
-    def evaluate(self, q: np.ndarray, problem: Problem, tangent: bool = True) -> Evaluation:
-        """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``."""
-        return self._assembler.evaluate(q, problem, tangent)
+    def evaluate(
+        self,
+        q: np.ndarray,
+        problem: Problem,
+        tangent: bool = True,
+        kinematics=None,  # noqa: ANN001
+    ) -> Evaluation:
+        """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
+
+        ``kinematics``: joint axes and link frames at ``q`` if at hand (see
+        :meth:`models.residual.Assembler.evaluate`).
+        """
+        return self._assembler.evaluate(q, problem, tangent, kinematics)
 
     def reset(self) -> None:
         """Forget the warm start."""
