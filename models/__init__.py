@@ -7,7 +7,7 @@ Example:
     >>> eq.tip_position  # doctest: +SKIP
 """
 
-from . import presets, recording, scenarios, sensors
+from . import presets, recording, scenarios, sensors, trials
 from .calibration import (
     FrictionEstimate,
     LoadDeflectionTrial,
@@ -81,5 +81,6 @@ __all__ = [
     "scenarios",
     "sensors",
     "tendon_lengths",
+    "trials",
     "tension_jacobian",
 ]

@@ -10,9 +10,13 @@ Subcommands (each with ``--help``):
   Dask cluster with ``--scheduler ADDRESS``.
 - ``catheter plot OUT.h5 -o forces.png``: forces with 2-sigma bands, places, statuses.
 - ``catheter view REC.h5 --html out.html``: the fitted shapes and forces replayed in Meshcat.
+- ``catheter calibrate TRIALS.h5 -o my_catheter.yaml``: every calibration of a trials file; the
+  catheter with the fitted stiffnesses as YAML, the other estimates (K_m, friction,
+  registration) in a JSON report next to it (``my_catheter.calibration.json``).
 - ``catheter urdf PRESET_OR_YAML out.urdf``: the URDF of a preset or a catheter YAML file.
 
-The recording format is described in ``docs/recording.md``.
+The recording format is described in ``docs/recording.md``, the trials format in
+``docs/trials.md``.
 """
 
 from __future__ import annotations
@@ -84,6 +88,18 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("recording", type=Path, help="an estimated recording (.h5)")
     view.add_argument("--html", type=Path, required=True, help="HTML file to write")
     view.add_argument("--fps", type=float, default=10.0, help="playback rate [frames/s]")
+
+    calibrate = commands.add_parser(
+        "calibrate", help="calibrate a catheter from a trials file (docs/trials.md)"
+    )
+    calibrate.add_argument("trials", type=Path, help="a trials file (.h5)")
+    calibrate.add_argument(
+        "-o", "--output", type=Path, required=True, help="calibrated catheter YAML to write"
+    )
+    calibrate.add_argument("--links", type=int, default=30, help="links of the fit's chain")
+    calibrate.add_argument(
+        "--torsion", action="store_true", help="also fit the torsional stiffness"
+    )
 
     urdf = commands.add_parser("urdf", help="write the URDF of a catheter")
     urdf.add_argument("catheter", help="a preset name or a catheter YAML file")
@@ -243,6 +259,99 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    import json
+
+    from models.trials import calibrate, read_trials
+
+    trials = read_trials(args.trials)
+    result = calibrate(trials, n_links=args.links, fit_torsion=args.torsion)
+    rows, report = _calibration_rows(result)
+    header = f"{'parameter':<34} {'estimate':>12} {'std':>12}  unit"
+    print(header)
+    print("-" * len(header))
+    for name, value, std, unit in rows:
+        print(f"{name:<34} {value:>12.5g} {std:>12.3g}  {unit}")
+    result.catheter.to_yaml(args.output)
+    report_path = args.output.with_name(args.output.stem + ".calibration.json")
+    report_path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    if result.stiffness is None:
+        print("no load_deflection/ trials: the catheter YAML keeps the nominal stiffnesses")
+    print(f"calibrated catheter written to {args.output}, report to {report_path}")
+    return 0
+
+
+def _calibration_rows(result: Any) -> tuple[list[tuple[str, float, float, str]], dict[str, Any]]:
+    """The table rows (name, value, std, unit) and the JSON report of a calibration."""
+    from scipy.spatial.transform import Rotation
+
+    rows: list[tuple[str, float, float, str]] = []
+    report: dict[str, Any] = {"units": "SI"}
+    if result.stiffness is not None:
+        st = result.stiffness
+        for k, (ei, std) in enumerate(
+            zip(st.bending_stiffness, st.bending_stiffness_std, strict=True)
+        ):
+            rows.append((f"sections[{k}].bending_stiffness", ei, std, "N*m^2"))
+        if st.torsional_stiffness_std is not None:
+            for k, (gj, std) in enumerate(
+                zip(st.torsional_stiffness, st.torsional_stiffness_std, strict=True)
+            ):
+                rows.append((f"sections[{k}].torsional_stiffness", gj, std, "N*m^2"))
+        report["stiffness"] = {
+            "bending_stiffness": st.bending_stiffness.tolist(),
+            "bending_stiffness_std": st.bending_stiffness_std.tolist(),
+            "torsional_stiffness": st.torsional_stiffness.tolist(),
+            "torsional_stiffness_std": None
+            if st.torsional_stiffness_std is None
+            else st.torsional_stiffness_std.tolist(),
+            "residual_rms": st.residual_rms,
+            "success": st.success,
+        }
+    if result.motor is not None:
+        mo = result.motor
+        rows.append(("motor_constant", mo.motor_constant, mo.motor_constant_std, "N*m/A"))
+        rows.append(("motor_offset", mo.offset, mo.offset_std, "N"))
+        report["motor"] = {
+            "motor_constant": mo.motor_constant,
+            "motor_constant_std": mo.motor_constant_std,
+            "offset": mo.offset,
+            "offset_std": mo.offset_std,
+            "residual_std": mo.residual_std,
+        }
+    if result.friction is not None:
+        fr = result.friction
+        rows.append(
+            ("friction_coefficient", fr.friction_coefficient, fr.friction_coefficient_std, "-")
+        )
+        report["friction"] = {
+            "friction_coefficient": fr.friction_coefficient,
+            "friction_coefficient_std": fr.friction_coefficient_std,
+            "log_gain": fr.log_gain,
+            "residual_std": fr.residual_std,
+        }
+    if result.registration is not None:
+        rg = result.registration
+        for i, axis in enumerate("xyz"):
+            rows.append(
+                (f"registration.translation.{axis}", rg.translation[i], rg.translation_std[i], "m")
+            )
+        # The rotation as a rotation vector; its std is that of a small base-frame rotation.
+        rotvec = Rotation.from_matrix(rg.rotation_tracker_to_base).as_rotvec()
+        for i, axis in enumerate("xyz"):
+            rows.append(
+                (f"registration.rotation_vector.{axis}", rotvec[i], rg.rotation_std[i], "rad")
+            )
+        report["registration"] = {
+            "rotation_tracker_to_base": rg.rotation_tracker_to_base.tolist(),
+            "translation": rg.translation.tolist(),
+            "rotation_std": rg.rotation_std.tolist(),
+            "translation_std": rg.translation_std.tolist(),
+            "residual_rms": rg.residual_rms,
+        }
+    return rows, report
+
+
 def _urdf(args: argparse.Namespace) -> int:
     from models import Catheter, presets
 
@@ -260,6 +369,7 @@ _COMMANDS = {
     "estimate": _estimate,
     "plot": _plot,
     "view": _view,
+    "calibrate": _calibrate,
     "urdf": _urdf,
 }
 
