@@ -525,22 +525,32 @@ class Recording(_HDF5Reader):
         item = self._file[name] if name else self._file
         return {key: _text(value) for key, value in item.attrs.items()}
 
-    def contact_track(self, group: str) -> ContactTrack:
-        """The contacts of ``truth/`` or ``estimate/``, loaded whole (a few numbers per frame).
+    def contact_track(self, group: str, start: int = 0, stop: int | None = None) -> ContactTrack:
+        """The contacts of ``truth/`` or ``estimate/`` for frames ``start:stop`` (all by default).
+
+        A whole track is a few hundred bytes per frame; read long recordings in blocks.
 
         Raises:
             RecordingError: If the group is absent or a value cannot be read.
         """
         if group not in ("truth", "estimate") or group not in self._file:
             raise self._error(f"{group}/: no such group in this recording")
+        window = slice(start, stop)
 
         def read(name: str) -> np.ndarray | None:
             item = self._file[group].get(name)
-            return None if item is None else self._read_all(f"{group}/{name}", item)
+            if item is None:
+                return None
+            try:
+                return np.asarray(item[window], dtype=float)
+            except (OSError, RuntimeError) as error:
+                raise self._error(
+                    f"{group}/{name}: cannot be read (truncated file? {error})"
+                ) from None
 
         status = None
         if "status" in self._file[group]:
-            status = np.array([_text(v) for v in self._file[group]["status"][()]], dtype=str)
+            status = np.array([_text(v) for v in self._file[group]["status"][window]], dtype=str)
         return ContactTrack(
             count=np.asarray(read("count"), dtype=int),
             arc_lengths=read("arc_lengths"),  # type: ignore[arg-type]  # required, validated

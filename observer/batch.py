@@ -256,31 +256,45 @@ def estimate_file(
 
 
 def summarize(path: str | Path, source: str | Path | None = None) -> FileSummary:
-    """The summary of an estimated recording (statuses, speed, errors against truth)."""
-    with Recording(path) as recording:
-        estimate = recording.contact_track("estimate")
-        truth = recording.contact_track("truth") if recording.has_truth else None
+    """The summary of an estimated recording (statuses, speed, errors against truth).
+
+    Read in blocks of frames, so that a long recording's summary, like its estimate, takes
+    bounded memory.
+    """
     statuses: dict[str, int] = {}
-    for status in estimate.status if estimate.status is not None else []:
-        statuses[str(status)] = statuses.get(str(status), 0) + 1
+    solve_times: list[np.ndarray] = []
+    squared, n_force, distances = 0.0, 0, []
+    with Recording(path) as recording:
+        frames = recording.n_frames
+        for start in range(0, frames, _BLOCK):
+            stop = min(start + _BLOCK, frames)
+            estimate = recording.contact_track("estimate", start, stop)
+            for status in estimate.status if estimate.status is not None else []:
+                statuses[str(status)] = statuses.get(str(status), 0) + 1
+            if estimate.solve_times is not None:
+                solve_times.append(estimate.solve_times)
+            if not recording.has_truth:
+                continue
+            truth = recording.contact_track("truth", start, stop)
+            error = estimate.total_force - truth.total_force
+            squared += float(np.sum(error**2))
+            n_force += len(error)
+            for k in range(len(truth.count)):
+                true_s = truth.arc_lengths[k, : truth.count[k]]
+                est_s = estimate.arc_lengths[k, : estimate.count[k]]
+                if true_s.size and est_s.size:
+                    nearest = np.min(np.abs(est_s[None] - true_s[:, None]), axis=1)
+                    distances.extend(nearest.tolist())
+    times = np.concatenate(solve_times) if solve_times else np.array([np.nan])
     summary = FileSummary(
         source=str(source if source is not None else path),
         output=str(path),
-        frames=len(estimate.count),
+        frames=frames,
         statuses=statuses,
-        median_solve_time=float(np.median(estimate.solve_times))
-        if estimate.solve_times is not None
-        else float("nan"),
+        median_solve_time=float(np.median(times)),
     )
-    if truth is not None:
-        error = estimate.total_force - truth.total_force
-        summary.force_error = float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
-        distances = []
-        for k in range(len(truth.count)):
-            true_s = truth.arc_lengths[k, : truth.count[k]]
-            est_s = estimate.arc_lengths[k, : estimate.count[k]]
-            if true_s.size and est_s.size:
-                distances.extend(np.min(np.abs(est_s[None] - true_s[:, None]), axis=1))
+    if n_force:
+        summary.force_error = float(np.sqrt(squared / n_force))
         if distances:
             summary.place_error = float(np.median(distances))
     return summary
