@@ -2,7 +2,7 @@
 
 Subcommands (each with ``--help``):
 
-- ``catheter demo``: the statics and estimation demo (``catheter-demo``).
+- ``catheter demo``: the main demo: statics, estimation, contact simulation (``catheter-demo``).
 - ``catheter simulate SCENARIO OUT.h5``: a simulated experiment saved as a recording.
 - ``catheter estimate REC.h5 [REC2.h5 ...] -o OUT``: the contact observer over every frame,
   with a progress bar; writes the recording with its ``estimate/`` group and prints a summary
@@ -43,7 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     commands.add_parser(
-        "demo", help="the statics and estimation demo (catheter-demo)", add_help=False
+        "demo",
+        help="the main demo: statics, estimation, contact simulation (catheter-demo)",
+        add_help=False,
     )
 
     simulate = commands.add_parser(
@@ -114,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args_list[:1] == ["demo"]:
         from .demo import main as demo
 
-        return demo(args_list[1:])
+        return demo(args_list[1:], prog="catheter demo")
     args = _parser().parse_args(args_list)
     try:
         return _COMMANDS[args.command](args)

@@ -180,9 +180,9 @@ def _print_table(rows: list[dict[str, float]], tip_load: float) -> None:
         )
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the demo; returns the process exit code."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Run the demo; returns the process exit code (``prog``: the name usage messages show)."""
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--links", type=int, default=50, help="links of the PRB chain")
     parser.add_argument("--tip-load", type=float, default=0.2, help="tip force [N]")
     parser.add_argument(

@@ -10,7 +10,7 @@ from models.recording import Recording, simulate_recording
 from observer.batch import EstimateOptions, estimate_file, estimate_files
 from observer.cli import main
 
-SUBCOMMANDS = ["simulate", "estimate", "plot", "view", "urdf"]
+SUBCOMMANDS = ["demo", "simulate", "estimate", "plot", "view", "calibrate", "urdf"]
 
 
 @pytest.fixture(scope="module")
