@@ -356,13 +356,21 @@ class ContactStep:
             return "" if stable else "the catheter is unstable under these loads (buckling)"
         H = tangent.dense()
         H = 0.5 * (H + H.T)
+        # Quick accept: with walls whose normals do not turn toward instability (planes, or
+        # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
+        # stays so with the contacts (tissue springs and held points only add stiffness).
+        lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
+        M = self.curvature_stiffness(pushing, geometry, lam)
+        if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
+            scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
+            _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
+            if info == 0:
+                return ""
         rigid_rows = []
         if pushing:
             s = np.array([self.samples[k[0]] for k in pushing])
             jac = configuration.position_jacobians(s)[:, :, free:]
             jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
-            lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
-            M = self.curvature_stiffness(pushing, geometry, lam)
             J = jac.reshape(3 * len(pushing), -1)
             if M is not None:
                 H = H - J.T @ M @ J
