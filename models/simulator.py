@@ -23,12 +23,25 @@ whose optimality conditions are exactly unilateral contact (:math:`0 \le \lambda
 g \ge 0`) and Tresca friction by maximum dissipation (stick, :math:`w_t = 0`, inside the
 friction polygon; slip against the force on its boundary). The friction bound
 :math:`\hat\lambda` is the normal force of the previous iteration, so that at convergence the
-law is Coulomb's. The polygon has eight sides, one of them normal to the current friction
-direction, so the friction bound is exact in the direction of slip. Slip is counted from where
-each contact point was at the previous call (moved with its obstacle), which makes the result
-path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
+law is Coulomb's. A sticking contact's polygon has 16 sides (within 2 % of the circle); a
+sliding one is bounded exactly along its friction direction, whose rotation with the slip is
+linearized. Once every contact's state (off, sticking, sliding) holds over an iteration, the
+contact laws are solved as equations in that state, which removes the bound's lag (Newton then
+converges quadratically); the QP decides again when the answer leaves the state. Slip is
+counted from where each contact point was at the previous call (moved with its obstacle), which
+makes the result path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
 :math:`\lambda = F(\delta)` enters the same QP linearized, as :math:`\tfrac12 \lambda^2 / k +
-e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stiffness.
+e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stiffness. The
+contact laws of one iteration are in :mod:`models.contact_step`.
+
+Robustness. A normal force turns with a curved wall's normal; its stiffness
+:math:`\lambda\, \partial n / \partial x` enters Newton's matrix. A catheter pressed hard by
+its walls may have an indefinite free stiffness though the contacts hold it: springs along the
+pushing contacts' normals (zero at convergence), a shift or the symmetric part of the tangent
+keep the QP convex for the step only. Steps that would land deep inside a rigid wall are
+shortened; a call that does not converge is retried in 2, 4 and 8 sub-steps of its inputs. A
+converged state must be stable with its contacts: the stiffness positive definite on the
+motions that keep the pushing rigid contacts on their walls (and sticking ones in place).
 
 Insertion and roll. The chain is built once for the longest free length the insertion range
 allows; the part still inside the introducer is clamped straight (its joints are removed from
