@@ -259,6 +259,27 @@ class _HDF5Reader:
     def _error(self, message: str) -> ParameterError:
         return self._error_type(f"{self._where}: {message}")
 
+    def _header(self, format_name: str, version_number: int, catheter_role: str) -> Catheter:
+        """Check the root attributes ``format`` and ``version``; the catheter of ``catheter``.
+
+        ``catheter_role`` says what the catheter is in this layout (for the message when the
+        attribute is missing).
+        """
+        attrs = self._file.attrs
+        if _text(attrs.get("format")) != format_name:
+            raise self._error(
+                f"attribute 'format': expected {format_name!r}, got {_text(attrs.get('format'))!r}"
+            )
+        version = attrs.get("version")
+        if not isinstance(version, int | np.integer) or int(version) != version_number:
+            raise self._error(f"attribute 'version': expected {version_number}, got {version!r}")
+        if "catheter" not in attrs:
+            raise self._error(f"attribute 'catheter': missing ({catheter_role} as YAML text)")
+        try:
+            return catheter_from_yaml_text(_text(attrs["catheter"]), "catheter")
+        except ParameterError as error:
+            raise self._error(f"attribute {error}") from None
+
     def _dataset(self, name: str, required: bool = True) -> Any:
         h5py = _h5py()
         try:
@@ -367,20 +388,7 @@ class Recording(_HDF5Reader):
         self._file.close()
 
     def _validate(self) -> None:
-        attrs = self._file.attrs
-        if _text(attrs.get("format")) != FORMAT:
-            raise self._error(
-                f"attribute 'format': expected {FORMAT!r}, got {_text(attrs.get('format'))!r}"
-            )
-        version = attrs.get("version")
-        if not isinstance(version, int | np.integer) or int(version) != VERSION:
-            raise self._error(f"attribute 'version': expected {VERSION}, got {version!r}")
-        if "catheter" not in attrs:
-            raise self._error("attribute 'catheter': missing (the catheter as YAML text)")
-        try:
-            self.catheter = catheter_from_yaml_text(_text(attrs["catheter"]), "catheter")
-        except ParameterError as error:
-            raise self._error(f"attribute {error}") from None
+        self.catheter = self._header(FORMAT, VERSION, "the catheter")
         time = self._dataset("time")
         self._shape("time", time, (None,))
         scale = self._scale("time", time, "time")

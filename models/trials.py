@@ -46,7 +46,7 @@ from .calibration import (
 from .catheter import Catheter
 from .exceptions import ParameterError
 from .loads import PointLoad
-from .recording import _catheter_yaml, _h5py, _HDF5Reader, _text, catheter_from_yaml_text
+from .recording import _catheter_yaml, _h5py, _HDF5Reader, _text
 
 __all__ = [
     "FORMAT",
@@ -209,20 +209,7 @@ def read_trials(path: str | os.PathLike) -> Trials:
 
 
 def _read(r: _TrialsReader) -> Trials:
-    attrs = r._file.attrs
-    if _text(attrs.get("format")) != FORMAT:
-        raise r._error(
-            f"attribute 'format': expected {FORMAT!r}, got {_text(attrs.get('format'))!r}"
-        )
-    version = attrs.get("version")
-    if not isinstance(version, int | np.integer) or int(version) != VERSION:
-        raise r._error(f"attribute 'version': expected {VERSION}, got {version!r}")
-    if "catheter" not in attrs:
-        raise r._error("attribute 'catheter': missing (the nominal catheter as YAML text)")
-    try:
-        catheter = catheter_from_yaml_text(_text(attrs["catheter"]), "catheter")
-    except ParameterError as error:
-        raise r._error(f"attribute {error}") from None
+    catheter = r._header(FORMAT, VERSION, "the nominal catheter")
     present = [name for name in GROUPS if name in r._file]
     if not present:
         raise r._error(f"no calibration group: expected at least one of {', '.join(GROUPS)}")
