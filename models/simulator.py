@@ -553,8 +553,6 @@ class ContactSimulator:
                 state.residual, state.complementarity, state.cone = r_norm, *metrics[:2]
                 state.converged = True
                 return state, q, forces, geometry
-            if evaluation.tangent is None:
-                evaluation = self._statics.evaluate(q, problem, tangent=True)
             if iteration == self.max_iterations:
                 break
             assert evaluation.tangent is not None
@@ -618,7 +616,9 @@ class ContactSimulator:
                 break
         state = self._state(Configuration(chain, q), keys, geometry, forces, setup, iteration)
         state.converged, state.message = False, message
+        # What the last evaluated iterate left unmet (not infinities that hide it).
         state.residual = float(np.max(np.abs(residual), initial=0.0))
+        state.complementarity, state.cone = metrics
         return state, q, forces, geometry
 
     def _penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
