@@ -367,7 +367,7 @@ class PRBChain:
         """Offset of each elastic joint along its parent link's z axis, (n_links,) [m].
 
         The first joint sits half a segment from the clamp; each later one a link length
-        beyond the previous (the URDF writes the same numbers to 12 digits).
+        beyond the previous (the URDF writes the same numbers exactly, to 17 digits).
         """
         offsets = np.concatenate([self.joint_arc_lengths[:1], self.link_lengths[:-1]])
         offsets.setflags(write=False)
