@@ -46,7 +46,7 @@ import numpy as np
 
 from models import Catheter, PRBChain, SymbolicChain
 
-from ._checks import brief, numbers
+from ._checks import brief, number, numbers
 from .affine_system import AffineSystems
 from .axial_memory import AxialMemory, axial_ratios
 from .axial_prior import AxialPrior
@@ -57,6 +57,7 @@ from .estimate import Contact, ContactEstimate, EstimateStatus
 from .exceptions import InputError
 from .fit import Fit, FrameData, WarmStart
 from .gauss_newton import GaussNewton
+from .introducer import Introducer
 from .linearization import Linearizer
 from .measurement import MeasurementModel, ShapeMeasurement
 from .model_check import ModelCheck
@@ -138,7 +139,16 @@ class ContactObserver:
             ``ok`` frames are remembered; :meth:`reset` forgets. A remembered ratio that
             the frame's data contradict (innovation test at ``confidence``: the contact
             started to slide, or another one took its place) is dropped and the frame fitted
-            again without it.
+            again without it. A change of the insertion forgets too (the catheter slides
+            through its contacts).
+        insertion_range: Smallest and largest insertion out of the fixed introducer at the
+            base [m] (see :mod:`observer.introducer`): the free length at insertion ``d`` is
+            ``L + d``. The chain is then built for the longest free length, with
+            ``n_links`` links per nominal length ``L`` (as :class:`models.ContactSimulator`
+            builds its own), and each frame clamps the part inside the introducer.
+            ``(0, 0)``: a fixed free length. Known ``contact_locations`` are then places on
+            the catheter counted from the exit at zero insertion (``[L]``: the tip).
+            Not with ``refinement="nlp"``.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -163,6 +173,7 @@ class ContactObserver:
         linearization_tolerance: float = 0.1,
         axial_prior: bool = True,
         axial_memory: float = 10.0,
+        insertion_range: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -183,6 +194,7 @@ class ContactObserver:
             linearization_tolerance=linearization_tolerance,
             axial_prior=axial_prior,
             axial_memory=axial_memory,
+            insertion_range=insertion_range,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -190,6 +202,9 @@ class ContactObserver:
         self.sites = sites = ContactSites.build(settings, self.chain)
         self._build_pipeline(settings, sites)
         self._state: WarmStart | None = None
+        #: Chain arc length of the introducer's exit in the warm start's frame [m].
+        self._state_exit = 0.0
+        self._last_insertion: float | None = None
 
     def _build_pipeline(self, settings: ObserverSettings, sites: ContactSites) -> None:
         """The stages of the estimate, each given the pieces it needs."""
@@ -293,6 +308,11 @@ class ContactObserver:
         return self.settings.axial_memory
 
     @property
+    def insertion_range(self) -> tuple[float, float]:
+        """Smallest and largest insertion [m]."""
+        return self.settings.insertion_range
+
+    @property
     def merge_distance(self) -> float:
         """Contacts closer than this merge [m]."""
         return self.sites.merge_distance
@@ -311,6 +331,8 @@ class ContactObserver:
     def reset(self) -> None:
         """Forget the streaming state (previous contacts and shape)."""
         self._state = None
+        self._state_exit = 0.0
+        self._last_insertion = None
         self._linearizer.forget()
         self._memory.clear()
         self._reuse.reset()
@@ -320,24 +342,32 @@ class ContactObserver:
         tensions: np.ndarray,
         shape: ShapeMeasurement,
         tension_std: float | np.ndarray | None = None,
+        insertion: float = 0.0,
     ) -> ContactEstimate:
         """Estimate the contacts of one frame, warm-started from the previous frame.
 
         Args:
             tensions: Measured proximal tensions, (n_tendons,) [N].
-            shape: The shape measurement of this frame.
+            shape: The shape measurement of this frame, in the base frame at the
+                introducer's exit, arc lengths counted from the exit (gratings fixed in the
+                material move with the insertion: :func:`models.sensors.material_arc_lengths`).
             tension_std: Tension noise [N], scalar or per tendon; default 1 % of the reading
                 plus 1 mN.
+            insertion: How far the catheter is advanced out of the introducer [m], within
+                ``insertion_range``; the free length is ``L + insertion``.
 
         Returns:
-            The estimate; check ``status`` before using the numbers.
+            The estimate; check ``status`` before using the numbers. Contact arc lengths
+            count from the introducer's exit.
 
         Raises:
             InputError: On invalid inputs, or too little data to observe ``max_contacts``.
         """
         start = time.perf_counter()
-        frame = self._frame(tensions, shape, tension_std)
-        state = self._state or WarmStart(self.chain.neutral(), frame.tensions.copy())
+        frame = self._frame(tensions, shape, tension_std, insertion)
+        if self._last_insertion is not None and frame.clamped and insertion != self._last_insertion:
+            self._memory.clear()  # advancing slides the catheter through its contacts
+        state = self._warm_start(frame)
         fit, iterations, linearized = self._fit_frame(frame, state)
         stale = self._stale_memory(fit)
         if stale:
@@ -348,24 +378,59 @@ class ContactObserver:
             iterations += more
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
+        estimate.insertion = frame.introducer.insertion if frame.introducer else 0.0
+        for contact in estimate.contacts:  # from the chain's base to the exit
+            contact.arc_length -= fit.exit_arc_length
         if estimate.status == EstimateStatus.OK and self._memory.enabled:
             self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones))
         else:
             self._memory.clear()
         if linearized or (not fit.failed and fit.converged):
             self._state = WarmStart(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+            self._state_exit = frame.exit_arc_length
             # (A reused linearization has kept its anchors already.)
             lin = fit.linearization
-            if not linearized and self.settings.reuses_linearizations and lin is not None:
+            if not linearized and self._reuses(frame) and lin is not None:
                 self._reuse.remember(frame.model, lin, fit)
         else:
             self._state = None  # do not warm-start from a failed frame
+        self._last_insertion = estimate.insertion
         return estimate
+
+    def _reuses(self, frame: FrameData) -> bool:
+        """Whether this frame may use (and leave) reusable linearizations.
+
+        Not with part of the chain in the introducer: the check of a reused linearization
+        (:class:`observer.model_check.ModelCheck`) evaluates the unclamped chain.
+        """
+        return self.settings.reuses_linearizations and not frame.clamped
+
+    def _warm_start(self, frame: FrameData) -> WarmStart:
+        """The previous fit moved to this frame's insertion (or the neutral shape).
+
+        The joints now inside the introducer are straightened; a contact of unknown place
+        keeps its distance from the exit (the walls stay where they are while the catheter
+        slides through them), within the free part.
+        """
+        state = self._state
+        if state is None:
+            return WarmStart(self.chain.neutral(), frame.tensions.copy())
+        shift = frame.exit_arc_length - self._state_exit
+        first = 0 if frame.introducer is None else frame.introducer.first_coordinate
+        if shift == 0.0 and (first == 0 or not np.any(state.q[:first])):
+            return state
+        q = state.q.copy()
+        q[:first] = 0.0
+        arc_lengths = list(state.arc_lengths)
+        if not self.sites.fixed:
+            low = max(self.sites.first_joint, frame.lowest_arc_length)
+            arc_lengths = [float(np.clip(s + shift, low, self.sites.length)) for s in arc_lengths]
+        return WarmStart(q, state.tensions, arc_lengths, list(state.forces))
 
     # ------------------------------------------------------------------ the pipeline
     def _fit_frame(self, frame: FrameData, state: WarmStart) -> tuple[Fit, int, bool]:
         """The frame's fit from the warm start: its linearizations, and whether it reused one."""
-        fast = self._reuse.fit(frame, state)
+        fast = self._reuse.fit(frame, state) if self._reuses(frame) else None
         if fast is not None:
             return fast[0], fast[1], True
         fit = self._solver.fit(
@@ -428,6 +493,7 @@ class ContactObserver:
         tensions: np.ndarray,
         shape: ShapeMeasurement,
         tension_std: float | np.ndarray | None,
+        insertion: float = 0.0,
     ) -> FrameData:
         """The frame's checked data and measurement model.
 
@@ -437,6 +503,9 @@ class ContactObserver:
         tension, sigma_t = self._check_tensions(tensions, tension_std)
         if not isinstance(shape, ShapeMeasurement):
             raise InputError(f"shape: expected an observer.ShapeMeasurement, got {shape!r}")
+        introducer = self._introducer(insertion)
+        if introducer is not None:
+            shape = introducer.to_chain(shape, self.catheter.length + introducer.insertion)
         model = MeasurementModel(self.chain, shape)
         max_contacts = self.settings.max_contacts
         needed = 4 * max_contacts + 1
@@ -446,7 +515,30 @@ class ContactObserver:
                 f"contacts (3 force components and a location each): give at least {needed}, "
                 "or lower max_contacts"
             )
-        return FrameData(model, tension, sigma_t)
+        return FrameData(model, tension, sigma_t, introducer)
+
+    def _introducer(self, insertion: float) -> Introducer | None:
+        """The introducer's clamp at ``insertion`` [m]; ``None`` for a fixed free length.
+
+        Raises:
+            InputError: If ``insertion`` is not a finite number within ``insertion_range``.
+        """
+        low, high = self.settings.insertion_range
+        if low == high == 0.0:
+            if number(insertion, "insertion", unit="m") != 0.0:
+                raise InputError(
+                    f"insertion: this observer has a fixed free length (insertion_range "
+                    f"(0, 0)), got {insertion!r} m; build it with insertion_range=(lower, upper)"
+                )
+            return None
+        # (A rounding error of the caller's insertion arithmetic is let through.)
+        value = number(insertion, "insertion", unit="m")
+        if not low - 1e-12 <= value <= high + 1e-12:
+            raise InputError(
+                f"insertion: must lie in the observer's insertion_range [{low:g}, {high:g}] m, "
+                f"got {value:g}"
+            )
+        return Introducer.at(self.chain, min(max(value, low), high), high)
 
     def _check_tensions(
         self, tensions: np.ndarray, tension_std: float | np.ndarray | None

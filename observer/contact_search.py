@@ -67,7 +67,7 @@ class ContactSearch:
             before = len(fit.arc_lengths)
             if fit.chi_square <= self.tests.threshold(self.tests.dof(frame, before)):
                 break
-            proposal = self.propose(fit)
+            proposal = self.propose(fit, frame.lowest_arc_length)
             if proposal is None:
                 break
             s_new, f_new = proposal
@@ -183,8 +183,13 @@ class ContactSearch:
             return min(self.force_significance(fit)) >= self.tests.threshold(3)
         return True
 
-    def propose(self, fit: Fit) -> tuple[float, np.ndarray] | None:
+    def propose(self, fit: Fit, lowest: float = 0.0) -> tuple[float, np.ndarray] | None:
         """Best new contact by orthogonal matching pursuit on the linearized model.
+
+        Args:
+            fit: A full fit (with its linearization).
+            lowest: Smallest chain arc length a contact may take in this frame [m] (the
+                introducer's exit); candidates proximal to it are not proposed.
 
         Returns:
             Its arc length [m] and force [N] (put in the wall's cone), or ``None`` if a
@@ -203,6 +208,10 @@ class ContactSearch:
         except np.linalg.LinAlgError:
             return None
         candidates = self.sites.candidates
+        if lowest > 0.0:
+            candidates = candidates[candidates >= lowest]
+            if candidates.size == 0:
+                return None
         jac = configuration.position_jacobians(candidates)  # (K, 3, nv)
         K = len(candidates)
         S_candidates = -(jac.reshape(3 * K, self.chain.nv) @ X).T  # (m, 3K)

@@ -33,7 +33,8 @@ class Contact:
     """One estimated contact.
 
     Attributes:
-        arc_length: Where it acts, arc length from the base [m].
+        arc_length: Where it acts, arc length from the base [m] (from the introducer's exit
+            when the observer takes an insertion).
         position: Its position in the base frame (3,) [m].
         force: Force the environment applies, base frame (3,) [N].
         force_covariance: Covariance of ``force`` (3, 3) [N^2].
@@ -56,7 +57,9 @@ class ContactEstimate:
     Attributes:
         status: See :class:`EstimateStatus`; only ``ok`` and ``no_contact`` are trustworthy.
         contacts: Estimated contacts (empty for ``no_contact``).
-        q: Joint angles of the fitted shape [rad].
+        q: Joint angles of the fitted shape [rad], of the observer's chain
+            (``ContactObserver.chain``; with an insertion range, the chain of the longest
+            free length, its joints inside the introducer 0).
         tensions: Estimated proximal tensions [N].
         residual: Weighted squared residual :math:`\chi^2` of the fit: measurements and
             tension prior, not the axial prior [-].
@@ -67,6 +70,7 @@ class ContactEstimate:
         linearized: ``True`` if this frame was fitted on a reused linearization (streaming,
             see ``linearization_tolerance`` of :class:`ContactObserver`); ``q`` is then the
             affine prediction of the equilibrium plus one correction step toward it.
+        insertion: The insertion of the frame [m] (0 for a fixed free length).
     """
 
     status: EstimateStatus
@@ -79,3 +83,4 @@ class ContactEstimate:
     solve_time: float
     message: str = ""
     linearized: bool = False
+    insertion: float = 0.0

@@ -13,6 +13,7 @@ from .layout import ParameterLayout
 from .measurement import MeasurementModel
 
 if TYPE_CHECKING:
+    from .introducer import Introducer
     from .linearization import Linearization
 
 __all__ = ["Fit", "FrameData", "WarmStart"]
@@ -26,11 +27,29 @@ class FrameData:
         model: The frame's measurement model (predictions, weights, targets).
         tensions: Measured proximal tensions (n_t,) [N].
         tension_std: Their standard deviations (n_t,) [N].
+        introducer: The introducer's clamp at this frame's insertion, or ``None`` (the
+            chain's base is the base frame, nothing clamped).
     """
 
     model: MeasurementModel
     tensions: np.ndarray
     tension_std: np.ndarray
+    introducer: Introducer | None = None
+
+    @property
+    def exit_arc_length(self) -> float:
+        """Chain arc length of the introducer's exit [m] (0 without one)."""
+        return 0.0 if self.introducer is None else self.introducer.exit_arc_length
+
+    @property
+    def lowest_arc_length(self) -> float:
+        """Smallest chain arc length a contact may take in this frame [m] (0 without one)."""
+        return 0.0 if self.introducer is None else self.introducer.lowest_arc_length
+
+    @property
+    def clamped(self) -> bool:
+        """Whether part of the chain is inside the introducer in this frame."""
+        return self.introducer is not None and self.introducer.clamps
 
 
 @dataclass
@@ -87,6 +106,8 @@ class Fit:
         tangents: Backbone tangents at the contacts (n_c, 3).
         covariance: Inverse of ``normal_matrix``, once computed.
         axial_ratios: Per contact (axial/lateral, its variance), once computed.
+        exit_arc_length: Chain arc length of the introducer's exit [m]: ``positions`` are in
+            the base frame at the exit, the chain's frame shifted by it along z.
     """
 
     q: np.ndarray
@@ -112,6 +133,7 @@ class Fit:
     tangents: np.ndarray | None = None
     covariance: np.ndarray | None = None
     axial_ratios: list | None = None
+    exit_arc_length: float = 0.0
 
     @classmethod
     def failure(
@@ -150,7 +172,8 @@ class Fit:
         return self.covariance
 
     def contact_positions(self) -> np.ndarray | None:
-        """The contact positions (n_c, 3) [m], if the fit has them; cached."""
+        """The contact positions in the base frame (n_c, 3) [m], if the fit has them; cached."""
         if self.positions is None and self.configuration is not None and self.arc_lengths:
             self.positions = self.configuration.positions(np.array(self.arc_lengths))
+            self.positions[:, 2] -= self.exit_arc_length
         return self.positions

@@ -68,6 +68,7 @@ def fit_from_linearization(
         configuration=lin.geometry.configuration,
         linearization=lin,
         tangents=np.array(lin.geometry.tangents).reshape(len(arc_lengths), 3),
+        exit_arc_length=lin.geometry.exit_arc_length,
     )
 
 
@@ -139,7 +140,8 @@ class GaussNewton:
             if lin is None:
                 return Fit.failure(q, tensions, s, f, iteration)
             P = self._damped(lin.N, layout)
-            lb, ub = self._bounds(layout, s, tensions, trust)
+            low = max(self.sites.first_joint, frame.lowest_arc_length)
+            lb, ub = self._bounds(layout, s, tensions, trust, low)
             G, h = self.cones.linearized(layout, f, lin.geometry.tangents, lin.geometry.points)
             result = self.qp.solve(P, lin.S.T @ lin.e0, G, h, lb, ub)
             if not result.ok:
@@ -154,7 +156,7 @@ class GaussNewton:
             ds = step[layout.locations]
             self._adapt_trust(trust, ds, last_ds, travel)
             last_ds = ds
-            tensions = self._apply(layout, step, s, f, tensions)
+            tensions = self._apply(layout, step, s, f, tensions, low)
         final = self.linearizer.linearize(frame, q, tensions, s, f)
         if final is None:
             return Fit.failure(q, tensions, s, f, max_iterations)
@@ -180,8 +182,12 @@ class GaussNewton:
         arc_lengths: list[float],
         tensions: np.ndarray,
         trust: np.ndarray,
+        low: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Step bounds: locations on the body within their trust radii, tensions >= 0."""
+        """Step bounds: locations on the body within their trust radii, tensions >= 0.
+
+        ``low``: the smallest arc length a location may take [m] (see :meth:`fit`).
+        """
         lb = np.full(layout.size, -np.inf)
         ub = np.full(layout.size, np.inf)
         for c in range(layout.n_contacts):
@@ -189,7 +195,7 @@ class GaussNewton:
             if self.sites.fixed:
                 lb[k] = ub[k] = 0.0
             else:
-                lb[k] = max(self.sites.first_joint - arc_lengths[c], -trust[c])
+                lb[k] = min(max(low - arc_lengths[c], -trust[c]), 0.0)
                 ub[k] = min(self.sites.length - arc_lengths[c], trust[c])
         lb[layout.tensions] = -tensions
         return lb, ub
@@ -217,16 +223,13 @@ class GaussNewton:
         arc_lengths: list[float],
         forces: list[np.ndarray],
         tensions: np.ndarray,
+        low: float,
     ) -> np.ndarray:
         """Move the forces and locations in place by ``step``; return the new tensions."""
         for c in range(layout.n_contacts):
             forces[c] = forces[c] + step[layout.force(c)]
             arc_lengths[c] = float(
-                np.clip(
-                    arc_lengths[c] + step[layout.location(c)],
-                    self.sites.first_joint,
-                    self.sites.length,
-                )
+                np.clip(arc_lengths[c] + step[layout.location(c)], low, self.sites.length)
             )
         return tensions + step[layout.tensions]
 

@@ -26,6 +26,7 @@ from models import (
 
 from .axial_prior import AxialPrior
 from .fit import FrameData
+from .introducer import Introducer
 from .layout import ParameterLayout
 from .measurement import MeasurementModel
 
@@ -48,6 +49,8 @@ class Geometry:
         points: Contact positions (n_c, 3) [m].
         contact_jacobians: Position Jacobians of the contacts (n_c, 3, nv) [m/rad].
         configuration: The chain at q.
+        exit_arc_length: Chain arc length of the introducer's exit [m]; ``points`` are in the
+            base frame at the exit (0: the chain's base).
     """
 
     h: np.ndarray
@@ -60,6 +63,24 @@ class Geometry:
     points: np.ndarray
     contact_jacobians: np.ndarray
     configuration: Configuration
+    exit_arc_length: float = 0.0
+
+
+class _ClampedFactor(TangentFactor):
+    """The factor of the free joints' block, for solves of the whole chain's size.
+
+    The joints inside the introducer are not unknowns: their rows of a solution are 0, and
+    their rows of a right-hand side (the clamp's reaction) are ignored.
+    """
+
+    def __init__(self, free: TangentFactor, first: int, size: int) -> None:
+        self._free, self._first, self._size = free, first, size
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        """Solve the free block's system; 0 for the clamped coordinates."""
+        x = np.zeros(rhs.shape)
+        x[self._first :] = self._free.solve(rhs[self._first :], transpose=transpose)
+        return x
 
 
 @dataclass
@@ -125,24 +146,28 @@ class Linearizer:
         arc_lengths: Sequence[float],
         forces: Sequence[np.ndarray],
         model: MeasurementModel,
+        introducer: Introducer | None = None,
     ) -> Geometry | None:
         """What depends on the point only: equilibrium, its sensitivities, predictions.
 
         The last one is cached: a streaming frame starts where the previous one ended, so its
         first linearization costs only the new data's residual. ``None`` where the statics
-        cannot be evaluated or factorized.
+        cannot be evaluated or factorized. With an ``introducer`` that clamps, the clamped
+        joints are not unknowns (their rows of the sensitivities are 0).
         """
+        clamp = introducer if introducer is not None and introducer.clamps else None
         key = (
             q.tobytes(),
             tensions.tobytes(),
             np.array(arc_lengths).tobytes(),
             np.array(forces).tobytes(),
             model.layout,
+            0.0 if clamp is None else clamp.exit_arc_length,
         )
         cached = self._cache
         if cached is not None and cached[0] == key:
             return cached[1]
-        geometry = self._evaluate(q, tensions, arc_lengths, forces, model)
+        geometry = self._evaluate(q, tensions, arc_lengths, forces, model, clamp)
         if geometry is not None:
             self._cache = (key, geometry)
         return geometry
@@ -154,6 +179,7 @@ class Linearizer:
         arc_lengths: Sequence[float],
         forces: Sequence[np.ndarray],
         model: MeasurementModel,
+        clamp: Introducer | None,
     ) -> Geometry | None:
         chain = self.chain
         n_c = len(arc_lengths)
@@ -162,10 +188,22 @@ class Linearizer:
             problem = self._statics.point_force_problem(
                 tensions, np.array(arc_lengths), np.array(forces).reshape(-1, 3), self.gravity
             )
+            if clamp is not None:
+                # Set on the fresh problem, as the simulator does (no second validation).
+                problem.joint_stiffness = clamp.joint_stiffness
             evaluation = self._statics.evaluate(q, problem)
             r = evaluation.residual
             assert evaluation.tangent is not None  # asked for
-            factor, stable = evaluation.tangent.factor_checked()
+            if clamp is None:
+                factor, stable = evaluation.tangent.factor_checked()
+            else:
+                first = clamp.first_coordinate
+                free, stable = evaluation.tangent.trailing(
+                    first // chain.dof_per_joint
+                ).factor_checked()
+                factor = _ClampedFactor(free, first, chain.nv)
+                r = r.copy()
+                r[:first] = 0.0  # the clamp's reaction
         except (ModelError, ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r)):
@@ -181,6 +219,8 @@ class Linearizer:
             rate = configuration.position_jacobian_rates(s)
             tangents = configuration.tangents(s)
             points = configuration.positions(s)
+            if clamp is not None:
+                points[:, 2] -= clamp.exit_arc_length  # the base frame at the exit
             for c in range(n_c):
                 G[:, layout.force(c)] = -jac[c].T
                 G[:, layout.location(c)] = -rate[c].T @ forces[c]
@@ -206,6 +246,7 @@ class Linearizer:
             points=points,
             contact_jacobians=jac,
             configuration=configuration,
+            exit_arc_length=0.0 if clamp is None else clamp.exit_arc_length,
         )
 
     def linearize(
@@ -217,7 +258,7 @@ class Linearizer:
         forces: Sequence[np.ndarray],
     ) -> Linearization | None:
         """The frame's problem linearized at (q, theta); ``None`` where it cannot be."""
-        geometry = self.geometry(q, tensions, arc_lengths, forces, frame.model)
+        geometry = self.geometry(q, tensions, arc_lengths, forces, frame.model, frame.introducer)
         if geometry is None:
             return None
         n_c, n_t = len(arc_lengths), self.chain.catheter.n_tendons

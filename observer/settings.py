@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models import Catheter, ModelError, PRBChain
+from models.simulator import extended_catheter
 
 from ._checks import brief, flag, float_array, integer, number
 from .exceptions import InputError
@@ -45,6 +46,8 @@ class ObserverSettings:
         linearization_tolerance: Streaming shortcut [standard deviations], >= 0.
         axial_prior: Give the axial part of wall contacts a prior over the friction cone.
         axial_memory: Correlation time of the temporal axial prior [frames], finite, >= 0.
+        insertion_range: Smallest and largest insertion out of the introducer [m], finite,
+            lower <= upper; ``(0, 0)``: a fixed free length (the catheter's).
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -67,6 +70,7 @@ class ObserverSettings:
     linearization_tolerance: float = 0.1
     axial_prior: bool = True
     axial_memory: float = 10.0
+    insertion_range: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -97,6 +101,12 @@ class ObserverSettings:
         )
         self._set("axial_prior", flag(self.axial_prior, "axial_prior"))
         self._set("axial_memory", number(self.axial_memory, "axial_memory", low=0.0, unit="frames"))
+        self._set("insertion_range", _insertion_range(self.insertion_range))
+        if self.refinement == "nlp" and self.insertion_range != (0.0, 0.0):
+            raise InputError(
+                'refinement: "nlp" does not model the introducer; use "qp" with an '
+                f"insertion_range (got {self.insertion_range})"
+            )
         if self.merge_distance is not None:
             self._set(
                 "merge_distance",
@@ -109,11 +119,26 @@ class ObserverSettings:
     def discretize(self, catheter: Catheter) -> PRBChain:
         """The observer's PRB chain of ``catheter`` (``n_links`` links, ``torsion``).
 
+        With an insertion range whose upper end is above 0, the chain of the longest free
+        length: the catheter extended by that insertion at its base, with proportionally
+        more links (as :class:`models.ContactSimulator` builds it).
+
         Raises:
-            InputError: If the catheter refuses ``n_links``.
+            InputError: If the catheter refuses ``n_links``, or the smallest insertion
+                leaves no free length.
         """
+        low, high = self.insertion_range
+        if catheter.length + low <= 0.0:
+            raise InputError(
+                f"insertion_range: the free length {catheter.length:g} + {low:g} m must stay "
+                "> 0 (the smallest insertion pulls the whole catheter into the introducer)"
+            )
         try:
-            return catheter.discretize(self.n_links, torsion=self.torsion)
+            if high == 0.0:
+                return catheter.discretize(self.n_links, torsion=self.torsion)
+            integer(self.n_links, "n_links", 1)
+            total = max(1, round(self.n_links * (catheter.length + high) / catheter.length))
+            return extended_catheter(catheter, high).discretize(total, torsion=self.torsion)
         except ModelError as error:
             raise InputError(str(error)) from error
 
@@ -124,6 +149,16 @@ class ObserverSettings:
         Not with the exact-cone NLP, whose fits are not those of the affine model.
         """
         return self.linearization_tolerance > 0 and self.refinement != "nlp"
+
+
+def _insertion_range(value: object) -> tuple[float, float]:
+    if not isinstance(value, list | tuple | np.ndarray) or len(value) != 2:
+        raise InputError(f"insertion_range: expected (lower, upper) [m], got {brief(value)}")
+    low = number(value[0], "insertion_range[0]", unit="m")
+    high = number(value[1], "insertion_range[1]", unit="m")
+    if low > high:
+        raise InputError(f"insertion_range: lower {low:g} m above upper {high:g} m")
+    return (low, high)
 
 
 def _surfaces(surfaces: object) -> tuple[Surface, ...]:

@@ -40,10 +40,17 @@ class ContactSites:
     def build(cls, settings: ObserverSettings, chain: PRBChain) -> ContactSites:
         """The sites of ``chain`` for ``settings`` (its contact locations checked here).
 
+        With an insertion range, ``chain`` is that of the longest free length (the catheter
+        extended by the largest insertion at its base), and the known ``contact_locations``
+        are places on the catheter's material counted from the introducer's exit at zero
+        insertion (``[L]`` is the tip at any insertion): they must stay out of the introducer
+        at the smallest insertion.
+
         Raises:
-            InputError: If a contact location lies off the catheter, is not a number, or
-                none is given.
+            InputError: If a contact location lies off the catheter (or inside the
+                introducer at an insertion of the range), is not a number, or none is given.
         """
+        low, high = settings.insertion_range
         link_length = float(np.max(chain.link_lengths))
         length = chain.catheter.length
         if settings.contact_locations is None:
@@ -51,16 +58,21 @@ class ContactSites:
             candidates = np.append(chain.link_midpoints, length)
         else:
             try:
-                candidates = chain.check_arc_lengths(
-                    settings.contact_locations, "contact_locations"
-                )
+                nominal = chain.check_arc_lengths(settings.contact_locations, "contact_locations")
             except ModelError as error:
                 raise InputError(str(error)) from error
-            if candidates.size == 0:
+            if nominal.size == 0:
                 raise InputError(
                     "contact_locations: expected at least one arc length [m], got none "
                     "(None: contacts anywhere)"
                 )
+            if np.any(nominal + low < 0.0) or np.any(nominal > (length - high) * (1 + 1e-9)):
+                raise InputError(
+                    f"contact_locations: expected arc lengths in [{max(-low, 0.0):g}, "
+                    f"{length - high:g}] m (on the catheter, out of the introducer at the "
+                    f"smallest insertion {low:g} m), got {nominal}"
+                )
+            candidates = np.minimum(nominal + high, length)
         merge = settings.merge_distance
         return cls(
             candidates=candidates,
