@@ -11,8 +11,18 @@ import pytest
 
 from models import presets
 from observer import InputError
-from observer.baselines import KhanEstimator, MethodLimitError
+from observer.baselines import (
+    KhanEstimator,
+    LearnedTipForce,
+    MethodLimitError,
+    MotorCurrentModel,
+    YaftianEstimator,
+    palpation_data,
+    palpation_features,
+)
+from observer.baselines.yaftian_learned import KINDS
 from tests import scenarios
+from tests.references import cosserat_rod
 
 KHAN_CONTACTS = (
     (0.15, np.array([0.0, -0.08, 0.0])),
@@ -74,3 +84,132 @@ def test_khan_bad_inputs() -> None:
         KhanEstimator(presets.yaftian())
     with pytest.raises(InputError, match="damping"):
         KhanEstimator(catheter, damping=-1.0)
+
+
+# --------------------------------------------------------------------------------- Yaftian
+def _planar_rod_frame(tension: float, magnitude: float, noise_std: float, rng) -> tuple:  # noqa: ANN001
+    """A Yaftian tip-contact frame from the rod: 100 centreline points (an image's density)."""
+    catheter = presets.yaftian()
+    force = magnitude * np.array([-1.0, 0.0, -0.14]) / np.hypot(1.0, 0.14)
+    s = np.linspace(catheter.length / 100, catheter.length, 100)
+    section = catheter.sections[0]
+    rod = cosserat_rod(
+        catheter.length,
+        [(catheter.length, section.bending_stiffness, section.torsional_stiffness)],
+        tendons=[(t.offset, t.angle, t.anchor, T) for t, T in zip(catheter.tendons, [tension, 0])],
+        loads=[(catheter.length, force, np.zeros(3))],
+        eval_arc_lengths=s,
+    )
+    positions = rod["positions"] + rng.normal(scale=noise_std, size=(100, 3)) * [1, 0, 1]
+    return positions, force, rod["rotations"][-1][:, 2]
+
+
+@pytest.mark.parametrize(("noise_std", "bound"), [(0.0, 2e-3), (2e-5, 0.03)])
+def test_yaftian_pseudo_inverse_tip_force(rng, noise_std, bound) -> None:
+    """Lateral tip force from a planar centreline: exact-ish without noise, tens of mN with it.
+
+    Noise-free the cubic fit of the rod's centreline leaves a few mN (the rod's curvature is
+    not a quadratic); with 20 um of image noise the curvature of the fit carries most of the
+    error (the thesis reports 5-12 mN RMS); the axial part is hardly observable on this
+    nearly straight tip, so only the lateral part is bounded.
+    """
+    estimator = YaftianEstimator(presets.yaftian())
+    errors = []
+    for tension, magnitude in [(0.4, 0.05), (0.9, 0.1), (1.4, 0.2)]:
+        positions, force, tangent = _planar_rod_frame(tension, magnitude, noise_std, rng)
+        estimate = estimator.estimate(positions, [tension, 0.0])
+        errors.append(np.linalg.norm(scenarios.lateral(estimate.force - force, tangent)))
+        assert estimate.force[1] == 0.0
+    assert np.sqrt(np.mean(np.square(errors))) < bound, errors
+
+
+def test_yaftian_bad_inputs() -> None:
+    estimator = YaftianEstimator(presets.yaftian())
+    s = np.linspace(0.001, 0.04, 32)
+    planar = np.column_stack([0.1 * s**2, np.zeros(32), s])
+    with pytest.raises(MethodLimitError, match="planar"):
+        estimator.estimate(planar + np.column_stack([0 * s, 0.05 * s, 0 * s]), [0.5, 0.0])
+    with pytest.raises(InputError, match="shape"):
+        estimator.estimate(planar[:, :2], [0.5, 0.0])
+    with pytest.raises(InputError, match="shape"):
+        estimator.estimate(planar, [0.5])
+    with pytest.raises(InputError, match=">= 0"):
+        estimator.estimate(planar, [-0.5, 0.0])
+    bad = planar.copy()
+    bad[4, 2] = np.nan
+    with pytest.raises(InputError, match="finite"):
+        estimator.estimate(bad, [0.5, 0.0])
+    with pytest.raises(InputError, match="at least"):
+        estimator.estimate(planar[:3], [0.5, 0.0])
+    with pytest.raises(MethodLimitError, match="two antipodal tendons"):
+        YaftianEstimator(presets.back2016())
+    with pytest.raises(MethodLimitError, match="sections"):
+        YaftianEstimator(scenarios.long_catheter())
+
+
+def test_motor_current_model() -> None:
+    """Eq. 27 with the thesis's constants: 0.9 A holds 1.52 N; and back."""
+    motor = MotorCurrentModel()
+    assert motor.tension([0.9])[0] == pytest.approx(1.521, abs=1e-3)
+    assert motor.current(motor.tension([0.3, 0.7])) == pytest.approx([0.3, 0.7])
+    with pytest.raises(InputError, match=">= 0"):
+        motor.tension([-0.1])
+    with pytest.raises(InputError, match="motor_constant"):
+        MotorCurrentModel(motor_constant=0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", KINDS)
+def test_yaftian_learned_models_on_held_out_trials(kind) -> None:
+    """Each learned model, trained on 12 simulated trials, on 3 held-out ones (slow).
+
+    The forest has 200 trees; ``test_yaftian_learned_svr_fast`` runs one model by default.
+
+    The thesis reports an RMSE of 11.8-12.1 mN and 97-98 % contact accuracy on its test set;
+    small models on little data are bounded a bit looser: 25 mN and 90 %.
+    """
+    pytest.importorskip("sklearn")
+    data = palpation_data(presets.yaftian(), 15, np.random.default_rng(5))
+    train, test = data.split(0.2)
+    assert set(train.trials).isdisjoint(test.trials)
+    _check_learned(kind, train, test)
+
+
+def _check_learned(kind, train, test) -> None:  # noqa: ANN001
+    model = LearnedTipForce(kind, seed=1).fit(train)
+    rms = np.sqrt(np.mean((model.predict_force(test.features) - test.forces) ** 2))
+    accuracy = np.mean(model.predict_contact(test.features) == test.in_contact)
+    assert rms < 0.025, (kind, rms)
+    assert accuracy > 0.9, (kind, accuracy)
+    assert model.n_training_samples == len(train.forces) and model.model_bytes > 0
+
+
+def test_yaftian_learned_svr_fast() -> None:
+    """The SVR on 12 trials (9 to train, 3 held out), same bounds as the slow test.
+
+    Over seeds 6-9 this gives 5.6-8.4 mN and 90.5-93.7 %: the bounds hold with margin.
+    """
+    pytest.importorskip("sklearn")
+    train, test = palpation_data(presets.yaftian(), 12, np.random.default_rng(7)).split(0.25)
+    _check_learned("svr", train, test)
+
+
+def test_yaftian_learned_bad_inputs() -> None:
+    pytest.importorskip("sklearn")
+    with pytest.raises(InputError, match="kind"):
+        LearnedTipForce("xgboost")
+    model = LearnedTipForce("svr")
+    with pytest.raises(InputError, match="fit"):
+        model.predict_force(np.zeros((3, 4)))
+    data = palpation_data(presets.yaftian(), 2, np.random.default_rng(0))
+    model.fit(data)
+    with pytest.raises(InputError, match="shape"):
+        model.predict_force(np.zeros((3, 3)))
+    with pytest.raises(InputError, match="finite"):
+        model.predict_contact(np.full((2, 4), np.nan))
+    with pytest.raises(InputError, match="rate"):
+        palpation_features([0.1, 0.2], [0.0, 1e-5], 0.0)
+    with pytest.raises(InputError, match="samples"):
+        palpation_features([0.1], [0.0], 33.0)
+    with pytest.raises(MethodLimitError, match="two tendons"):
+        palpation_data(presets.back2016(), 1, np.random.default_rng(0))

@@ -4,15 +4,28 @@ One module per paper, each citing the equations it implements:
 
 - :mod:`observer.baselines.khan`: Khan et al., PRB chain with FBG shape, forces at known places
   by damped least squares.
+- :mod:`observer.baselines.yaftian`: Yaftian, planar Euler-Bernoulli tip force from a polynomial
+  centreline fit (pseudo-inverse), tension from motor current.
+- :mod:`observer.baselines.yaftian_learned`: Yaftian, learned regressors and contact classifiers
+  on the motor signals, trained on simulated palpation data (scikit-learn, ``baselines`` extra).
 
 ``benchmarks/compare.py`` runs them beside :class:`observer.ContactObserver` on the same data.
 """
 
 from ._checks import MethodLimitError
 from .khan import KhanEstimate, KhanEstimator
+from .yaftian import MotorCurrentModel, YaftianEstimate, YaftianEstimator
+from .yaftian_learned import LearnedTipForce, PalpationData, palpation_data, palpation_features
 
 __all__ = [
     "KhanEstimate",
     "KhanEstimator",
+    "LearnedTipForce",
     "MethodLimitError",
+    "MotorCurrentModel",
+    "PalpationData",
+    "YaftianEstimate",
+    "YaftianEstimator",
+    "palpation_data",
+    "palpation_features",
 ]
