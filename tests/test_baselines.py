@@ -12,6 +12,8 @@ import pytest
 from models import presets
 from observer import InputError
 from observer.baselines import (
+    BackEstimator,
+    BackModel,
     KhanEstimator,
     LearnedTipForce,
     MethodLimitError,
@@ -213,3 +215,61 @@ def test_yaftian_learned_bad_inputs() -> None:
         palpation_features([0.1], [0.0], 33.0)
     with pytest.raises(MethodLimitError, match="two tendons"):
         palpation_data(presets.back2016(), 1, np.random.default_rng(0))
+
+
+# ------------------------------------------------------------------------------------ Back
+def test_back_model_tension_only_is_an_arc() -> None:
+    """Without friction, Eq. 3-10 bend the tip at constant curvature r T / EI.
+
+    Eq. 9 steps each section along its end angle: the tip is off the arc by about half a
+    section's turn times the length (first order in ds), here below 2 % of the length.
+    Friction (Eq. 11-12) can only reduce the bend.
+    """
+    catheter = scenarios.frictionless(presets.back2016())
+    model = BackModel(catheter)
+    tension = 0.3  # [N]
+    kappa = catheter.tendons[0].offset * tension / catheter.sections[0].bending_stiffness
+    theta = kappa * catheter.length
+    arc_tip = np.array([(1 - np.cos(theta)) / kappa, 0.0, np.sin(theta) / kappa])
+    tip = model.shape([tension, 0.0, 0.0, 0.0]).tip_position
+    assert np.linalg.norm(tip - arc_tip) < 0.02 * catheter.length, (tip, arc_tip)
+    rubbing = BackModel(presets.back2016()).shape([tension, 0.0, 0.0, 0.0]).tip_position
+    assert 0.0 < rubbing[0] < tip[0]
+
+
+def test_back_tip_force_from_tip_position(rng) -> None:
+    """Eq. 22-23 on the rod's 3D tip contacts (10-30 mN): within the paper's 11.7 mN, roughly.
+
+    The direction of the force is taken from the tip's displacement, which is not the force's
+    direction on a bent tip (the axial stiffness is far higher): that, not the noise, sets the
+    error. Bound: 20 mN RMS of the vector error (the paper: 11.7 mN of the magnitude).
+    """
+    frames = scenarios.back_tip_frames(4, rng, positions=False, tip_pose=True)
+    estimator = BackEstimator(scenarios.frictionless(presets.back2016()))
+    errors = [
+        np.linalg.norm(
+            estimator.estimate(f.shape.tip_position, f.tensions).force - f.contacts[0][1]
+        )
+        for f in frames
+    ]
+    assert np.sqrt(np.mean(np.square(errors))) < 0.02, errors
+
+
+def test_back_bad_inputs() -> None:
+    estimator = BackEstimator(presets.back2016())
+    with pytest.raises(InputError, match="shape"):
+        estimator.estimate([0.0, 0.05], [0.1, 0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="shape"):
+        estimator.estimate([0.0, 0.0, 0.05], [0.1, 0.0])
+    with pytest.raises(InputError, match="finite"):
+        estimator.estimate([0.0, np.nan, 0.05], [0.1, 0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match=">= 0"):
+        estimator.estimate([0.0, 0.0, 0.05], [-0.1, 0.0, 0.0, 0.0])
+    with pytest.raises(MethodLimitError, match="sections"):
+        BackEstimator(scenarios.long_catheter())
+    with pytest.raises(MethodLimitError, match="no tendons"):
+        BackEstimator(presets.khan())
+    with pytest.raises(InputError, match="probe_force"):
+        BackEstimator(presets.back2016(), probe_force=0.0)
+    with pytest.raises(InputError, match="load_arc_length"):
+        BackModel(presets.back2016()).shape([0.1, 0, 0, 0], 0.5, [0.0, 0.01, 0.0])

@@ -2,6 +2,8 @@
 
 One module per paper, each citing the equations it implements:
 
+- :mod:`observer.baselines.back`: Back et al. 2016, multi-section model with channel friction and
+  helix compression, tip force from the tip position and the tensions.
 - :mod:`observer.baselines.khan`: Khan et al., PRB chain with FBG shape, forces at known places
   by damped least squares.
 - :mod:`observer.baselines.yaftian`: Yaftian, planar Euler-Bernoulli tip force from a polynomial
@@ -13,11 +15,16 @@ One module per paper, each citing the equations it implements:
 """
 
 from ._checks import MethodLimitError
+from .back import BackEstimate, BackEstimator, BackModel, BackShape
 from .khan import KhanEstimate, KhanEstimator
 from .yaftian import MotorCurrentModel, YaftianEstimate, YaftianEstimator
 from .yaftian_learned import LearnedTipForce, PalpationData, palpation_data, palpation_features
 
 __all__ = [
+    "BackEstimate",
+    "BackEstimator",
+    "BackModel",
+    "BackShape",
     "KhanEstimate",
     "KhanEstimator",
     "LearnedTipForce",
