@@ -9,18 +9,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import presets
+from models import ContactSimulator, presets
 from observer import InputError
 from observer.baselines import (
     BackEstimator,
     BackModel,
+    DynamicGMM,
     KhanEstimator,
     LearnedTipForce,
     MethodLimitError,
     MotorCurrentModel,
     YaftianEstimator,
+    YuController,
     palpation_data,
     palpation_features,
+    yu_training_data,
 )
 from observer.baselines.yaftian_learned import KINDS
 from tests import scenarios
@@ -273,3 +276,75 @@ def test_back_bad_inputs() -> None:
         BackEstimator(presets.back2016(), probe_force=0.0)
     with pytest.raises(InputError, match="load_arc_length"):
         BackModel(presets.back2016()).shape([0.1, 0, 0, 0], 0.5, [0.0, 0.01, 0.0])
+
+
+# -------------------------------------------------------------------------------------- Yu
+def test_dynamic_gmm_regression_and_online_update() -> None:
+    """GMR (Eq. 9-12) of a smooth curve, forward and inverse; Alg. 1 keeps N_k Gaussians.
+
+    Eight sweeps of 100 noise-free samples of y = x^3 + x on [0, 1] (as the paper's repeated
+    pitch-stretch procedures: the first N_k observations cover the range) with 200 Gaussians
+    of width 0.03: kernel regression errs by a fraction of the width times the slope.
+    """
+    x = np.tile(np.linspace(0.0, 1.0, 100), 8)
+    y = x**3 + x
+    model = DynamicGMM([1.0, 2.0], n_components=200).fit(np.column_stack([x, y]))
+    assert len(model.means) == 200
+    for value in (0.2, 0.5, 0.8):
+        assert model.regress([value], (0,), (1,))[0] == pytest.approx(value**3 + value, abs=0.02)
+        assert model.regress([value**3 + value], (1,), (0,))[0] == pytest.approx(value, abs=0.01)
+    before = model.means.copy()
+    model.update([0.5, 5.0])  # moves the nearest mean toward the observation
+    moved = np.flatnonzero(np.any(model.means != before, axis=1))
+    assert len(moved) == 1 and model.means[moved[0], 1] > before[moved[0], 1]
+
+
+@pytest.fixture(scope="module")
+def yu_small():  # noqa: ANN201
+    catheter = presets.yu_ablation()
+    data = yu_training_data(
+        catheter, np.random.default_rng(3), max_tension=8.0, procedures=3, steps=40
+    )
+    return catheter, data
+
+
+def test_yu_tracks_square_corners_in_open_space(yu_small) -> None:
+    """The paper's protocol on the simulator: steer to each reference until within 2.5 mm.
+
+    Four corners and four mid-sides of a 10 mm square 20 mm off the axis; the final error at
+    each must be below the paper's 2.5 mm stopping threshold (the paper's RMSE: 1.379 mm).
+    """
+    catheter, data = yu_small
+    controller = YuController(catheter, data)
+    simulator = ContactSimulator(catheter, [], n_links=30, insertion_range=(-0.02, 0.03))
+    tip = simulator.solve([0.0]).equilibrium.tip_position
+    centre = np.array([0.02, 0.0, 0.148])
+    errors = []
+    for dx, dy in [(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)]:
+        target = centre + 0.005 * np.array([dx, dy, 0.0])
+        for _ in range(60):
+            tensions, insertion, roll = controller.step(tip, target)
+            tip = simulator.solve(tensions, insertion, roll).equilibrium.tip_position
+            if np.linalg.norm(tip - target) < 2.5e-3:
+                break
+        errors.append(np.linalg.norm(tip - target))
+    assert max(errors) < 2.5e-3, errors
+
+
+def test_yu_bad_inputs(yu_small) -> None:
+    catheter, data = yu_small
+    controller = YuController(catheter, data)
+    with pytest.raises(InputError, match="shape"):
+        controller.step([0.0, 0.0], [0.02, 0.0, 0.15])
+    with pytest.raises(InputError, match="finite"):
+        controller.step([0.0, np.nan, 0.15], [0.02, 0.0, 0.15])
+    with pytest.raises(MethodLimitError, match="one pull wire"):
+        YuController(presets.back2016(), data)
+    with pytest.raises(InputError, match="YuTrainingData"):
+        YuController(catheter, {"pitch": data.pitch})
+    with pytest.raises(InputError, match="no observations"):
+        DynamicGMM([1.0, 1.0]).regress([0.1], (0,), (1,))
+    with pytest.raises(InputError, match="indices"):
+        controller.pitch_model.regress([0.1], (0,), (0,))
+    with pytest.raises(InputError, match="max_tension"):
+        yu_training_data(catheter, np.random.default_rng(0), max_tension=-1.0)

@@ -10,6 +10,9 @@ One module per paper, each citing the equations it implements:
   centreline fit (pseudo-inverse), tension from motor current.
 - :mod:`observer.baselines.yaftian_learned`: Yaftian, learned regressors and contact classifiers
   on the motor signals, trained on simulated palpation data (scikit-learn, ``baselines`` extra).
+- :mod:`observer.baselines.yu`: Yu et al., dynamic Gaussian mixture kinematics with online
+  update and closed-loop insertion / pitch / roll control:
+  ``YuController(...).step(tip_measured, target) -> (tensions, insertion, roll)``.
 
 ``benchmarks/compare.py`` runs them beside :class:`observer.ContactObserver` on the same data.
 """
@@ -19,12 +22,14 @@ from .back import BackEstimate, BackEstimator, BackModel, BackShape
 from .khan import KhanEstimate, KhanEstimator
 from .yaftian import MotorCurrentModel, YaftianEstimate, YaftianEstimator
 from .yaftian_learned import LearnedTipForce, PalpationData, palpation_data, palpation_features
+from .yu import DynamicGMM, YuCommand, YuController, YuTrainingData, yu_training_data
 
 __all__ = [
     "BackEstimate",
     "BackEstimator",
     "BackModel",
     "BackShape",
+    "DynamicGMM",
     "KhanEstimate",
     "KhanEstimator",
     "LearnedTipForce",
@@ -33,6 +38,10 @@ __all__ = [
     "PalpationData",
     "YaftianEstimate",
     "YaftianEstimator",
+    "YuCommand",
+    "YuController",
+    "YuTrainingData",
     "palpation_data",
     "palpation_features",
+    "yu_training_data",
 ]
