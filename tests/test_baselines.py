@@ -48,14 +48,15 @@ def _lateral_errors(frame, forces) -> np.ndarray:  # noqa: ANN001
 # ------------------------------------------------------------------------------------ Khan
 @pytest.mark.parametrize("noise", [False, True])
 def test_khan_known_contacts_on_the_340mm_catheter(rng, noise) -> None:
-    """Three known contacts, FBG shape: lateral error within the paper's 0.03 N RMSE.
+    """Three known contacts, FBG shape: within the paper's 0.03 N RMSE.
 
-    Noise-free, what is left is the PRB chain's discretization (10.6 mm links) and reading
-    the joint angles off interpolated curvature: a few mN. With the FBG noise (0.05 1/m per
-    grating) the torque noise adds about as much again; 30 mN is the paper's figure.
+    Noise-free and undamped (Eq. 4 with damping 1e-6), what is left is the PRB chain's
+    discretization (10.6 mm links) and reading the joint angles off interpolated curvature:
+    below 10 mN across the tangent. With the FBG noise (0.05 1/m per grating) and the default
+    damping, the whole vector error stays within the paper's 30 mN.
     """
     catheter = presets.khan()
-    estimator = KhanEstimator(catheter)
+    estimator = KhanEstimator(catheter, damping=0.03 if noise else 1e-6)
     frame = scenarios.simulate(
         catheter, [], list(KHAN_CONTACTS), rng, positions=False, curvatures=True, noise=noise
     )
@@ -63,9 +64,11 @@ def test_khan_known_contacts_on_the_340mm_catheter(rng, noise) -> None:
     estimate = estimator.estimate(
         shape.curvature_arc_lengths, shape.curvatures, [s for s, _ in KHAN_CONTACTS]
     )
-    errors = _lateral_errors(frame, estimate.forces)
-    bound = 0.03 if noise else 0.01  # [N]
-    assert np.max(errors) < bound, errors
+    if noise:
+        errors = [np.linalg.norm(e - f) for e, (_, f) in zip(estimate.forces, KHAN_CONTACTS)]
+        assert np.sqrt(np.mean(np.square(errors))) < 0.03, errors
+    else:
+        assert np.max(_lateral_errors(frame, estimate.forces)) < 0.01
 
 
 def test_khan_bad_inputs() -> None:

@@ -25,8 +25,12 @@ Choices the paper leaves open, and what this implementation does:
 - Joint stiffness: :math:`K_i = EI / h_i` from the catheter description (the paper identifies
   one value, 1.5 N*m/rad, by Eq. 6; the ``khan`` preset's EI is that value times the 10.1 mm
   link).
-- Damping: :math:`\lambda = 10^{-3}\,\sigma_{max}(J^T)` (the paper cites damped least squares
-  by SVD without a value); an axial force at a straight tip does no work on the joints and is
+- Damping: :math:`\lambda = 0.03\,\sigma_{max}(J^T)` (the paper cites damped least squares
+  by SVD without a value). The axial parts of body contacts are nearly singular directions
+  (32 gratings barely see them): with less damping they amplify the FBG noise (1e-3: 0.38 N
+  RMS of total error on the benchmark's 340 mm frames), with more the lateral parts are
+  biased (0.1: 23 mN); 0.03 is where the total error is smallest (``benchmarks/compare.py``
+  prints the sweep). An axial force at a straight tip does no work on the joints and is
   returned near zero, as in the paper.
 """
 
@@ -75,7 +79,7 @@ class KhanEstimator:
         damping: Relative damping of the least squares, :math:`\lambda / \sigma_{max}` [-].
     """
 
-    def __init__(self, catheter: Catheter, n_links: int = 32, damping: float = 1e-3) -> None:
+    def __init__(self, catheter: Catheter, n_links: int = 32, damping: float = 0.03) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
         if isinstance(n_links, bool) or not isinstance(n_links, int) or n_links < 1:
