@@ -73,14 +73,16 @@ class BackShape:
         return self.positions[-1].copy()
 
 
-def _rotation(vector: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a rotation vector (Rodrigues)."""
-    angle = float(np.linalg.norm(vector))
-    if angle < 1e-14:
-        return np.eye(3)
-    k = vector / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+def _rotations(vectors: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors (n, 3) -> (n, 3, 3) (Rodrigues)."""
+    angle = np.linalg.norm(vectors, axis=1)
+    safe = np.where(angle < 1e-14, 1.0, angle)
+    k = vectors / safe[:, None]
+    K = np.zeros((len(vectors), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    sine, versine = np.sin(angle)[:, None, None], (1.0 - np.cos(angle))[:, None, None]
+    return np.eye(3) + sine * K + versine * (K @ K)
 
 
 class BackModel:
@@ -162,12 +164,13 @@ class BackModel:
         axis, angles, pull = self._tension_bending(T)
         ga = self.shear_modulus * self.area
         step = self.ds - pull * self.ds / ga  # Eq. 13
-        rotations = np.empty((self.n_sections + 1, 3, 3))
-        positions = np.zeros((self.n_sections + 1, 3))
-        rotations[0] = np.eye(3)
-        for n in range(self.n_sections):
-            rotations[n + 1] = rotations[n] @ _rotation(angles[n] * axis)
-            positions[n + 1] = positions[n] + step * rotations[n + 1][:, 2]  # Eq. 9-10
+        # A planar bend about a fixed axis: the section frames are rotations by the running
+        # angle beta (Eq. 8), and each section steps along its end tangent (Eq. 9-10).
+        beta = np.concatenate([[0.0], np.cumsum(angles)])
+        rotations = _rotations(beta[:, None] * axis)
+        positions = np.concatenate(
+            [np.zeros((1, 3)), np.cumsum(step * rotations[1:, :, 2], axis=0)]
+        )
         if load is None:
             return BackShape(self.arc_lengths, positions, rotations)
         force = array(load, "load", [3])
@@ -184,21 +187,23 @@ class BackModel:
             bending = np.exp(pull * self.ds / ga + np.linalg.norm(force) * self.arc_lengths / ga)
         else:
             bending = np.ones(self.n_sections + 1)
+        turns = angles[:, None] * axis  # tension bending of each section (local frame)
+        shears = np.zeros((self.n_sections, 3))
+        s = self.arc_lengths[:-1]
+        loaded = s < s_e
+        moments = np.cross(contact - positions[:-1][loaded], force)  # M_e, base frame [N*m]
+        local = np.einsum("nji,nj->ni", rotations[:-1][loaded], moments)
+        k = stiffness * np.column_stack([bending[:-1][loaded]] * 2 + [np.ones(loaded.sum())])
+        lever = np.minimum(self.ds, s_e - s[loaded])[:, None]
+        turns[loaded] += local * lever / k
+        shears[loaded] = force * self.ds / ga  # Eq. 15, 20
+        increments = _rotations(turns)
         new_rotations = np.empty_like(rotations)
-        new_positions = np.zeros_like(positions)
         new_rotations[0] = np.eye(3)
         for n in range(self.n_sections):
-            turn = angles[n] * axis
-            if self.arc_lengths[n] < s_e:
-                moment = np.cross(contact - positions[n], force)  # M_e, base frame [N*m]
-                local = rotations[n].T @ moment
-                k = stiffness * np.array([bending[n], bending[n], 1.0])
-                turn = turn + local * min(self.ds, s_e - self.arc_lengths[n]) / k
-                shear = force * self.ds / ga  # Eq. 15, 20
-            else:
-                shear = np.zeros(3)
-            new_rotations[n + 1] = new_rotations[n] @ _rotation(turn)
-            new_positions[n + 1] = new_positions[n] + step * new_rotations[n + 1][:, 2] + shear
+            new_rotations[n + 1] = new_rotations[n] @ increments[n]
+        steps = step * new_rotations[1:, :, 2] + shears
+        new_positions = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
         return BackShape(self.arc_lengths, new_positions, new_rotations)
 
 
