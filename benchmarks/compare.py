@@ -475,6 +475,11 @@ def train_learned(rng: np.random.Generator) -> list:
     return models
 
 
+def figure(value: float) -> str:
+    """A number with the digits that matter."""
+    return f"{value:.0f}" if value >= 100 else f"{value:.1f}" if value >= 10 else f"{value:.2f}"
+
+
 def print_table(rows: list[Row]) -> None:
     print(
         f"\n{'scenario':<34} {'method':<24} {'inputs':<27} {'error':<30} {'ms':>7}  "
@@ -484,7 +489,7 @@ def print_table(rows: list[Row]) -> None:
     for row in rows:
         scenario = row.scenario if row.scenario != previous else ""
         previous = row.scenario
-        error = "  ".join(f"{k} {v:.1f}" for k, v in row.errors.items()) or "-"
+        error = "  ".join(f"{k} {figure(v)}" for k, v in row.errors.items()) or "-"
         ms = f"{row.ms:7.3f}" if np.isfinite(row.ms) else f"{'-':>7}"
         print(
             f"{scenario:<34} {row.method:<24} {row.inputs:<27} {error:<30} {ms}  "
