@@ -6,6 +6,9 @@ read through the simulated sensors of tests/scenarios.py.
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -351,3 +354,14 @@ def test_yu_bad_inputs(yu_small) -> None:
         controller.pitch_model.regress([0.1], (0,), (0,))
     with pytest.raises(InputError, match="max_tension"):
         yu_training_data(catheter, np.random.default_rng(0), max_tension=-1.0)
+
+
+@pytest.mark.slow
+def test_docs_baselines_code_blocks_run() -> None:
+    """The python blocks of docs/baselines.md run as written (headless, about 10 s)."""
+    pytest.importorskip("sklearn")
+    text = (Path(__file__).resolve().parents[1] / "docs" / "baselines.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) >= 3
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"docs/baselines.md python block {i + 1}", "exec"), {})  # noqa: S102
