@@ -264,7 +264,7 @@ class ContactStep:
             mu = self.environment.obstacles[key[1]].friction_coefficient
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
-            bound = mu * max(lam_hat[j], local[0])
+            bound = mu * lam_hat[j]
             on_bound = mu > 0 and tangential >= bound * (1 - 1e-9) and local[0] > floor
             if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
                 sliding[key] = -slip / _norm(slip)
