@@ -233,8 +233,12 @@ class ContactStep:
         # (a contact pulls, a sticking force leaves the cone, a gap closes), the QP decides.
         linear = slack - A @ current - G @ y
         solution = None
-        if keys and all(key in states for key in keys):
-            solution = self.state_solution(keys, states, A, linear, compliance, offset)
+        if keys:
+            # A candidate without a state yet (new near an obstacle) is tried as off: the
+            # answer is checked against closing on the obstacle like any other off contact.
+            known = {key: states.get(key, "off") for key in keys}
+            solution = self.state_solution(keys, known, A, linear, compliance, offset)
+        exact = solution is not None  # the contact laws held as equations in their states
         G_qp = np.vstack(rows) if rows else None
         h_qp = np.concatenate(bounds) if rows else None
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
@@ -260,11 +264,13 @@ class ContactStep:
             if local[0] > floor:
                 new[key] = frames[j].T @ local
             # Stick or slide at the next iteration: a friction force on the bound with a slip
-            # slides, along the slip's opposite; anything else sticks.
+            # slides, along the slip's opposite; anything else sticks. The bound is the QP's
+            # (mu times the last normal force), or, from the state equations, mu times the new
+            # one (a sliding contact stays so while its slip goes against its friction).
             mu = self.environment.obstacles[key[1]].friction_coefficient
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
-            bound = mu * lam_hat[j]
+            bound = mu * (local[0] if exact else lam_hat[j])
             on_bound = mu > 0 and tangential >= bound * (1 - 1e-9) and local[0] > floor
             if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
                 sliding[key] = -slip / _norm(slip)

@@ -254,6 +254,10 @@ class _Memory:
     forces: dict = field(default_factory=dict)  # (sample, obstacle) -> force in the chain frame
     anchors: dict = field(default_factory=dict)  # (sample, obstacle) -> (world point, pose)
     poses: list = field(default_factory=list)  # (reference point, rotation) of each obstacle
+    #: Contact state ("off", "stick", "slide") and sliding direction of each candidate at the
+    #: converged state: the first iteration of the next call tries them before the QP.
+    states: dict = field(default_factory=dict)
+    sliding: dict = field(default_factory=dict)
 
 
 class ContactSimulator:
@@ -409,9 +413,14 @@ class ContactSimulator:
         configuration = Configuration(self.chain, q)
         self._check_clear(configuration, setup)
         anchors = self._anchors(configuration, memory, setup)
-        state, q, forces, geometry = self._iterate(configuration, forces, anchors, setup)
+        directions: dict = {}  # friction directions and contact states (models.contact_step)
+        if memory is not None:
+            directions = {"states": dict(memory.states), "sliding": dict(memory.sliding)}
+        state, q, forces, geometry = self._iterate(
+            configuration, forces, anchors, directions, setup
+        )
         if state.converged:
-            self._commit(q, forces, geometry)
+            self._commit(q, forces, geometry, directions)
         return state
 
     # --------------------------------------------------------------------------- internals
@@ -505,7 +514,7 @@ class ContactSimulator:
         points = self._to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
-    def _iterate(self, configuration, forces: dict, anchors: dict, setup: _Setup):  # noqa: ANN001, ANN202
+    def _iterate(self, configuration, forces: dict, anchors: dict, directions: dict, setup):  # noqa: ANN001, ANN202
         chain = self.chain
         q = configuration.q
         free = setup.first_coordinate
@@ -516,7 +525,6 @@ class ContactSimulator:
         margin = max(0.25 * self.radius, 2e-4)  # [m]
         last_step = np.inf
         points = previous_points = None
-        directions: dict = {}  # friction direction of each contact, relaxed (_tangent_basis)
         normals: dict = {}  # the obstacle normal each contact force was found with
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
@@ -543,16 +551,13 @@ class ContactSimulator:
             r_norm = float(np.max(np.abs(residual), initial=0.0))
             feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
             if maybe_done and r_norm <= limit and feasible:
-                unstable = self._contact.unstable(
-                    configuration, evaluation, keys, geometry, forces, setup
-                )
-                if unstable:
-                    message = unstable
+                accepted = self._accept(configuration, evaluation, keys, geometry, forces, setup)
+                if isinstance(accepted, str):
+                    message = accepted
                     break
-                state = self._state(configuration, keys, geometry, forces, setup, iteration)
-                state.residual, state.complementarity, state.cone = r_norm, *metrics[:2]
-                state.converged = True
-                return state, q, forces, geometry
+                accepted.iterations = iteration
+                accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
+                return accepted, q, forces, geometry
             if iteration == self.max_iterations:
                 break
             assert evaluation.tangent is not None
@@ -590,6 +595,19 @@ class ContactSimulator:
                 message = "the contact QP failed (the linearized problem is not convex)"
                 break
             dq, new_forces = step
+            if r_norm <= limit and feasible and _step_size(1.0, dq, forces, new_forces)[0] <= (
+                _STEP_TOLERANCE
+            ):
+                # The equilibrium and the contact laws hold here and Newton would move neither
+                # the shape nor the forces any more: this iterate is the state (one evaluation
+                # fewer than taking the step and testing the next iterate).
+                accepted = self._accept(configuration, evaluation, keys, geometry, forces, setup)
+                if isinstance(accepted, str):
+                    message = accepted
+                    break
+                accepted.iterations = iteration + 1
+                accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
+                return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
             alpha, configuration, points = self._penetration_search(
@@ -597,20 +615,7 @@ class ContactSimulator:
             )
             q = q.copy()
             q[free:] += alpha * dq
-            change = 0.0
-            for key in set(forces) | set(new_forces):
-                old = forces.get(key, np.zeros(3))
-                new = old + alpha * (new_forces.get(key, np.zeros(3)) - old)
-                change = max(change, float(np.max(np.abs(new - old))))
-                if np.any(new):
-                    forces[key] = new
-                else:
-                    forces.pop(key, None)
-            scale = max(((_norm(f)) for f in forces.values()), default=0.0)
-            # Converged when neither the shape [rad] nor the forces (relative) still move.
-            last_step = max(
-                alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12)
-            )
+            last_step, forces = _step_size(alpha, dq, forces, new_forces)
             if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
                 message = "a joint left its range"
                 break
@@ -620,6 +625,15 @@ class ContactSimulator:
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         state.complementarity, state.cone = metrics
         return state, q, forces, geometry
+
+    def _accept(self, configuration, evaluation, keys, geometry, forces, setup):  # noqa: ANN001, ANN202, PLR0913
+        """The converged state at this iterate, or why it is not stable (a message)."""
+        unstable = self._contact.unstable(configuration, evaluation, keys, geometry, forces, setup)
+        if unstable:
+            return unstable
+        state = self._state(configuration, keys, geometry, forces, setup, 0)
+        state.converged = True
+        return state
 
     def _penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
         """Shorten a step that would push the catheter deep into a rigid wall.
@@ -776,12 +790,39 @@ class ContactSimulator:
             setup.roll,
         )
 
-    def _commit(self, q: np.ndarray, forces: dict, geometry: dict) -> None:
-        """Keep the state for the next call: shape, forces, and where each contact sticks."""
+    def _commit(self, q: np.ndarray, forces: dict, geometry: dict, directions: dict) -> None:
+        """Keep the state for the next call: shape, forces, where each contact sticks, and
+        the contact states."""
         kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
         anchors = {key: geometry[key][0].copy() for key in kept}
         poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
-        self._memory = _Memory(q.copy(), kept, anchors, poses)
+        states = {key: directions.get("states", {}).get(key, "off") for key in geometry}
+        sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
+        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding)
+
+
+def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> tuple:
+    """How far a step of length ``alpha`` moves, and the forces after it.
+
+    Returns:
+        The larger of the largest joint change [rad] and the largest force change relative to
+        the largest force after the step [-], and the forces after the step (a new dict).
+    """
+    after = dict(forces)
+    change = 0.0
+    zero = np.zeros(3)
+    for key in set(forces) | set(new_forces):
+        old = forces.get(key, zero)
+        new = old + alpha * (new_forces.get(key, zero) - old)
+        change = max(change, float(np.max(np.abs(new - old))))
+        if np.any(new):
+            after[key] = new
+        else:
+            after.pop(key, None)
+    scale = max((_norm(f) for f in after.values()), default=0.0)
+    # Converged when neither the shape [rad] nor the forces (relative) still move.
+    size = max(alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12))
+    return size, after
 
 
 @dataclass(frozen=True)
