@@ -258,6 +258,10 @@ class _Memory:
     #: converged state: the first iteration of the next call tries them before the QP.
     states: dict = field(default_factory=dict)
     sliding: dict = field(default_factory=dict)
+    #: What drove the state (inputs, loads, obstacle poses) as one vector, and its change
+    #: from the state before with that state's shape and forces (None after a fresh start).
+    drive: np.ndarray | None = None
+    before: tuple | None = None  # (drive change, q, forces) of the state before
 
 
 class ContactSimulator:
@@ -413,15 +417,60 @@ class ContactSimulator:
         configuration = Configuration(self.chain, q)
         self._check_clear(configuration, setup)
         anchors = self._anchors(configuration, memory, setup)
-        directions: dict = {}  # friction directions and contact states (models.contact_step)
-        if memory is not None:
-            directions = {"states": dict(memory.states), "sliding": dict(memory.sliding)}
-        state, q, forces, geometry = self._iterate(
-            configuration, forces, anchors, directions, setup
-        )
-        if state.converged:
-            self._commit(q, forces, geometry, directions)
+        drive = self._drive(setup)
+        predicted = self._predicted(memory, drive, setup)
+        for start in ([predicted] if predicted else []) + [(configuration, forces)]:
+            directions: dict = {}  # friction directions, contact states (models.contact_step)
+            if memory is not None:
+                directions = {"states": dict(memory.states), "sliding": dict(memory.sliding)}
+            state, q, new_forces, geometry = self._iterate(
+                start[0], dict(start[1]), anchors, directions, setup
+            )
+            if state.converged:
+                self._commit(q, new_forces, geometry, directions, drive)
+                break
+            # A prediction that did not converge: again from the previous state itself.
         return state
+
+    def _drive(self, setup: _Setup) -> np.ndarray:
+        """Inputs, user loads and obstacle poses of a call as one vector (for the predictor)."""
+        parts = [setup.tensions, [setup.insertion, setup.roll], *setup.user_arrays[:3]]
+        for obstacle in self.environment.obstacles:
+            parts += [obstacle.reference_point, obstacle.rotation.ravel()]
+        return np.concatenate([np.ravel(part) for part in parts])
+
+    def _predicted(self, memory: _Memory | None, drive: np.ndarray, setup: _Setup):  # noqa: ANN202
+        """Start extrapolated from the last two states when the drive keeps its direction.
+
+        In a stream of steps along one direction of the drive (a tension ramp, an obstacle
+        moving along a line, an insertion) the secant through the last two states predicts
+        the next to second order in the step: Newton starts with a second-order error instead
+        of a first-order one (one iteration fewer). A change in any other direction, or back,
+        starts from the previous state. Returns the start configuration and forces, or None.
+        """
+        if memory is None or memory.before is None or memory.drive is None:
+            return None
+        change, q_before, forces_before = memory.before
+        if change.shape != drive.shape:
+            return None
+        now = drive - memory.drive
+        squared = float(change @ change)
+        if squared == 0.0:
+            return None
+        ratio = float(now @ change) / squared
+        # Along the last change (to rounding) and forward, by at most twice as far [-].
+        along = float(np.max(np.abs(now - ratio * change), initial=0.0))
+        if not 0.0 < ratio <= 2.0 or along > 1e-9 * float(np.max(np.abs(now))):
+            return None
+        q = memory.q + ratio * (memory.q - q_before)
+        q[: setup.first_coordinate] = 0.0
+        if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+            return None
+        forces = {
+            key: force + ratio * (force - forces_before[key]) if key in forces_before else force
+            for key, force in memory.forces.items()
+        }
+        return Configuration(self.chain, q), forces
 
     # --------------------------------------------------------------------------- internals
     def _setup(self, tensions, insertion, roll, loads) -> _Setup:  # noqa: ANN001
@@ -790,7 +839,9 @@ class ContactSimulator:
             setup.roll,
         )
 
-    def _commit(self, q: np.ndarray, forces: dict, geometry: dict, directions: dict) -> None:
+    def _commit(  # noqa: PLR0913
+        self, q: np.ndarray, forces: dict, geometry: dict, directions: dict, drive: np.ndarray
+    ) -> None:
         """Keep the state for the next call: shape, forces, where each contact sticks, and
         the contact states."""
         kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
@@ -798,7 +849,11 @@ class ContactSimulator:
         poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
         states = {key: directions.get("states", {}).get(key, "off") for key in geometry}
         sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
-        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding)
+        memory = self._memory
+        before = None
+        if memory is not None and memory.drive is not None and memory.drive.shape == drive.shape:
+            before = (drive - memory.drive, memory.q, memory.forces)
+        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding, drive, before)
 
 
 def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> tuple:
