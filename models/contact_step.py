@@ -137,7 +137,12 @@ class ContactStep:
     def contact_step(
         self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
     ):  # noqa: ANN001, ANN202, PLR0913
-        """One Newton step with the contact QP: joint step (free coordinates) and new forces."""
+        """One Newton step with the contact QP: joint step (free coordinates) and new forces.
+
+        The contact states of the last iteration (or call) are tried first, as equations on
+        the candidates they involve (:meth:`known_set_step`); the QP over every candidate
+        decides when they do not hold.
+        """
         free = setup.first_coordinate
         m = len(keys)
         if m == 0:
@@ -145,14 +150,34 @@ class ContactStep:
         s = np.array([self.samples[k[0]] for k in keys])
         jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
         jac = np.einsum("ij,mjk->mik", setup.rotation, jac)  # world
+        states = directions.setdefault("states", {})
+        # A candidate without a state yet (new near an obstacle) is tried as off: the answer
+        # is checked against closing on the obstacle like any other off contact.
+        known = {key: states.get(key, "off") for key in keys}
+        step = self.known_set_step(
+            keys, known, jac, geometry, forces, anchors, directions, residual, factor
+        )
+        if step is not None:
+            return step
+        return self.qp_step(keys, jac, geometry, forces, anchors, directions, residual, factor)
+
+    def local_frames(self, keys, geometry, forces, anchors, directions):  # noqa: ANN001, ANN202, PLR0913
+        """Contact frames (rows: normal, t1, t2), current forces, gaps and slips, bounds.
+
+        Returns:
+            frames (m, 3, 3); the current forces in them and the gaps and slips since the
+            stick points (3m,) [N], [m]; the normal forces of the last iterate, >= 0 (m,) [N].
+        """
+        m = len(keys)
         frames = np.empty((m, 3, 3))  # rows: normal, t1, t2 (world)
         current = np.zeros(3 * m)
         slack = np.zeros(3 * m)  # w0: gap and slip since the stick point
         lam_hat = np.zeros(m)
         sliding = directions.setdefault("sliding", {})
+        zero = np.zeros(3)
         for j, key in enumerate(keys):
             point, gap, normal = geometry[key]
-            force = forces.get(key, np.zeros(3))
+            force = forces.get(key, zero)
             if key in sliding:  # the friction direction found at the last iteration
                 t1 = sliding[key] - (sliding[key] @ normal) * normal
                 t1 /= _norm(t1)
@@ -162,8 +187,94 @@ class ContactStep:
             frames[j] = (normal, t1, t2)
             current[3 * j : 3 * j + 3] = frames[j] @ force
             lam_hat[j] = max(current[3 * j], 0.0)
-            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            slip = point - anchors[key] if key in anchors else zero
             slack[3 * j : 3 * j + 3] = (gap, t1 @ slip, t2 @ slip)
+        return frames, current, slack, lam_hat
+
+    def law_terms(self, keys, geometry, slack, lam_hat, sliding):  # noqa: ANN001, ANN202, PLR0913
+        r"""The contact laws' own terms: compliance and offset, (3m,) each [m/N], [m].
+
+        A tissue's linearized law on the normal (compliance 1/k, offset depth - F/k); on t2 of
+        a sliding contact, the rotation of its friction direction with the slip s,
+        :math:`f_{t2} = -\mu \lambda w_{t2} / |s|` (a compliance :math:`|s| / (\mu \lambda)`).
+        """
+        m = len(keys)
+        compliance = np.zeros(3 * m)
+        offset = np.zeros(3 * m)
+        for j, key in enumerate(keys):
+            obstacle = self.environment.obstacles[key[1]]
+            if obstacle.tissue is not None:
+                depth = max(-geometry[key][1], 0.0)
+                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
+                law = float(obstacle.tissue.force(np.array([depth]))[0])
+                compliance[3 * j] = 1.0 / stiffness
+                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
+            mu = obstacle.friction_coefficient
+            if mu == 0.0 or lam_hat[j] <= 0.0 or key not in sliding:
+                continue
+            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
+            if slip_norm > 0.0:
+                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
+        return compliance, offset
+
+    def known_set_step(  # noqa: PLR0913
+        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor
+    ):  # noqa: ANN001, ANN202
+        r"""The Newton step with the contact laws as equations in known states, or None.
+
+        Only the candidates the states involve (not off, or carrying a force) enter the
+        condensed system: :math:`A = G H_c^{-1} G^T` of three rows each, from one
+        factorization. The others must stay open after the step, checked with their normal
+        rows: :math:`g + n^T J \Delta q \ge 0`. None when the states do not hold (the QP
+        decides).
+
+        Returns:
+            The joint step (free coordinates) [rad] and the new forces, or None.
+        """
+        m = len(keys)
+        involved = [j for j, key in enumerate(keys) if known[key] != "off" or key in forces]
+        others = [j for j in range(m) if known[keys[j]] == "off" and keys[j] not in forces]
+        sub = [keys[j] for j in involved]
+        frames, current, slack, lam_hat = self.local_frames(
+            sub, geometry, forces, anchors, directions
+        )
+        sliding = directions["sliding"]
+        if sub:
+            G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
+            X, y = self.solves(sub, geometry, lam_hat, jac[involved], frames, factor, residual)
+            A = G @ X
+            if _indefinite(0.5 * (A + A.T)):
+                return None
+            compliance, offset = self.law_terms(sub, geometry, slack, lam_hat, sliding)
+            linear = slack - A @ current - G @ y
+            solution = self.state_solution(sub, known, A, linear, compliance, offset)
+            if solution is None:
+                return None
+            dq = X @ (solution - current) - y
+        else:
+            dq = -factor.solve(residual)
+        if others:
+            normals = np.array([geometry[keys[j]][2] for j in others])
+            gaps = np.array([geometry[keys[j]][1] for j in others])
+            closing = gaps + np.einsum("mi,mik,k->m", normals, jac[others], dq)
+            if float(np.min(closing)) < -1e-12 * self.catheter.length:
+                return None  # one would close on its obstacle
+        states = directions["states"]
+        for j in others:
+            states[keys[j]] = "off"
+            sliding.pop(keys[j], None)
+        if not sub:
+            return dq, {}
+        slips = (slack + A @ (solution - current) - G @ y).reshape(len(sub), 3)
+        return dq, self.classify(sub, frames, solution, slips, lam_hat, True, directions)
+
+    def qp_step(self, keys, jac, geometry, forces, anchors, directions, residual, factor):  # noqa: ANN001, ANN202, PLR0913
+        """The Newton step with the contact QP over every candidate, or None if it fails."""
+        m = len(keys)
+        frames, current, slack, lam_hat = self.local_frames(
+            keys, geometry, forces, anchors, directions
+        )
+        sliding = directions["sliding"]
         G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
         X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual)
         A = G @ X
@@ -184,41 +295,25 @@ class ContactStep:
         # one rigid link make A singular, and active-set solvers turn inexact on singular
         # problems) without biasing the converged forces (f = f_current there).
         eps = _REGULARIZATION * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300))
-        P = A_sym + eps * np.eye(3 * m)
-        b = b - eps * current
+        compliance, offset = self.law_terms(keys, geometry, slack, lam_hat, sliding)
+        P = A_sym + eps * np.eye(3 * m) + np.diag(compliance)
+        b = b - eps * current + offset
         lower = np.full(3 * m, -np.inf)
         upper = np.full(3 * m, np.inf)
         rows, bounds = [], []
-        # The contact laws' own terms, kept for the active-set solve: tissue compliance and
-        # offset on the normal, the sliding direction's rotation compliance on t2.
-        compliance = np.zeros(3 * m)
-        offset = np.zeros(3 * m)
         for j, key in enumerate(keys):
-            obstacle = self.environment.obstacles[key[1]]
+            mu = self.environment.obstacles[key[1]].friction_coefficient
             lower[3 * j] = 0.0
-            if obstacle.tissue is not None:
-                gap = geometry[key][1]
-                depth = max(-gap, 0.0)
-                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
-                law = float(obstacle.tissue.force(np.array([depth]))[0])
-                compliance[3 * j] = 1.0 / stiffness
-                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
-                P[3 * j, 3 * j] += compliance[3 * j]
-                b[3 * j] += offset[3 * j]
-            mu = obstacle.friction_coefficient
             if mu == 0.0 or lam_hat[j] <= 0.0:
                 # No friction without a normal force (Tresca bound of the last iterate).
                 lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
                 continue
-            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
-            if key in sliding and slip_norm > 0.0:
+            if compliance[3 * j + 2] > 0.0:
                 # Sliding: friction -mu lambda s/|s| against the slip s, linearized: up to
                 # mu lambda along the last direction, and across it the rotation of that
-                # direction, f_t2 = -mu lambda w_t2 / |s| (a compliance |s| / (mu lambda)).
-                # A polygon edge would instead let it lean sideways by up to tan(pi/16).
+                # direction (law_terms). A polygon edge would instead let it lean sideways by
+                # up to tan(pi/16).
                 lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
-                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
-                P[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
                 continue
             block = np.zeros((len(_POLYGON_ROWS), 3 * m))
             block[:, 3 * j + 1 : 3 * j + 3] = _POLYGON_ROWS
@@ -226,24 +321,10 @@ class ContactStep:
             bounds.append(np.full(len(_POLYGON_ROWS), mu * lam_hat[j]))
         import qpsolvers
 
-        states = directions.setdefault("states", {})
-        # Once every contact's state (off, sticking, sliding) held over an iteration, solve the
-        # contact laws as equations in that state: exact Coulomb friction without the Tresca
-        # bound's lag, so Newton converges quadratically; if the answer leaves the state
-        # (a contact pulls, a sticking force leaves the cone, a gap closes), the QP decides.
-        linear = slack - A @ current - G @ y
-        solution = None
-        if keys:
-            # A candidate without a state yet (new near an obstacle) is tried as off: the
-            # answer is checked against closing on the obstacle like any other off contact.
-            known = {key: states.get(key, "off") for key in keys}
-            solution = self.state_solution(keys, known, A, linear, compliance, offset)
-        exact = solution is not None  # the contact laws held as equations in their states
         G_qp = np.vstack(rows) if rows else None
         h_qp = np.concatenate(bounds) if rows else None
+        solution = None
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
-            if solution is not None:
-                break
             if solver not in qpsolvers.available_solvers:
                 continue
             try:
@@ -256,6 +337,17 @@ class ContactStep:
             return None
         dq = X @ (solution - current) - y
         slips = (slack + A @ (solution - current) - G @ y).reshape(m, 3)  # w after the step
+        return dq, self.classify(keys, frames, solution, slips, lam_hat, False, directions)
+
+    def classify(self, keys, frames, solution, slips, lam_hat, exact, directions):  # noqa: ANN001, ANN202, PLR0913
+        """New forces (base frame) of a step's solution, and each contact's next state.
+
+        A friction force on the bound with a slip slides, along the slip's opposite;
+        anything else sticks. The bound is the QP's (mu times the last normal force), or,
+        from the state equations (``exact``), mu times the new one: a sliding contact stays
+        so while its slip goes against its friction.
+        """
+        sliding, states = directions["sliding"], directions["states"]
         new = {}
         floor = 1e-12 * max(float(np.max(solution[0::3], initial=0.0)), self.force_scale)
         for j, key in enumerate(keys):
@@ -263,10 +355,6 @@ class ContactStep:
             # A normal force at rounding level (of the QP) is no contact.
             if local[0] > floor:
                 new[key] = frames[j].T @ local
-            # Stick or slide at the next iteration: a friction force on the bound with a slip
-            # slides, along the slip's opposite; anything else sticks. The bound is the QP's
-            # (mu times the last normal force), or, from the state equations, mu times the new
-            # one (a sliding contact stays so while its slip goes against its friction).
             mu = self.environment.obstacles[key[1]].friction_coefficient
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
@@ -280,7 +368,7 @@ class ContactStep:
                 states[key] = "off"
             else:
                 states[key] = "slide" if key in sliding else "stick"
-        return dq, new
+        return new
 
     def state_solution(self, keys, states, A, linear, compliance, offset):  # noqa: ANN001, ANN202, PLR0913
         """Contact forces from the contact laws as equations in the given states, or None.

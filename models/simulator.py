@@ -644,9 +644,8 @@ class ContactSimulator:
                 message = "the contact QP failed (the linearized problem is not convex)"
                 break
             dq, new_forces = step
-            if r_norm <= limit and feasible and _step_size(1.0, dq, forces, new_forces)[0] <= (
-                _STEP_TOLERANCE
-            ):
+            settled = _step_size(1.0, dq, forces, new_forces)[0] <= _STEP_TOLERANCE
+            if r_norm <= limit and feasible and settled:
                 # The equilibrium and the contact laws hold here and Newton would move neither
                 # the shape nor the forces any more: this iterate is the state (one evaluation
                 # fewer than taking the step and testing the next iterate).
@@ -842,8 +841,7 @@ class ContactSimulator:
     def _commit(  # noqa: PLR0913
         self, q: np.ndarray, forces: dict, geometry: dict, directions: dict, drive: np.ndarray
     ) -> None:
-        """Keep the state for the next call: shape, forces, where each contact sticks, and
-        the contact states."""
+        """Keep the state for the next call: shape, forces, stick points, contact states."""
         kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
         anchors = {key: geometry[key][0].copy() for key in kept}
         poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
