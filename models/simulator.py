@@ -68,7 +68,7 @@ from .contact_step import ContactStep, _norm
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .obstacles import Plane, Sphere
+from .obstacles import Plane, Sphere, Vessel
 from .statics import JOINT_RANGE, StaticsSolver
 
 __all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
@@ -87,6 +87,10 @@ _GAP_TOLERANCE = 1e-9
 _CONE_TOLERANCE = 1e-9
 #: A candidate whose normal force is below this share of the largest is not reported [-].
 _FORCE_FLOOR = 1e-9
+#: Obstacles whose signed distance changes no faster than the point moves (1-Lipschitz: the
+#: distance to a plane or a sphere, a vessel's largest r(sigma) - |p - c(sigma)|). Exact
+#: types: a subclass may redefine the distance.
+_LIPSCHITZ = (Plane, Sphere, Vessel)
 
 
 def extended_catheter(catheter: Catheter, extra: float) -> Catheter:
@@ -575,6 +579,7 @@ class ContactSimulator:
         last_step = np.inf
         points = previous_points = None
         normals: dict = {}  # the obstacle normal each contact force was found with
+        seen: dict = {}  # per obstacle: sample points and gaps when last queried (_candidates)
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
             if configuration is None:
@@ -587,7 +592,7 @@ class ContactSimulator:
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
-            keys, geometry = self._candidates(points, forces, setup, reach)
+            keys, geometry = self._candidates(points, forces, setup, reach, seen)
             forces = self._reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
@@ -704,8 +709,7 @@ class ContactSimulator:
         s = self._samples[setup.active]
         free = setup.first_coordinate
         rigid = [o for o in self.environment.obstacles if o.tissue is None]
-        # Exact types: a subclass may redefine the distance.
-        lipschitz = all(type(o) in (Plane, Sphere) for o in rigid)
+        lipschitz = all(type(o) in _LIPSCHITZ for o in rigid)
         for _ in range(6):
             trial = q.copy()
             trial[free:] += alpha * dq
@@ -774,26 +778,43 @@ class ContactSimulator:
         problem.joint_stiffness = setup.stiffness
         return problem
 
-    def _candidates(self, positions, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
+    def _candidates(self, positions, forces: dict, setup: _Setup, margin: float, seen: dict):  # noqa: ANN001, ANN202
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
 
-        ``positions`` are the active sample points in the chain frame [m].
+        ``positions`` are the active sample points in the chain frame [m]. ``seen`` holds,
+        per obstacle, the points and gaps of the last query in this call: a point of a
+        1-Lipschitz obstacle (:data:`_LIPSCHITZ`) whose last gap, less how far it moved since,
+        is still beyond the margin cannot be near, and is not queried again.
         """
         active = setup.active
         points = self._to_world(positions, setup)
         keys, geometry = [], {}
-        for o, proximity in enumerate(self.environment.query(points)):
-            gap = proximity.distance - self.radius
-            near = gap < margin
+        for o, obstacle in enumerate(self.environment.obstacles):
             loaded = np.array([k[0] for k in forces if k[1] == o], dtype=int)
+            wanted = np.zeros(len(active), dtype=bool)
             if len(loaded):
                 # np.isin(active, loaded) for the sorted active indices, without its sort.
                 where = np.minimum(np.searchsorted(active, loaded), len(active) - 1)
-                near[where[active[where] == loaded]] = True
-            for i in np.flatnonzero(near):
+                wanted[where[active[where] == loaded]] = True
+            if o in seen and type(obstacle) in _LIPSCHITZ:
+                last_points, last_gaps = seen[o]
+                moved = points - last_points
+                reach = last_gaps - np.sqrt(np.einsum("ij,ij->i", moved, moved))
+                asked = np.flatnonzero(wanted | (reach < margin))
+            else:
+                last_points, last_gaps = points.copy(), np.empty(len(active))
+                asked = np.arange(len(active))
+            if not asked.size:
+                continue
+            proximity = obstacle.query(points[asked])
+            gap = proximity.distance - self.radius
+            last_points[asked], last_gaps[asked] = points[asked], gap
+            seen[o] = (last_points, last_gaps)
+            for c in np.flatnonzero((gap < margin) | wanted[asked]):
+                i = asked[c]
                 key = (int(active[i]), o)
                 keys.append(key)
-                geometry[key] = (points[i], float(gap[i]), proximity.normal[i])
+                geometry[key] = (points[i], float(gap[c]), proximity.normal[c])
         return keys, geometry
 
     def _state(self, configuration, keys, geometry, forces, setup, iterations) -> SimulationState:  # noqa: ANN001
