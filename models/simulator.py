@@ -69,6 +69,7 @@ from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
 from .obstacles import Plane, Sphere, Vessel
+from .predictor import extrapolation_weights
 from .statics import JOINT_RANGE, StaticsSolver
 
 __all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
@@ -262,10 +263,10 @@ class _Memory:
     #: converged state: the first iteration of the next call tries them before the QP.
     states: dict = field(default_factory=dict)
     sliding: dict = field(default_factory=dict)
-    #: What drove the state (inputs, loads, obstacle poses) as one vector, and its change
-    #: from the state before with that state's shape and forces (None after a fresh start).
+    #: What drove the state (inputs, loads, obstacle poses) as one vector, and the drives,
+    #: shapes and forces of up to two states before it, latest first (models.predictor).
     drive: np.ndarray | None = None
-    before: tuple | None = None  # (drive change, q, forces) of the state before
+    history: tuple = ()
 
 
 class ContactSimulator:
@@ -444,36 +445,33 @@ class ContactSimulator:
         return np.concatenate([np.ravel(part) for part in parts])
 
     def _predicted(self, memory: _Memory | None, drive: np.ndarray, setup: _Setup):  # noqa: ANN202
-        """Start extrapolated from the last two states when the drive keeps its direction.
+        """Start extrapolated from the last states when the drive keeps its direction.
 
-        In a stream of steps along one direction of the drive (a tension ramp, an obstacle
-        moving along a line, an insertion) the secant through the last two states predicts
-        the next to second order in the step: Newton starts with a second-order error instead
-        of a first-order one (one iteration fewer). A change in any other direction, or back,
-        starts from the previous state. Returns the start configuration and forces, or None.
+        See :mod:`models.predictor`. Returns the start configuration and forces, or None
+        (start from the previous state).
         """
-        if memory is None or memory.before is None or memory.drive is None:
+        if memory is None or memory.drive is None:
             return None
-        change, q_before, forces_before = memory.before
-        if change.shape != drive.shape:
+        states = [(memory.drive, memory.q, memory.forces), *memory.history]
+        weights = extrapolation_weights([d for d, _, _ in states], drive)
+        if weights is None:
             return None
-        now = drive - memory.drive
-        squared = float(change @ change)
-        if squared == 0.0:
-            return None
-        ratio = float(now @ change) / squared
-        # Along the last change (to rounding) and forward, by at most twice as far [-].
-        along = float(np.max(np.abs(now - ratio * change), initial=0.0))
-        if not 0.0 < ratio <= 2.0 or along > 1e-9 * float(np.max(np.abs(now))):
-            return None
-        q = memory.q + ratio * (memory.q - q_before)
+        q = sum(w * state[1] for w, state in zip(weights, states))
+        assert isinstance(q, np.ndarray)
         q[: setup.first_coordinate] = 0.0
         if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
             return None
-        forces = {
-            key: force + ratio * (force - forces_before[key]) if key in forces_before else force
-            for key, force in memory.forces.items()
-        }
+        forces = {}
+        for key, force in memory.forces.items():
+            # Each force from the states that carry it (as many as the weights use).
+            count = 1
+            while count < len(weights) and key in states[count][2]:
+                count += 1
+            used = extrapolation_weights([d for d, _, _ in states[:count]], drive)
+            if used is None:
+                forces[key] = force
+            else:
+                forces[key] = sum(w * state[2][key] for w, state in zip(used, states))
         return Configuration(self.chain, q), forces
 
     # --------------------------------------------------------------------------- internals
@@ -869,10 +867,10 @@ class ContactSimulator:
         states = {key: directions.get("states", {}).get(key, "off") for key in geometry}
         sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
         memory = self._memory
-        before = None
-        if memory is not None and memory.drive is not None and memory.drive.shape == drive.shape:
-            before = (drive - memory.drive, memory.q, memory.forces)
-        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding, drive, before)
+        history: tuple = ()
+        if memory is not None and memory.drive is not None:
+            history = ((memory.drive, memory.q, memory.forces), *memory.history[:1])
+        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history)
 
 
 def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> tuple:

@@ -1,0 +1,123 @@
+"""The simulator's shortcuts change its speed, not its states.
+
+Each shortcut of the contact simulation (the start extrapolated from the last states, the
+contact states tried as equations on the candidates they involve before the QP, the sample
+points of 1-Lipschitz obstacles not queried again while they stay far) is switched off here,
+and the same scenario stream must give the same states: shapes within 1e-9 m, contact forces
+within 1e-6 of the largest, the same contacts sliding. The states are converged to 1e-8 in
+joint angles and relative force changes, so the two runs can differ by about that, not more.
+The extrapolation weights are checked on polynomials they must reproduce exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import scenarios
+from models import simulator as simulator_module
+from models.contact_step import ContactStep
+from models.predictor import extrapolation_weights
+from models.simulator import ContactSimulator
+
+#: Shape agreement of two runs [m]: converged joint angles agree to ~1e-8 rad, which moves
+#: points on a ~0.1 m catheter by ~1e-9 m.
+SHAPE_TOLERANCE = 1e-9
+#: Force agreement relative to the largest contact force [-]: forces converge to a relative
+#: change of 1e-8 per iteration (the step tolerance), far below this.
+FORCE_TOLERANCE = 1e-6
+
+
+def run(scenario: scenarios.Scenario) -> list:
+    """Tip positions, contact forces and sliding flags of every state of a stream."""
+    scenario.reset()
+    out = []
+    for _, state in scenario.run(scenario.simulator()):
+        contacts = [(c.arc_length, c.force, c.sliding) for c in state.contacts]
+        out.append((state.equilibrium.tip_position, contacts))
+    return out
+
+
+def assert_same(fast: list, plain: list, what: str) -> None:
+    assert len(fast) == len(plain)
+    largest = max((np.linalg.norm(c[1]) for _, cs in plain for c in cs), default=1.0)
+    for step, ((tip_a, contacts_a), (tip_b, contacts_b)) in enumerate(zip(fast, plain)):
+        np.testing.assert_allclose(
+            tip_a, tip_b, rtol=0, atol=SHAPE_TOLERANCE, err_msg=f"{what}: tip at step {step}"
+        )
+        assert len(contacts_a) == len(contacts_b), f"{what}: contacts at step {step}"
+        for a, b in zip(contacts_a, contacts_b):
+            assert a[0] == pytest.approx(b[0], abs=1e-12), f"{what}: arc length at {step}"
+            np.testing.assert_allclose(
+                a[1], b[1], rtol=0, atol=FORCE_TOLERANCE * largest, err_msg=f"{what}: {step}"
+            )
+            assert a[2] == b[2], f"{what}: sliding at step {step}"
+
+
+STREAMS = {
+    "press_wall": lambda: scenarios.press_wall(steps=16),
+    "moving_wall": lambda: scenarios.moving_wall(periods=0.5, steps_per_period=24),
+    "vessel_insertion": lambda: scenarios.vessel_insertion(steps=12),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STREAMS))
+def test_prediction_changes_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS[name]())
+    monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without prediction")
+
+
+@pytest.mark.parametrize("name", ["press_wall", "moving_wall"])
+def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS[name]())
+    monkeypatch.setattr(ContactStep, "known_set_step", lambda *_: None)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the known-state step")
+
+
+def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS["vessel_insertion"]())
+    monkeypatch.setattr(simulator_module, "_LIPSCHITZ", ())
+    assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
+
+
+def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The prediction saves Newton iterations on a ramp (else it is dead code)."""
+
+    def iterations() -> int:
+        scenario = STREAMS["press_wall"]()
+        return sum(state.iterations for _, state in scenario.run(scenario.simulator()))
+
+    fast = iterations()
+    monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
+    assert fast < iterations()
+
+
+def test_extrapolation_reproduces_polynomials() -> None:
+    rng = np.random.default_rng(3)
+    direction = rng.normal(size=5)
+    base = rng.normal(size=5)
+    # Steps of different lengths along one line: s = 0 (latest), -1, -1.6; next at 0.7.
+    s = np.array([0.0, -1.0, -1.6])
+    drives = [base + si * direction for si in s]
+    target = base + 0.7 * direction
+    linear = extrapolation_weights(drives[:2], target)
+    quadratic = extrapolation_weights(drives, target)
+    assert linear is not None and quadratic is not None
+    assert linear @ (2.0 + 3.0 * s[:2]) == pytest.approx(2.0 + 3.0 * 0.7, rel=1e-12)
+    values = 1.0 - 2.0 * s + 0.5 * s**2
+    assert quadratic @ values == pytest.approx(1.0 - 1.4 + 0.5 * 0.49, rel=1e-12)
+    assert quadratic.sum() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_extrapolation_refuses_other_directions() -> None:
+    drives = [np.array([1.0, 0.0]), np.array([0.0, 0.0])]
+    assert extrapolation_weights(drives, np.array([2.0, 1e-3])) is None  # off the line
+    assert extrapolation_weights(drives, np.array([0.5, 0.0])) is None  # backwards
+    assert extrapolation_weights(drives, np.array([1.0, 0.0])) is None  # no change
+    assert extrapolation_weights(drives, np.array([3.5, 0.0])) is None  # too far ahead
+    assert extrapolation_weights(drives[:1], np.array([2.0, 0.0])) is None  # one state
+    assert extrapolation_weights(drives, np.array([2.0, 0.0, 0.0])) is None  # shapes
+    weights = extrapolation_weights(drives, np.array([2.0, 0.0]))
+    assert weights is not None
+    np.testing.assert_allclose(weights, [2.0, -1.0])
