@@ -428,14 +428,18 @@ class ContactStep:
                 return None  # it would slip along its friction, not against it
         return f
 
-    def unstable(self, configuration, evaluation, keys, geometry, forces, setup) -> str:  # noqa: ANN001, PLR0913
+    def unstable(  # noqa: PLR0913
+        self, configuration, evaluation, keys, geometry, forces, setup, newton=None
+    ) -> str:  # noqa: ANN001
         """Why a converged state is not a stable equilibrium, or "" if it is.
 
         Stable: the stiffness, with the contact forces turning with the obstacles' normals and
         the tissues' springs, is positive definite on the motions that keep every pushing
         rigid contact on its wall (the null space of their normal rows). Dense up to
         :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
-        whole stiffness is positive definite.
+        whole stiffness is positive definite. ``newton``: the iterate's
+        :class:`models.newton_matrix.NewtonMatrix`, if it was factorized (its dense matrix and
+        Cholesky outcome are reused).
         """
         chain = self.chain
         free = setup.first_coordinate
@@ -443,12 +447,15 @@ class ContactStep:
         tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
         pushing = [k for k in keys if k in forces and geometry[k][2] @ forces[k] > 0.0]
         if tangent.size > DENSE_LIMIT or not pushing:
-            try:
-                _, stable = tangent.factor_checked()
-            except np.linalg.LinAlgError:
-                stable = False
+            if newton is not None and newton.positive_definite is not None:
+                stable = newton.positive_definite  # the same Cholesky as factor_checked's
+            else:
+                try:
+                    _, stable = tangent.factor_checked()
+                except np.linalg.LinAlgError:
+                    stable = False
             return "" if stable else "the catheter is unstable under these loads (buckling)"
-        H = tangent.dense()
+        H = tangent.dense() if newton is None or newton.dense is None else newton.dense
         H = 0.5 * (H + H.T)
         # Quick accept: with walls whose normals do not turn toward instability (planes, or
         # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness

@@ -68,6 +68,7 @@ from .contact_step import ContactStep, _norm
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
+from .newton_matrix import NewtonMatrix
 from .obstacles import Plane, Sphere, Vessel
 from .predictor import extrapolation_weights
 from .statics import JOINT_RANGE, StaticsSolver
@@ -622,12 +623,13 @@ class ContactSimulator:
             # changes, not the state it converges to.
             # Tendon friction makes the tangent unsymmetric; its symmetric part (an exact
             # residual with an approximate Newton matrix) is tried when that spoils convexity.
-            candidates = [(tangent, s) for s in _SHIFTS]
+            newton = NewtonMatrix(tangent)
+            candidates = [(False, s) for s in _SHIFTS]
             if not tangent.symmetric:
-                candidates += [(tangent.symmetric_part(), s) for s in _SHIFTS]
-            for matrix, shift in candidates:
+                candidates += [(True, s) for s in _SHIFTS]
+            for symmetric_part, shift in candidates:
                 try:
-                    factor = matrix.shifted(shift).factor() if shift else matrix.factor()
+                    factor = newton.factor(shift, symmetric_part)
                 except np.linalg.LinAlgError:
                     continue
                 step = self._contact.contact_step(
@@ -652,7 +654,9 @@ class ContactSimulator:
                 # The equilibrium and the contact laws hold here and Newton would move neither
                 # the shape nor the forces any more: this iterate is the state (one evaluation
                 # fewer than taking the step and testing the next iterate).
-                accepted = self._accept(configuration, evaluation, keys, geometry, forces, setup)
+                accepted = self._accept(
+                    configuration, evaluation, keys, geometry, forces, setup, newton
+                )
                 if isinstance(accepted, str):
                     message = accepted
                     break
@@ -677,9 +681,11 @@ class ContactSimulator:
         state.complementarity, state.cone = metrics
         return state, q, forces, geometry
 
-    def _accept(self, configuration, evaluation, keys, geometry, forces, setup):  # noqa: ANN001, ANN202, PLR0913
+    def _accept(self, configuration, evaluation, keys, geometry, forces, setup, newton=None):  # noqa: ANN001, ANN202, PLR0913
         """The converged state at this iterate, or why it is not stable (a message)."""
-        unstable = self._contact.unstable(configuration, evaluation, keys, geometry, forces, setup)
+        unstable = self._contact.unstable(
+            configuration, evaluation, keys, geometry, forces, setup, newton
+        )
         if unstable:
             return unstable
         state = self._state(configuration, keys, geometry, forces, setup, 0)

@@ -6,7 +6,8 @@ points of 1-Lipschitz obstacles not queried again while they stay far) is switch
 and the same scenario stream must give the same states: shapes within 1e-9 m, contact forces
 within 1e-6 of the largest, the same contacts sliding. The states are converged to 1e-8 in
 joint angles and relative force changes, so the two runs can differ by about that, not more.
-The extrapolation weights are checked on polynomials they must reproduce exactly.
+The extrapolation weights are checked on polynomials they must reproduce exactly, and the
+Newton matrix's factorizations against dense solves.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import scenarios
+from models import Catheter, PointLoad, Section, StaticsSolver, Tendon, scenarios
 from models import simulator as simulator_module
 from models.contact_step import ContactStep
+from models.newton_matrix import NewtonMatrix
 from models.predictor import extrapolation_weights
 from models.simulator import ContactSimulator
 
@@ -121,3 +123,47 @@ def test_extrapolation_refuses_other_directions() -> None:
     weights = extrapolation_weights(drives, np.array([2.0, 0.0]))
     assert weights is not None
     np.testing.assert_allclose(weights, [2.0, -1.0])
+
+
+def _tangent(rng: np.random.Generator, friction: float, definite: bool):  # noqa: ANN202
+    """A statics tangent of a 13-link chain at a random shape (unsymmetric with friction)."""
+    catheter = Catheter(
+        name="test",
+        length=0.08,
+        outer_diameter=3e-3,
+        sections=(Section(length=0.08, bending_stiffness=4e-4, torsional_stiffness=3e-4),),
+        tendons=(Tendon(1.2e-3, 0.3, friction_coefficient=friction),),
+    )
+    solver = StaticsSolver(catheter.discretize(13))
+    # A tip load that buckles the chain (indefinite) or a small one (definite) [N].
+    force = [0.0, 0.0, -0.01 if definite else -2.0]
+    problem = solver.problem([0.3], [PointLoad(0.08, force=force)])
+    q = rng.normal(scale=0.02, size=solver.chain.nv)
+    tangent = solver.evaluate(q, problem).tangent
+    assert tangent is not None
+    return tangent
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.1])
+@pytest.mark.parametrize("definite", [True, False])
+def test_newton_matrix_solves_like_the_tangent(friction: float, definite: bool) -> None:
+    rng = np.random.default_rng(7)
+    tangent = _tangent(rng, friction, definite)
+    dense = tangent.dense()
+    assert tangent.symmetric == (friction == 0.0)
+    newton = NewtonMatrix(tangent)
+    rhs = rng.normal(size=(tangent.size, 4))
+    for symmetric_part in (False, True):
+        for shift in (0.0, 1e-2):
+            matrix = 0.5 * (dense + dense.T) if symmetric_part else dense
+            matrix = matrix + shift * np.abs(np.diag(matrix)).max() * np.eye(len(matrix))
+            reference = np.linalg.solve(matrix, rhs)
+            solved = newton.factor(shift, symmetric_part).solve(rhs)
+            # Rounding of two factorizations of one matrix, amplified by its condition.
+            bound = 1e-12 * np.linalg.cond(matrix) * np.abs(reference).max()
+            assert np.abs(solved - reference).max() <= bound, (symmetric_part, shift)
+    # The Cholesky outcome of the unshifted symmetric tangent is its definiteness.
+    if tangent.symmetric:
+        assert newton.positive_definite == tangent.factor_checked()[1] == definite
+    else:
+        assert newton.positive_definite is None

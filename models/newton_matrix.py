@@ -1,0 +1,95 @@
+"""The Newton matrix of one iterate of the contact simulation, factorized once, shared.
+
+The simulator's Newton step needs a factorization of the equilibrium tangent (shifted, or its
+symmetric part, when the contact QP is not convex), and a converged state's stability test
+needs the same matrix again. :class:`NewtonMatrix` assembles the dense matrix once per iterate
+(below :data:`models.tangent.DENSE_LIMIT` coordinates; the structured O(n) factorization
+beyond) and factorizes a symmetric one by Cholesky, which costs half an LU and, when it
+succeeds on the unshifted matrix, already tells that the matrix is positive definite (the
+stability test without contacts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg.lapack
+
+from .tangent import DENSE_LIMIT, StructuredTangent, TangentFactor
+
+__all__ = ["NewtonMatrix"]
+
+
+class _LU(TangentFactor):
+    def __init__(self, matrix: np.ndarray) -> None:
+        lu, piv, info = scipy.linalg.lapack.dgetrf(matrix)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular tangent (getrf info {info})")
+        self._lu, self._piv = lu, piv
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        x, info = scipy.linalg.lapack.dgetrs(self._lu, self._piv, rhs, trans=int(transpose))
+        if info != 0:
+            raise np.linalg.LinAlgError(f"getrs failed (info {info})")
+        return x
+
+
+class _Cholesky(TangentFactor):
+    def __init__(self, cholesky: np.ndarray) -> None:
+        self._cholesky = cholesky
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:  # noqa: ARG002
+        x, info = scipy.linalg.lapack.dpotrs(self._cholesky, rhs, lower=1)  # H^T = H
+        if info != 0:
+            raise np.linalg.LinAlgError(f"potrs failed (info {info})")
+        return x
+
+
+class NewtonMatrix:
+    """A tangent's factorizations for the Newton step, and its dense form for stability.
+
+    Args:
+        tangent: The tangent of the free coordinates.
+
+    Attributes:
+        tangent: The tangent.
+        dense: Its dense matrix, or None beyond :data:`models.tangent.DENSE_LIMIT`.
+        positive_definite: True once a Cholesky factorization of the unshifted symmetric
+            tangent succeeded, False once it failed, None if not tried.
+    """
+
+    def __init__(self, tangent: StructuredTangent) -> None:
+        self.tangent = tangent
+        self.dense = tangent.dense() if tangent.size <= DENSE_LIMIT else None
+        self.positive_definite: bool | None = None
+        self._symmetric_part: np.ndarray | None = None
+
+    def factor(self, shift: float = 0.0, symmetric_part: bool = False) -> TangentFactor:
+        """Factorization of the tangent (or its symmetric part) plus a shift.
+
+        Args:
+            shift: Added to the diagonal, relative to its largest entry [-].
+            symmetric_part: Factorize :math:`(H + H^T) / 2` instead of :math:`H`.
+
+        Raises:
+            numpy.linalg.LinAlgError: If the matrix is singular.
+        """
+        tangent = self.tangent
+        if self.dense is None:
+            structured = tangent.symmetric_part() if symmetric_part else tangent
+            return structured.shifted(shift).factor() if shift else structured.factor()
+        symmetric = tangent.symmetric or symmetric_part
+        matrix = self.dense
+        if symmetric_part and not tangent.symmetric:
+            if self._symmetric_part is None:
+                self._symmetric_part = 0.5 * (self.dense + self.dense.T)
+            matrix = self._symmetric_part
+        if shift:
+            scale = float(np.max(np.abs(np.diagonal(matrix)), initial=0.0))
+            matrix = matrix + shift * scale * np.eye(len(matrix))
+        if symmetric:
+            cholesky, info = scipy.linalg.lapack.dpotrf(matrix, lower=1, clean=0)
+            if not shift and tangent.symmetric:
+                self.positive_definite = info == 0
+            if info == 0:
+                return _Cholesky(cholesky)
+        return _LU(matrix)
