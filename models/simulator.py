@@ -268,6 +268,7 @@ class _Memory:
     #: shapes and forces of up to two states before it, latest first (models.predictor).
     drive: np.ndarray | None = None
     history: tuple = ()
+    configuration: Configuration | None = None  # at q, with its kinematics
 
 
 class ContactSimulator:
@@ -419,8 +420,11 @@ class ContactSimulator:
         q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
         q[: setup.first_coordinate] = 0.0
         forces = {} if memory is None else dict(memory.forces)
-        # One forward kinematics serves the clearance check, the anchors and the first iterate.
-        configuration = Configuration(self.chain, q)
+        # One forward kinematics serves the clearance check, the anchors and the first iterate
+        # (the last state's own, when the introducer's exit did not move).
+        configuration = None if memory is None else memory.configuration
+        if configuration is None or not np.array_equal(configuration.q, q):
+            configuration = Configuration(self.chain, q)
         self._check_clear(configuration, setup)
         anchors = self._anchors(configuration, memory, setup)
         drive = self._drive(setup)
@@ -434,6 +438,8 @@ class ContactSimulator:
             )
             if state.converged:
                 self._commit(q, new_forces, geometry, directions, drive)
+                assert self._memory is not None
+                self._memory.configuration = state.equilibrium.configuration
                 break
             # A prediction that did not converge: again from the previous state itself.
         return state
@@ -535,7 +541,9 @@ class ContactSimulator:
         shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
         return shifted @ setup.rotation.T
 
-    def _anchors(self, configuration: Configuration, memory: _Memory | None, setup: _Setup) -> dict:
+    def _anchors(
+        self, configuration: Configuration, memory: _Memory | None, setup: _Setup
+    ) -> _Anchors:
         """Where each sample point's slip counts from in this call (per obstacle).
 
         A contact that held at the previous call slips from where it stuck; any other point
@@ -543,21 +551,20 @@ class ContactSimulator:
         motion since the previous call, so that slip is relative to the obstacle.
         """
         points = self._to_world(configuration.positions(self._samples), setup)
-        anchors: dict = {}
-        active = setup.active.tolist()
+        moved, held = [], {}
         for o, obstacle in enumerate(self.environment.obstacles):
             if memory is None:
-                moved = points
-            else:
-                reference0, rotation0 = memory.poses[o]
-                turn = obstacle.rotation @ rotation0.T
-                moved = (points - reference0) @ turn.T + obstacle.reference_point
-            anchors.update(zip([(i, o) for i in active], moved[setup.active]))
-            if memory is not None:
-                for key, point in memory.anchors.items():
-                    if key[1] == o:
-                        anchors[key] = turn @ (point - reference0) + obstacle.reference_point
-        return anchors
+                moved.append(points)
+                continue
+            reference0, rotation0 = memory.poses[o]
+            turn = obstacle.rotation @ rotation0.T
+            moved.append((points - reference0) @ turn.T + obstacle.reference_point)
+            for key, point in memory.anchors.items():
+                if key[1] == o:
+                    held[key] = turn @ (point - reference0) + obstacle.reference_point
+        active = np.zeros(len(self._samples), dtype=bool)
+        active[setup.active] = True
+        return _Anchors(moved, active, held)
 
     def _check_clear(self, configuration: Configuration, setup: _Setup) -> None:
         if self._memory is not None:
@@ -566,7 +573,7 @@ class ContactSimulator:
         points = self._to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
-    def _iterate(self, configuration, forces: dict, anchors: dict, directions: dict, setup):  # noqa: ANN001, ANN202
+    def _iterate(self, configuration, forces: dict, anchors: _Anchors, directions: dict, setup):  # noqa: ANN001, ANN202
         chain = self.chain
         q = configuration.q
         free = setup.first_coordinate
@@ -825,6 +832,7 @@ class ContactSimulator:
         shape = SimulatedShape(
             self.chain, configuration.q.copy(), setup.exit_arc_length, setup.roll
         )
+        shape.configuration = configuration  # the same q, its kinematics already computed
         largest = max(((_norm(f)) for f in forces.values()), default=0.0)
         contacts = []
         for key in keys:
@@ -918,6 +926,38 @@ class _Setup:
     loads: tuple  # user loads, chain frame and arc lengths
     active: np.ndarray  # indices of the sample points out of the introducer
     user_arrays: tuple  # the user loads as arrays: arc lengths, forces, moments, follower
+
+
+class _Anchors:
+    """Stick points by (sample, obstacle) key, looked up only for the candidates that ask.
+
+    Args:
+        moved: Per obstacle, every sample point at the start of the call moved with the
+            obstacle since the previous call, (n_samples, 3) [m].
+        active: Which samples are out of the introducer, (n_samples,) bool.
+        held: Stick points of the contacts that held at the previous call [m].
+    """
+
+    def __init__(self, moved: list[np.ndarray], active: np.ndarray, held: dict) -> None:
+        self._moved = moved
+        self._active = active
+        self._held = held
+
+    def __contains__(self, key: object) -> bool:
+        if key in self._held:
+            return True
+        if not isinstance(key, tuple) or len(key) != 2:
+            return False
+        sample, obstacle = int(key[0]), int(key[1])
+        return bool(self._active[sample]) and 0 <= obstacle < len(self._moved)
+
+    def __getitem__(self, key: tuple[int, int]) -> np.ndarray:
+        point = self._held.get(key)
+        if point is not None:
+            return point
+        if key not in self:
+            raise KeyError(key)
+        return self._moved[key[1]][key[0]]
 
 
 class _FreeLength:
