@@ -16,7 +16,7 @@ import scipy.linalg.lapack
 
 from .chain import PRBChain
 from .environment import Environment
-from .obstacles import Plane
+from .normal_gradients import NormalGradients
 from .tangent import DENSE_LIMIT
 
 __all__ = ["ContactStep"]
@@ -135,7 +135,17 @@ class ContactStep:
         return direction, _cross3(normal, direction)
 
     def contact_step(
-        self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
+        self,
+        configuration,
+        keys,
+        geometry,
+        forces,
+        anchors,
+        directions,
+        residual,
+        factor,
+        setup,
+        gradients=None,
     ):  # noqa: ANN001, ANN202, PLR0913
         """One Newton step with the contact QP: joint step (free coordinates) and new forces.
 
@@ -154,12 +164,16 @@ class ContactStep:
         # A candidate without a state yet (new near an obstacle) is tried as off: the answer
         # is checked against closing on the obstacle like any other off contact.
         known = {key: states.get(key, "off") for key in keys}
+        if gradients is None:
+            gradients = self.normal_gradients()
         step = self.known_set_step(
-            keys, known, jac, geometry, forces, anchors, directions, residual, factor
+            keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
         )
         if step is not None:
             return step
-        return self.qp_step(keys, jac, geometry, forces, anchors, directions, residual, factor)
+        return self.qp_step(
+            keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
+        )
 
     def local_frames(self, keys, geometry, forces, anchors, directions):  # noqa: ANN001, ANN202, PLR0913
         """Contact frames (rows: normal, t1, t2), current forces, gaps and slips, bounds.
@@ -218,7 +232,7 @@ class ContactStep:
         return compliance, offset
 
     def known_set_step(  # noqa: PLR0913
-        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor
+        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
     ):  # noqa: ANN001, ANN202
         r"""The Newton step with the contact laws as equations in known states, or None.
 
@@ -241,7 +255,9 @@ class ContactStep:
         sliding = directions["sliding"]
         if sub:
             G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
-            X, y = self.solves(sub, geometry, lam_hat, jac[involved], frames, factor, residual)
+            X, y = self.solves(
+                sub, geometry, lam_hat, jac[involved], frames, factor, residual, False, gradients
+            )
             A = G @ X
             if _indefinite(0.5 * (A + A.T)):
                 return None
@@ -268,7 +284,9 @@ class ContactStep:
         slips = (slack + A @ (solution - current) - G @ y).reshape(len(sub), 3)
         return dq, self.classify(sub, frames, solution, slips, lam_hat, True, directions)
 
-    def qp_step(self, keys, jac, geometry, forces, anchors, directions, residual, factor):  # noqa: ANN001, ANN202, PLR0913
+    def qp_step(  # noqa: PLR0913
+        self, keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
+    ):  # noqa: ANN001, ANN202
         """The Newton step with the contact QP over every candidate, or None if it fails."""
         m = len(keys)
         frames, current, slack, lam_hat = self.local_frames(
@@ -276,7 +294,7 @@ class ContactStep:
         )
         sliding = directions["sliding"]
         G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
-        X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual)
+        X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual, False, gradients)
         A = G @ X
         A_sym = 0.5 * (A + A.T)
         if _indefinite(A_sym):
@@ -285,7 +303,9 @@ class ContactStep:
             # both sides of the linearized equilibrium (zero once those contacts stay on
             # their walls, so the converged state is unchanged), until the force-space QP is
             # convex again.
-            X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual, True)
+            X, y = self.solves(
+                keys, geometry, lam_hat, jac, frames, factor, residual, True, gradients
+            )
             A = G @ X
             A_sym = 0.5 * (A + A.T)
             if _indefinite(A_sym):
@@ -429,7 +449,7 @@ class ContactStep:
         return f
 
     def unstable(  # noqa: PLR0913
-        self, configuration, evaluation, keys, geometry, forces, setup, newton=None
+        self, configuration, evaluation, keys, geometry, forces, setup, newton=None, gradients=None
     ) -> str:  # noqa: ANN001
         """Why a converged state is not a stable equilibrium, or "" if it is.
 
@@ -461,7 +481,7 @@ class ContactStep:
         # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
         # stays so with the contacts (tissue springs and held points only add stiffness).
         lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
-        M = self.curvature_stiffness(pushing, geometry, lam)
+        M = self.curvature_stiffness(pushing, geometry, lam, gradients)
         if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
             scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
             _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
@@ -508,7 +528,9 @@ class ContactStep:
             return "the catheter is unstable under these loads (buckling against its contacts)"
         return ""
 
-    def solves(self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False):  # noqa: ANN001, ANN202, PLR0913, FBT002
+    def solves(  # noqa: PLR0913
+        self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False, gradients=None
+    ):  # noqa: ANN001, ANN202, FBT002
         r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
 
         A normal force :math:`\lambda n(x)` turns with the obstacle's normal as its point
@@ -523,7 +545,7 @@ class ContactStep:
         J = jac.reshape(3 * m, -1)
         XJ = factor.solve(J.T)
         y = factor.solve(residual)
-        M = self.curvature_stiffness(keys, geometry, lam_hat)
+        M = self.curvature_stiffness(keys, geometry, lam_hat, gradients)
         if augment:
             # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
             M = np.zeros((3 * m, 3 * m)) if M is None else M
@@ -546,24 +568,26 @@ class ContactStep:
         y = y + XJ @ (W @ (M @ (J @ y)))
         return X, y
 
-    def curvature_stiffness(self, keys, geometry, lam_hat):  # noqa: ANN001, ANN202
-        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None."""
+    def curvature_stiffness(self, keys, geometry, lam_hat, gradients=None):  # noqa: ANN001, ANN202
+        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None.
+
+        ``gradients``: the call's :class:`models.normal_gradients.NormalGradients` (points
+        already probed are not probed again); a fresh one if None.
+        """
         m = len(keys)
         pushing = [j for j in range(m) if lam_hat[j] > 0.0]
         if not pushing:
             return None
-        step = 1e-6 * self.chain.catheter.length  # [m]: dn/dx to ~1e-6 relative, smooth walls
+        if gradients is None:
+            gradients = self.normal_gradients()
         M = np.zeros((3 * m, 3 * m))
-        for o in {keys[j][1] for j in pushing}:
-            if isinstance(self.environment.obstacles[o], Plane):
-                continue  # a plane's normal does not turn
-            rows = [j for j in pushing if keys[j][1] == o]
-            points = np.array([geometry[keys[j]][0] for j in rows])
-            offsets = np.concatenate([step * np.eye(3), -step * np.eye(3)])
-            probes = (points[:, None, :] + offsets[None]).reshape(-1, 3)
-            normals = self.environment.obstacles[o].query(probes).normal.reshape(len(rows), 6, 3)
-            gradient = (normals[:, :3] - normals[:, 3:]) / (2 * step)  # [c, k, i] = dn_i/dx_k
-            for c, j in enumerate(rows):
-                D = gradient[c].T
+        blocks = gradients.at([keys[j] for j in pushing], [geometry[keys[j]][0] for j in pushing])
+        for j, D in zip(pushing, blocks):
+            if D is not None:
                 M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)
         return M
+
+    def normal_gradients(self) -> NormalGradients:
+        """A store of normal derivatives for one call (step 1e-6 of the length)."""
+        # [m]: dn/dx to ~1e-6 relative on walls smooth on the scale of millimetres.
+        return NormalGradients(self.environment, 1e-6 * self.chain.catheter.length)

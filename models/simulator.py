@@ -586,6 +586,7 @@ class ContactSimulator:
         points = previous_points = None
         normals: dict = {}  # the obstacle normal each contact force was found with
         seen: dict = {}  # per obstacle: sample points and gaps when last queried (_candidates)
+        gradients = self._contact.normal_gradients()  # normal derivatives at contact points
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
             if configuration is None:
@@ -598,7 +599,7 @@ class ContactSimulator:
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
-            keys, geometry = self._candidates(points, forces, setup, reach, seen)
+            keys, geometry = self._candidates(points, forces, setup, reach, seen, gradients)
             forces = self._reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
@@ -611,7 +612,9 @@ class ContactSimulator:
             r_norm = float(np.max(np.abs(residual), initial=0.0))
             feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
             if maybe_done and r_norm <= limit and feasible:
-                accepted = self._accept(configuration, evaluation, keys, geometry, forces, setup)
+                accepted = self._accept(
+                    configuration, evaluation, keys, geometry, forces, setup, None, gradients
+                )
                 if isinstance(accepted, str):
                     message = accepted
                     break
@@ -649,6 +652,7 @@ class ContactSimulator:
                     residual,
                     factor,
                     setup,
+                    gradients,
                 )
                 if step is not None:
                     break
@@ -662,7 +666,7 @@ class ContactSimulator:
                 # the shape nor the forces any more: this iterate is the state (one evaluation
                 # fewer than taking the step and testing the next iterate).
                 accepted = self._accept(
-                    configuration, evaluation, keys, geometry, forces, setup, newton
+                    configuration, evaluation, keys, geometry, forces, setup, newton, gradients
                 )
                 if isinstance(accepted, str):
                     message = accepted
@@ -688,10 +692,10 @@ class ContactSimulator:
         state.complementarity, state.cone = metrics
         return state, q, forces, geometry
 
-    def _accept(self, configuration, evaluation, keys, geometry, forces, setup, newton=None):  # noqa: ANN001, ANN202, PLR0913
+    def _accept(self, configuration, evaluation, keys, geometry, forces, setup, newton, gradients):  # noqa: ANN001, ANN202, PLR0913
         """The converged state at this iterate, or why it is not stable (a message)."""
         unstable = self._contact.unstable(
-            configuration, evaluation, keys, geometry, forces, setup, newton
+            configuration, evaluation, keys, geometry, forces, setup, newton, gradients
         )
         if unstable:
             return unstable
@@ -789,13 +793,15 @@ class ContactSimulator:
         problem.joint_stiffness = setup.stiffness
         return problem
 
-    def _candidates(self, positions, forces: dict, setup: _Setup, margin: float, seen: dict):  # noqa: ANN001, ANN202
+    def _candidates(self, positions, forces, setup, margin, seen, gradients):  # noqa: ANN001, ANN202, PLR0913
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
 
         ``positions`` are the active sample points in the chain frame [m]. ``seen`` holds,
         per obstacle, the points and gaps of the last query in this call: a point of a
         1-Lipschitz obstacle (:data:`_LIPSCHITZ`) whose last gap, less how far it moved since,
-        is still beyond the margin cannot be near, and is not queried again.
+        is still beyond the margin cannot be near, and is not queried again. The normal
+        derivatives at the points carrying a force (the contact QP's curvature stiffness) are
+        probed in the same query of a curved obstacle and kept in ``gradients``.
         """
         active = setup.active
         points = self._to_world(positions, setup)
@@ -817,8 +823,16 @@ class ContactSimulator:
                 asked = np.arange(len(active))
             if not asked.size:
                 continue
-            proximity = obstacle.query(points[asked])
-            gap = proximity.distance - self.radius
+            curved = np.flatnonzero(wanted[asked]) if type(obstacle) is not Plane else []
+            probes = gradients.probes(points[asked[curved]]) if len(curved) else np.empty((0, 3))
+            proximity = obstacle.query(np.vstack([points[asked], probes]))
+            if len(curved):
+                gradients.keep(
+                    [(int(active[asked[c]]), o) for c in curved],
+                    points[asked[curved]],
+                    proximity.normal[len(asked) :],
+                )
+            gap = proximity.distance[: len(asked)] - self.radius
             last_points[asked], last_gaps[asked] = points[asked], gap
             seen[o] = (last_points, last_gaps)
             for c in np.flatnonzero((gap < margin) | wanted[asked]):
