@@ -543,8 +543,7 @@ class ContactStep:
         """
         m = len(keys)
         J = jac.reshape(3 * m, -1)
-        XJ = factor.solve(J.T)
-        y = factor.solve(residual)
+        right = residual
         M = self.curvature_stiffness(keys, geometry, lam_hat, gradients)
         if augment:
             # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
@@ -556,16 +555,16 @@ class ContactStep:
                     normal = geometry[key][2]
                     M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] -= rho * np.outer(normal, normal)
                     spring[3 * j : 3 * j + 3] = rho * geometry[key][1] * normal
-            y = factor.solve(residual + J.T @ spring)
-        F = np.zeros((3 * m, 3 * m))
-        for j in range(m):
-            F[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = frames[j]
-        if M is None:
-            return XJ @ F.T, y
-        S = J @ XJ
-        W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
-        X = XJ @ W @ F.T
-        y = y + XJ @ (W @ (M @ (J @ y)))
+            right = residual + J.T @ spring
+        solved = factor.solve(np.column_stack([J.T, right]))  # one solve for both
+        XJ, y = solved[:, :-1], solved[:, -1]
+        if M is not None:
+            S = J @ XJ
+            W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
+            y = y + XJ @ (W @ (M @ (J @ y)))
+            XJ = XJ @ W
+        # Times the block-diagonal transpose of the contact frames: X = XJ F^T.
+        X = np.einsum("nmk,mik->nmi", XJ.reshape(-1, m, 3), frames).reshape(-1, 3 * m)
         return X, y
 
     def curvature_stiffness(self, keys, geometry, lam_hat, gradients=None):  # noqa: ANN001, ANN202
@@ -582,6 +581,8 @@ class ContactStep:
             gradients = self.normal_gradients()
         M = np.zeros((3 * m, 3 * m))
         blocks = gradients.at([keys[j] for j in pushing], [geometry[keys[j]][0] for j in pushing])
+        if all(D is None for D in blocks):
+            return None  # planes only: no normal turns
         for j, D in zip(pushing, blocks):
             if D is not None:
                 M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)

@@ -468,13 +468,16 @@ class ContactSimulator:
         q[: setup.first_coordinate] = 0.0
         if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
             return None
+        # Each force from the states that carry it (as many as the weights use).
+        by_count: dict[int, np.ndarray | None] = {len(weights): weights}
+        if len(weights) == 3:
+            by_count[2] = extrapolation_weights([d for d, _, _ in states[:2]], drive)
         forces = {}
         for key, force in memory.forces.items():
-            # Each force from the states that carry it (as many as the weights use).
             count = 1
             while count < len(weights) and key in states[count][2]:
                 count += 1
-            used = extrapolation_weights([d for d, _, _ in states[:count]], drive)
+            used = by_count.get(count)
             if used is None:
                 forces[key] = force
             else:
