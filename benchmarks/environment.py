@@ -188,8 +188,16 @@ def convergence(residuals: Residuals) -> None:
         print(f"{name:<40} | " + " | ".join(f"{c:>24}" for c in cells))
 
 
+def timed_solve(simulator: ContactSimulator, inputs: scenarios.ScenarioInputs) -> tuple:
+    """One call, its processor time (this thread's) and its wall time [s]."""
+    wall, cpu = time.perf_counter(), time.thread_time()
+    state = simulator.solve(inputs.tensions, inputs.insertion, inputs.roll)
+    return state, time.thread_time() - cpu, time.perf_counter() - wall
+
+
 def streams(residuals: Residuals, repeat: int) -> None:
     print("\nSpeed at 50 links, one core: warm-started steps over the scenario streams")
+    print("(processor time of the solving thread per call [ms]; wall time in the last line)")
     runs = {
         "press_wall (61 steps)": lambda: scenarios.press_wall(steps=61),
         "moving_wall (2 periods, 20 ms)": lambda: scenarios.moving_wall(periods=2.0),
@@ -199,16 +207,21 @@ def streams(residuals: Residuals, repeat: int) -> None:
     by_contacts: dict[int, list[float]] = {}
     per_stream = []
     cold: list[float] = []
+    walls: list[float] = []
     refused = [0]  # cold starts refused: the straight catheter inside an obstacle
     for name, build in runs.items():
         times = []
         for _ in range(repeat):
             scenario = build()
             simulator = scenario.simulator()
-            for _, state in scenario.run(simulator):
+            # scenario.run's loop, with each call timed.
+            for time_ in scenario.times:
+                scenario.move_obstacles(float(time_))
+                state, cpu, wall = timed_solve(simulator, scenario.inputs(float(time_)))
                 residuals.add(state)
-                times.append(state.solve_time)
-                by_contacts.setdefault(min(len(state.contacts), 3), []).append(state.solve_time)
+                times.append(cpu)
+                walls.append(wall)
+                by_contacts.setdefault(min(len(state.contacts), 4), []).append(cpu)
         per_stream.append((name, times))
         # Cold: the same inputs, each solved from the straight shape with no memory, where the
         # straight catheter is clear of the obstacles (a start inside one is refused).
@@ -217,14 +230,12 @@ def streams(residuals: Residuals, repeat: int) -> None:
         for time_ in scenario.times[:: max(1, len(scenario.times) // 10)]:
             simulator.reset()
             scenario.move_obstacles(float(time_))
-            inputs = scenario.inputs(float(time_))
-            start = time.perf_counter()
             try:
-                state = simulator.solve(inputs.tensions, inputs.insertion, inputs.roll)
+                state, cpu, _ = timed_solve(simulator, scenario.inputs(float(time_)))
             except ParameterError:
                 refused[0] += 1
                 continue
-            cold.append(time.perf_counter() - start)
+            cold.append(cpu)
             residuals.add(state)
 
     def stats(times: list[float]) -> str:
@@ -240,9 +251,12 @@ def streams(residuals: Residuals, repeat: int) -> None:
     for name, times in per_stream:
         print(f"{name:<36} | {stats(times)}")
     for n in sorted(by_contacts):
-        label = f"{n} active contact(s)" if n < 3 else ">= 3 active contacts"
+        label = f"{n} active contact(s)" if n < 4 else "> 3 active contacts"
         print(f"{'all streams, ' + label:<36} | {stats(by_contacts[n])}")
+    up_to_three = [t for n, times in by_contacts.items() if n <= 3 for t in times]
+    print(f"{'all streams, <= 3 active contacts':<36} | {stats(up_to_three)}")
     print(f"{'cold solves (every stream, sampled)':<36} | {stats(cold)}")
+    print(f"{'wall time, every warm step':<36} | {stats(walls)}")
     print(
         f"    ({refused[0]} sampled cold starts refused: the straight catheter inside an obstacle)"
     )
