@@ -256,7 +256,16 @@ class ContactStep:
         if sub:
             G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
             X, y = self.solves(
-                sub, geometry, lam_hat, jac[involved], frames, factor, residual, False, gradients
+                sub,
+                geometry,
+                lam_hat,
+                jac[involved],
+                frames,
+                factor,
+                residual,
+                False,
+                gradients,
+                current,
             )
             A = G @ X
             if _indefinite(0.5 * (A + A.T)):
@@ -529,7 +538,17 @@ class ContactStep:
         return ""
 
     def solves(  # noqa: PLR0913
-        self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False, gradients=None
+        self,
+        keys,
+        geometry,
+        lam_hat,
+        jac,
+        frames,
+        factor,
+        residual,
+        augment=False,
+        gradients=None,
+        current=None,
     ):  # noqa: ANN001, ANN202, FBT002
         r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
 
@@ -544,7 +563,13 @@ class ContactStep:
         m = len(keys)
         J = jac.reshape(3 * m, -1)
         right = residual
-        M = self.curvature_stiffness(keys, geometry, lam_hat, gradients)
+        # The friction forces of the iterate in the base frame (``current``: local components),
+        # for the exact state equations; the QP keeps the symmetric normal part only.
+        tangential = None
+        if current is not None:
+            local = current.reshape(m, 3)
+            tangential = np.einsum("mi,mik->mk", local[:, 1:], frames[:, 1:])
+        M = self.curvature_stiffness(keys, geometry, lam_hat, gradients, tangential)
         if augment:
             # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
             M = np.zeros((3 * m, 3 * m)) if M is None else M
@@ -567,11 +592,16 @@ class ContactStep:
         X = np.einsum("nmk,mik->nmi", XJ.reshape(-1, m, 3), frames).reshape(-1, 3 * m)
         return X, y
 
-    def curvature_stiffness(self, keys, geometry, lam_hat, gradients=None):  # noqa: ANN001, ANN202
-        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None.
+    def curvature_stiffness(self, keys, geometry, lam_hat, gradients=None, tangential=None):  # noqa: ANN001, ANN202, PLR0913
+        r"""Block-diagonal stiffness of the contact forces turning with the normals, or None.
 
-        ``gradients``: the call's :class:`models.normal_gradients.NormalGradients` (points
-        already probed are not probed again); a fresh one if None.
+        :math:`\lambda\, \partial n / \partial x` (symmetrized) of each pushing contact, by
+        central differences. With ``tangential`` (m, 3) [N], the friction forces, whose
+        tangent plane turns with the normal too (:math:`dt = -(t \cdot dn)\, n`), add
+        :math:`-n f_t^T \partial n / \partial x` (unsymmetric: for the Newton step, not the
+        stability test). ``gradients``: the call's
+        :class:`models.normal_gradients.NormalGradients` (points already probed are not
+        probed again); a fresh one if None.
         """
         m = len(keys)
         pushing = [j for j in range(m) if lam_hat[j] > 0.0]
@@ -584,8 +614,12 @@ class ContactStep:
         if all(D is None for D in blocks):
             return None  # planes only: no normal turns
         for j, D in zip(pushing, blocks):
-            if D is not None:
-                M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)
+            if D is None:
+                continue
+            block = lam_hat[j] * 0.5 * (D + D.T)
+            if tangential is not None:
+                block = block - np.outer(geometry[keys[j]][2], tangential[j] @ D)
+            M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = block
         return M
 
     def normal_gradients(self) -> NormalGradients:
