@@ -484,17 +484,24 @@ class ContactStep:
                 except np.linalg.LinAlgError:
                     stable = False
             return "" if stable else "the catheter is unstable under these loads (buckling)"
-        H = tangent.dense() if newton is None or newton.dense is None else newton.dense
-        H = 0.5 * (H + H.T)
+        if newton is not None and newton.dense is not None:
+            H = newton.symmetric_dense()
+        else:
+            H = tangent.dense()
+            H = 0.5 * (H + H.T)
         # Quick accept: with walls whose normals do not turn toward instability (planes, or
         # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
         # stays so with the contacts (tissue springs and held points only add stiffness).
         lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
         M = self.curvature_stiffness(pushing, geometry, lam, gradients)
         if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
-            scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-            _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
-            if info == 0:
+            if newton is not None and newton.definite_with_margin is not None:
+                definite = newton.definite_with_margin  # this very Cholesky, done already
+            else:
+                scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
+                _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
+                definite = info == 0
+            if definite:
                 return ""
         rigid_rows = []
         if pushing:

@@ -55,13 +55,24 @@ class NewtonMatrix:
         dense: Its dense matrix, or None beyond :data:`models.tangent.DENSE_LIMIT`.
         positive_definite: True once a Cholesky factorization of the unshifted symmetric
             tangent succeeded, False once it failed, None if not tried.
+        definite_with_margin: Whether the symmetric part less 1e-12 of its largest diagonal
+            entry is positive definite (the stability test's quick accept,
+            :meth:`models.contact_step.ContactStep.unstable`); None if not tried.
     """
 
     def __init__(self, tangent: StructuredTangent) -> None:
         self.tangent = tangent
         self.dense = tangent.dense() if tangent.size <= DENSE_LIMIT else None
         self.positive_definite: bool | None = None
+        self.definite_with_margin: bool | None = None
         self._symmetric_part: np.ndarray | None = None
+
+    def symmetric_dense(self) -> np.ndarray:
+        """:math:`(H + H^T) / 2`, dense (kept)."""
+        assert self.dense is not None
+        if self._symmetric_part is None:
+            self._symmetric_part = 0.5 * (self.dense + self.dense.T)
+        return self._symmetric_part
 
     def factor(self, shift: float = 0.0, symmetric_part: bool = False) -> TangentFactor:
         """Factorization of the tangent (or its symmetric part) plus a shift.
@@ -80,9 +91,20 @@ class NewtonMatrix:
         symmetric = tangent.symmetric or symmetric_part
         matrix = self.dense
         if symmetric_part and not tangent.symmetric:
-            if self._symmetric_part is None:
-                self._symmetric_part = 0.5 * (self.dense + self.dense.T)
-            matrix = self._symmetric_part
+            matrix = self.symmetric_dense()
+        if not shift and tangent.symmetric:
+            # The symmetric tangent less 1e-12 of its scale: when positive definite, its
+            # Cholesky factor serves the Newton step (a relative change of 1e-12 of the
+            # matrix, not of the residual) and is the stability test's quick accept.
+            margin = self.symmetric_dense()
+            scale = float(np.max(np.abs(np.diagonal(margin)), initial=1e-300))
+            cholesky, info = scipy.linalg.lapack.dpotrf(
+                margin - 1e-12 * scale * np.eye(len(margin)), lower=1, clean=0
+            )
+            self.definite_with_margin = info == 0
+            if info == 0:
+                self.positive_definite = True
+                return _Cholesky(cholesky)
         if shift:
             scale = float(np.max(np.abs(np.diagonal(matrix)), initial=0.0))
             matrix = matrix + shift * scale * np.eye(len(matrix))

@@ -162,8 +162,14 @@ def test_newton_matrix_solves_like_the_tangent(friction: float, definite: bool) 
             # Rounding of two factorizations of one matrix, amplified by its condition.
             bound = 1e-12 * np.linalg.cond(matrix) * np.abs(reference).max()
             assert np.abs(solved - reference).max() <= bound, (symmetric_part, shift)
-    # The Cholesky outcome of the unshifted symmetric tangent is its definiteness.
+    # The Cholesky outcome of the unshifted symmetric tangent is its definiteness, and with a
+    # margin of 1e-12 of its scale the stability test's quick accept.
     if tangent.symmetric:
         assert newton.positive_definite == tangent.factor_checked()[1] == definite
+        symmetric = 0.5 * (dense + dense.T)
+        margin = 1e-12 * np.abs(np.diag(symmetric)).max()
+        eigenvalues = np.linalg.eigvalsh(symmetric - margin * np.eye(len(dense)))
+        assert newton.definite_with_margin == (eigenvalues[0] > 0.0) == definite
     else:
         assert newton.positive_definite is None
+        assert newton.definite_with_margin is None
