@@ -74,16 +74,21 @@ class StructuredTangent:
     def dense(self) -> np.ndarray:
         """The full matrix, (size, size). O(n^2) memory: for inspection and small chains."""
         n, d, _ = self.blocks.shape
-        below, above = _block_triangles(n, d)
-        out = np.zeros((n * d, n * d))
+        _, above = _block_triangles(n, d)
+        # The lower generators' product everywhere, then the upper one (or zero) above the
+        # diagonal blocks and the blocks themselves: masked copies, not boolean indexing.
         if self.lower_left.shape[2]:
             U = self.lower_left.reshape(n * d, -1)
             V = self.lower_right.reshape(n * d, -1)
-            out[below] = (U @ V.T)[below]
+            out = U @ V.T
+        else:
+            out = np.zeros((n * d, n * d))
         if self.upper_left.shape[2]:
             W = self.upper_left.reshape(n * d, -1)
             Z = self.upper_right.reshape(n * d, -1)
-            out[above] = (W @ Z.T)[above]
+            np.copyto(out, W @ Z.T, where=above)
+        elif self.lower_left.shape[2]:
+            np.copyto(out, 0.0, where=above)
         index = np.arange(n)
         out.reshape(n, d, n, d)[index, :, index, :] = self.blocks
         return out

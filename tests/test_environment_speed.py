@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import Catheter, PointLoad, Section, StaticsSolver, Tendon, scenarios
+from models import Catheter, PointLoad, Section, StaticsSolver, StructuredTangent, Tendon, scenarios
 from models import simulator as simulator_module
 from models.contact_step import ContactStep
 from models.newton_matrix import NewtonMatrix
@@ -173,3 +173,24 @@ def test_newton_matrix_solves_like_the_tangent(friction: float, definite: bool) 
     else:
         assert newton.positive_definite is None
         assert newton.definite_with_margin is None
+
+
+@pytest.mark.parametrize(("lower", "upper"), [(0, 0), (4, 0), (0, 3), (5, 2)])
+def test_dense_tangent_entry_by_entry(lower: int, upper: int) -> None:
+    """StructuredTangent.dense (masked copies) against its definition, entry by entry."""
+    rng = np.random.default_rng(5)
+    n, d = 6, 3
+    blocks = rng.normal(size=(n, d, d))
+    U, V = rng.normal(size=(n, d, lower)), rng.normal(size=(n, d, lower))
+    W, Z = rng.normal(size=(n, d, upper)), rng.normal(size=(n, d, upper))
+    dense = StructuredTangent(blocks, U, V, W, Z).dense()
+    for k in range(n):
+        for i in range(n):
+            block = dense[k * d : (k + 1) * d, i * d : (i + 1) * d]
+            if k > i:
+                expected = U[k] @ V[i].T
+            elif k < i:
+                expected = W[k] @ Z[i].T
+            else:
+                expected = blocks[k]
+            np.testing.assert_allclose(block, expected, rtol=1e-14, atol=1e-14)
