@@ -524,6 +524,13 @@ class ContactStep:
                     # A sticking contact holds the point in its tangent plane too.
                     basis = np.linalg.svd(normal[None])[2][1:]  # two tangents
                     rigid_rows.extend(basis @ jac[j])
+                elif obstacle.friction_coefficient > 0.0 and tangential > 0.0:
+                    # A sliding contact resists, to first order, every tangential motion but
+                    # the one along its slip (its friction does the work mu lambda |dt| > f.dt
+                    # otherwise): the point moves only along the slip line. (On that line the
+                    # quadratic form is even, so its half-line, along the slip, is the line.)
+                    across = _cross3(normal, force - normal_force * normal) / tangential
+                    rigid_rows.append(across @ jac[j])
                 if obstacle.tissue is not None:
                     depth = np.array([max(-geometry[key][1], 1e-12)])
                     spring = float(obstacle.tissue.stiffness(depth)[0])

@@ -194,3 +194,21 @@ def test_dense_tangent_entry_by_entry(lower: int, upper: int) -> None:
             else:
                 expected = blocks[k]
             np.testing.assert_allclose(block, expected, rtol=1e-14, atol=1e-14)
+
+
+def test_sliding_contact_on_a_sphere_is_stable() -> None:
+    """The atrium with friction: the tip slides on the wall, and the state is stable.
+
+    Sliding, the tip's friction resists to first order every tangential motion but the one
+    along its slip; the stability test held only its normal and called these states buckled
+    (from step 25 on, the first sliding one).
+    """
+    scenario = scenarios.atrium(friction_coefficient=0.2)
+    simulator = scenario.simulator()
+    sliding = 0
+    for time in scenario.times[:28]:
+        scenario.move_obstacles(float(time))
+        inputs = scenario.inputs(float(time))
+        state = simulator.solve(inputs.tensions, inputs.insertion, inputs.roll)
+        sliding += any(contact.sliding for contact in state.contacts)
+    assert sliding >= 3
