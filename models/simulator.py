@@ -269,6 +269,7 @@ class _Memory:
     drive: np.ndarray | None = None
     history: tuple = ()
     configuration: Configuration | None = None  # at q, with its kinematics
+    seen: dict = field(default_factory=dict)  # the candidates' query bounds (_candidates)
 
 
 class ContactSimulator:
@@ -429,20 +430,36 @@ class ContactSimulator:
         anchors = self._anchors(configuration, memory, setup)
         drive = self._drive(setup)
         predicted = self._predicted(memory, drive, setup)
+        # Per obstacle, where each sample was last queried and its gap (_candidates), kept
+        # from the previous calls while the obstacle stays where it was.
+        seen = {} if memory is None else self._unmoved(memory.seen, memory.poses)
         for start in ([predicted] if predicted else []) + [(configuration, forces)]:
             directions: dict = {}  # friction directions, contact states (models.contact_step)
             if memory is not None:
                 directions = {"states": dict(memory.states), "sliding": dict(memory.sliding)}
             state, q, new_forces, geometry = self._iterate(
-                start[0], dict(start[1]), anchors, directions, setup
+                start[0], dict(start[1]), anchors, directions, setup, seen
             )
             if state.converged:
                 self._commit(q, new_forces, geometry, directions, drive)
                 assert self._memory is not None
                 self._memory.configuration = state.equilibrium.configuration
+                self._memory.seen = seen
                 break
             # A prediction that did not converge: again from the previous state itself.
         return state
+
+    def _unmoved(self, seen: dict, poses: list) -> dict:
+        """The query bounds of the obstacles that did not move since ``poses``, copied."""
+        out = {}
+        for o, (points, gaps) in seen.items():
+            obstacle = self.environment.obstacles[o]
+            reference, rotation = poses[o]
+            if np.array_equal(obstacle.reference_point, reference) and np.array_equal(
+                obstacle.rotation, rotation
+            ):
+                out[o] = (points.copy(), gaps.copy())
+        return out
 
     def _drive(self, setup: _Setup) -> np.ndarray:
         """Inputs, user loads and obstacle poses of a call as one vector (for the predictor)."""
@@ -576,7 +593,9 @@ class ContactSimulator:
         points = self._to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
-    def _iterate(self, configuration, forces: dict, anchors: _Anchors, directions: dict, setup):  # noqa: ANN001, ANN202
+    def _iterate(  # noqa: PLR0913
+        self, configuration, forces: dict, anchors: _Anchors, directions: dict, setup, seen: dict
+    ):  # noqa: ANN001, ANN202
         chain = self.chain
         q = configuration.q
         free = setup.first_coordinate
@@ -588,7 +607,6 @@ class ContactSimulator:
         last_step = np.inf
         points = previous_points = None
         normals: dict = {}  # the obstacle normal each contact force was found with
-        seen: dict = {}  # per obstacle: sample points and gaps when last queried (_candidates)
         gradients = self._contact.normal_gradients()  # normal derivatives at contact points
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
@@ -800,9 +818,10 @@ class ContactSimulator:
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
 
         ``positions`` are the active sample points in the chain frame [m]. ``seen`` holds,
-        per obstacle, the points and gaps of the last query in this call: a point of a
-        1-Lipschitz obstacle (:data:`_LIPSCHITZ`) whose last gap, less how far it moved since,
-        is still beyond the margin cannot be near, and is not queried again. The normal
+        per 1-Lipschitz obstacle (:data:`_LIPSCHITZ`), every sample's point (base frame) and
+        gap when it was last queried (-inf if never), from this call or, if the obstacle has
+        not moved since, the previous ones: a point whose last gap, less how far it moved
+        since, is still beyond the margin cannot be near, and is not queried again. The normal
         derivatives at the points carrying a force (the contact QP's curvature stiffness) are
         probed in the same query of a curved obstacle and kept in ``gradients``.
         """
@@ -816,13 +835,18 @@ class ContactSimulator:
                 # np.isin(active, loaded) for the sorted active indices, without its sort.
                 where = np.minimum(np.searchsorted(active, loaded), len(active) - 1)
                 wanted[where[active[where] == loaded]] = True
-            if o in seen and type(obstacle) in _LIPSCHITZ:
+            lipschitz = type(obstacle) in _LIPSCHITZ
+            if lipschitz:
+                if o not in seen:  # never queried: no bound (-inf)
+                    seen[o] = (
+                        np.zeros((len(self._samples), 3)),
+                        np.full(len(self._samples), -np.inf),
+                    )
                 last_points, last_gaps = seen[o]
-                moved = points - last_points
-                reach = last_gaps - np.sqrt(np.einsum("ij,ij->i", moved, moved))
+                moved = points - last_points[active]
+                reach = last_gaps[active] - np.sqrt(np.einsum("ij,ij->i", moved, moved))
                 asked = np.flatnonzero(wanted | (reach < margin))
             else:
-                last_points, last_gaps = points.copy(), np.empty(len(active))
                 asked = np.arange(len(active))
             if not asked.size:
                 continue
@@ -836,8 +860,8 @@ class ContactSimulator:
                     proximity.normal[len(asked) :],
                 )
             gap = proximity.distance[: len(asked)] - self.radius
-            last_points[asked], last_gaps[asked] = points[asked], gap
-            seen[o] = (last_points, last_gaps)
+            if lipschitz:
+                last_points[active[asked]], last_gaps[active[asked]] = points[asked], gap
             for c in np.flatnonzero((gap < margin) | wanted[asked]):
                 i = asked[c]
                 key = (int(active[i]), o)
