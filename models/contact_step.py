@@ -2,8 +2,11 @@ r"""The contact laws of one Newton step of the contact simulation, as a small co
 
 :class:`ContactStep` holds what the step needs of the simulator's set-up (environment, chain,
 sample points, scales) and turns the linearized statics of an iterate into the next contact
-forces and joint step (:meth:`ContactStep.contact_step`), measures how well the contact laws
-hold (:meth:`ContactStep.metrics`) and tests a converged state's stability
+forces and joint step (:meth:`ContactStep.contact_step`): first with the known contact states
+as equations on the candidates they involve (:meth:`ContactStep.known_set_step`, a condensed
+system of three rows per contact), else with the QP over every candidate
+(:meth:`ContactStep.qp_step`). It measures how well the contact laws hold
+(:meth:`ContactStep.metrics`) and tests a converged state's stability
 (:meth:`ContactStep.unstable`). The formulation is in :mod:`models.simulator`.
 """
 

@@ -25,9 +25,10 @@ friction polygon; slip against the force on its boundary). The friction bound
 :math:`\hat\lambda` is the normal force of the previous iteration, so that at convergence the
 law is Coulomb's. A sticking contact's polygon has 16 sides (within 2 % of the circle); a
 sliding one is bounded exactly along its friction direction, whose rotation with the slip is
-linearized. Once every contact's state (off, sticking, sliding) holds over an iteration, the
-contact laws are solved as equations in that state, which removes the bound's lag (Newton then
-converges quadratically); the QP decides again when the answer leaves the state. Slip is
+linearized. The contact states (off, sticking, sliding) of the last iteration, or of the last
+call, are tried first: the contact laws as equations in those states, on the candidates they
+involve only (the others must stay open), which removes the bound's lag (Newton then converges
+quadratically); the QP decides again when the answer leaves the states. Slip is
 counted from where each contact point was at the previous call (moved with its obstacle), which
 makes the result path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
 :math:`\lambda = F(\delta)` enters the same QP linearized, as :math:`\tfrac12 \lambda^2 / k +
@@ -35,13 +36,25 @@ e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stif
 contact laws of one iteration are in :mod:`models.contact_step`.
 
 Robustness. A normal force turns with a curved wall's normal; its stiffness
-:math:`\lambda\, \partial n / \partial x` enters Newton's matrix. A catheter pressed hard by
+:math:`\lambda\, \partial n / \partial x` enters Newton's matrix (and the friction force's
+turn with the tangent plane, in the state equations). A catheter pressed hard by
 its walls may have an indefinite free stiffness though the contacts hold it: springs along the
 pushing contacts' normals (zero at convergence), a shift or the symmetric part of the tangent
 keep the QP convex for the step only. Steps that would land deep inside a rigid wall are
 shortened; a call that does not converge is retried in 2, 4 and 8 sub-steps of its inputs. A
 converged state must be stable with its contacts: the stiffness positive definite on the
-motions that keep the pushing rigid contacts on their walls (and sticking ones in place).
+motions that keep the pushing rigid contacts on their walls (sticking ones in place, sliding
+ones on their slip lines).
+
+Speed. A call whose drive (inputs, loads, obstacle poses) moves along the line of the last
+changes starts from the states extrapolated along it (:mod:`models.predictor`), so a warm step
+of a ramp or a moving wall usually takes one or two Newton iterations. An iterate whose residual
+and contact laws hold and whose Newton step is below the tolerance is the state (its step is
+not taken and tested again). The tangent is assembled densely and factorized once per iterate
+(Cholesky when symmetric, :mod:`models.newton_matrix`), and that factorization also answers the
+stability test. Sample points of 1-Lipschitz obstacles are queried only while their last gap,
+less how far they moved, is within the candidate margin; curved obstacles' normal derivatives
+are probed in the same query (:mod:`models.normal_gradients`).
 
 Insertion and roll. The chain is built once for the longest free length the insertion range
 allows; the part still inside the introducer is clamped straight (its joints are removed from
