@@ -242,12 +242,54 @@ class ContactStep:
         Only the candidates the states involve (not off, or carrying a force) enter the
         condensed system: :math:`A = G H_c^{-1} G^T` of three rows each, from one
         factorization. The others must stay open after the step, checked with their normal
-        rows: :math:`g + n^T J \Delta q \ge 0`. None when the states do not hold (the QP
-        decides).
+        rows: :math:`g + n^T J \Delta q \ge 0`. When the answer only has contacts that would
+        pull or candidates that would close, those switch (off; on, in the state of a
+        neighbour on the same obstacle: a contact moving from one sample point to the next)
+        and the system is solved again, twice at most, a state never tried twice. None when
+        the states do not hold (the QP decides).
 
         Returns:
             The joint step (free coordinates) [rad] and the new forces, or None.
         """
+        known = dict(known)
+        sliding = directions.setdefault("sliding", {})
+        added: list = []  # sliding directions lent to candidates that closed
+        tried = set(known.items())
+        for _ in range(3):
+            result = self._known_pass(
+                keys, known, jac, geometry, forces, anchors, directions, residual, factor,
+                gradients,
+            )  # fmt: skip
+            if not isinstance(result, dict):
+                break
+            changes = {key: state for key, state in result.items() if (key, state) not in tried}
+            if len(changes) < len(result):
+                result = None  # back to a state already tried: a cycle
+                break
+            for key, state in changes.items():
+                if state == "slide":
+                    sliding[key] = sliding[self._neighbour(key, known)].copy()
+                    added.append(key)
+            known.update(changes)
+            tried.update(changes.items())
+        else:
+            result = None
+        if result is None or isinstance(result, dict):
+            for key in added:
+                sliding.pop(key, None)
+            return None
+        return result
+
+    @staticmethod
+    def _neighbour(key, known):  # noqa: ANN001, ANN205
+        """The nearest sample (index) on the same obstacle that slides, or None."""
+        slides = [k for k, state in known.items() if state == "slide" and k[1] == key[1]]
+        return min(slides, key=lambda k: abs(k[0] - key[0]), default=None)
+
+    def _known_pass(  # noqa: PLR0913
+        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+    ):  # noqa: ANN001, ANN202
+        """One solve of :meth:`known_set_step`: the step, a dict of state changes, or None."""
         m = len(keys)
         involved = [j for j, key in enumerate(keys) if known[key] != "off" or key in forces]
         others = [j for j in range(m) if known[keys[j]] == "off" and keys[j] not in forces]
@@ -256,6 +298,7 @@ class ContactStep:
             sub, geometry, forces, anchors, directions
         )
         sliding = directions["sliding"]
+        changes: dict = {}
         if sub:
             G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
             X, y = self.solves(
@@ -275,9 +318,12 @@ class ContactStep:
                 return None
             compliance, offset = self.law_terms(sub, geometry, slack, lam_hat, sliding)
             linear = slack - A @ current - G @ y
-            solution = self.state_solution(sub, known, A, linear, compliance, offset)
-            if solution is None:
+            pulling: list = []
+            solution = self.state_solution(sub, known, A, linear, compliance, offset, pulling)
+            if solution is None and not pulling:
                 return None
+            if solution is None:
+                return {key: "off" for key in pulling}
             dq = X @ (solution - current) - y
         else:
             dq = -factor.solve(residual)
@@ -285,8 +331,13 @@ class ContactStep:
             normals = np.array([geometry[keys[j]][2] for j in others])
             gaps = np.array([geometry[keys[j]][1] for j in others])
             closing = gaps + np.einsum("mi,mik,k->m", normals, jac[others], dq)
-            if float(np.min(closing)) < -1e-12 * self.catheter.length:
-                return None  # one would close on its obstacle
+            for c in np.flatnonzero(closing < -1e-12 * self.catheter.length):
+                key = keys[others[c]]  # it would close on its obstacle
+                friction = self.environment.obstacles[key[1]].friction_coefficient
+                near = self._neighbour(key, known)
+                changes[key] = "slide" if friction > 0.0 and near in sliding else "stick"
+            if changes:
+                return changes
         states = directions["states"]
         for j in others:
             states[keys[j]] = "off"
@@ -402,14 +453,15 @@ class ContactStep:
                 states[key] = "slide" if key in sliding else "stick"
         return new
 
-    def state_solution(self, keys, states, A, linear, compliance, offset):  # noqa: ANN001, ANN202, PLR0913
+    def state_solution(self, keys, states, A, linear, compliance, offset, pulling=None):  # noqa: ANN001, ANN202, PLR0913
         """Contact forces from the contact laws as equations in the given states, or None.
 
         Rows per contact (its frame: normal, t1, t2, t1 along a sliding friction force):
         off, f = 0; sticking, w = 0 (no gap, no slip; a tissue's law on the normal); sliding,
         w_n = 0, f_t1 = mu lambda and w_t2 + c f_t2 = 0. ``w = A f + linear`` is the
         linearized gap and slip after the step. None when the system is singular or its
-        answer leaves the states.
+        answer leaves the states; ``pulling``, a list, then collects the contacts that would
+        pull (if that is all that fails, they are all there).
         """
         m = len(keys)
         E = np.zeros((3 * m, 3 * m))
@@ -453,12 +505,15 @@ class ContactStep:
                     return None  # it would close on the wall
                 continue
             if normal < -1e-12 * scale:
-                return None  # it would pull
+                if pulling is None:
+                    return None
+                pulling.append(key)  # it would pull
+                continue
             if states[key] == "stick" and math.hypot(t1, t2) > mu * normal:
                 return None  # it would leave the cone
             if states[key] == "slide" and w[3 * j + 1] > 1e-12 * self.catheter.length:
                 return None  # it would slip along its friction, not against it
-        return f
+        return None if pulling else f
 
     def unstable(  # noqa: PLR0913
         self, configuration, evaluation, keys, geometry, forces, setup, newton=None, gradients=None
