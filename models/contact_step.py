@@ -536,6 +536,10 @@ class ContactStep:
         if tangent.size > DENSE_LIMIT or not pushing:
             if newton is not None and newton.positive_definite is not None:
                 stable = newton.positive_definite  # the same Cholesky as factor_checked's
+            elif newton is not None and newton.dense is not None:
+                # factor_checked's test of an unsymmetric tangent, on the dense matrix at hand.
+                _, info = scipy.linalg.lapack.dpotrf(newton.symmetric_dense(), lower=1, clean=0)
+                stable = info == 0
             else:
                 try:
                     _, stable = tangent.factor_checked()
