@@ -6,7 +6,9 @@ shooting written here (scipy's ODE integrator and root finder); (c) a linear spr
 k times the penetration; (d) Coulomb friction on the wall, stick below mu and slip above with
 hysteresis. Then the wall force at 25, 50 and 100 links, and the time per step over streams of
 warm-started steps (the scenarios of :mod:`models.scenarios`) by number of active contacts, plus
-cold solves; every converged state's complementarity and cone residuals. Run on one core::
+cold solves, as the processor time of the solving thread (so that other processes on a shared
+machine do not count; ``--repeat`` pools several runs of each stream); every converged state's
+complementarity and cone residuals. Run on one core::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/environment.py
 """
