@@ -457,7 +457,10 @@ class ContactSimulator:
                 self._commit(q, new_forces, geometry, directions, drive)
                 assert self._memory is not None
                 self._memory.configuration = state.equilibrium.configuration
-                self._memory.seen = seen
+                # With the obstacles they were queried on (the list may be edited).
+                self._memory.seen = {
+                    o: (self.environment.obstacles[o], *v) for o, v in seen.items()
+                }
                 break
             # A prediction that did not converge: again from the previous state itself.
         return state
@@ -465,8 +468,11 @@ class ContactSimulator:
     def _unmoved(self, seen: dict, poses: list) -> dict:
         """The query bounds of the obstacles that did not move since ``poses``, copied."""
         out = {}
-        for o, (points, gaps) in seen.items():
-            obstacle = self.environment.obstacles[o]
+        obstacles = self.environment.obstacles
+        for o, (queried, points, gaps) in seen.items():
+            if o >= len(obstacles) or obstacles[o] is not queried:
+                continue  # another obstacle now
+            obstacle = obstacles[o]
             reference, rotation = poses[o]
             if np.array_equal(obstacle.reference_point, reference) and np.array_equal(
                 obstacle.rotation, rotation

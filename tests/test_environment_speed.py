@@ -212,3 +212,26 @@ def test_sliding_contact_on_a_sphere_is_stable() -> None:
         state = simulator.solve(inputs.tensions, inputs.insertion, inputs.roll)
         sliding += any(contact.sliding for contact in state.contacts)
     assert sliding >= 3
+
+
+def test_an_obstacle_replaced_at_the_same_pose_is_queried_again() -> None:
+    """The query bounds carried between calls belong to the obstacle they were queried on.
+
+    A wall far from the tip is replaced, in the environment's list, by another one through the
+    same reference point (the same pose), tilted so that the tip would be 0.5 mm inside it:
+    the next call must find the contact, as a fresh simulator does (frictionless: no path).
+    """
+    from models import ContactSimulator, Environment, Plane, presets
+
+    catheter = presets.yaftian()
+    point = [6e-3, 0.0, 0.0]  # [m]: 2.8 mm beside the bent tip's surface
+    environment = Environment([Plane(point, [-1.0, 0.0, 0.0])])
+    simulator = ContactSimulator(catheter, environment, 50)
+    assert not simulator.solve([1.0, 0.0]).contacts
+    tilt = 0.0835  # [rad]: the tip's surface 0.5 mm inside the tilted wall
+    tilted = [-np.cos(tilt), 0.0, -np.sin(tilt)]
+    environment.obstacles[0] = Plane(point, tilted)
+    state = simulator.solve([1.0, 0.0])
+    fresh = ContactSimulator(catheter, Environment([Plane(point, tilted)]), 50).solve([1.0, 0.0])
+    assert state.contacts and state.complementarity < 1e-9
+    np.testing.assert_allclose(state.total_contact_force, fresh.total_contact_force, atol=1e-9)
