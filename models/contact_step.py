@@ -15,12 +15,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg.lapack
 
+from ._vectors import cross3 as _cross3
+from ._vectors import norm3 as _norm
 from .chain import PRBChain
+from .contact_stability import instability
 from .environment import Environment
 from .normal_gradients import NormalGradients
-from .tangent import DENSE_LIMIT
 
 __all__ = ["ContactStep"]
 
@@ -33,18 +34,6 @@ _POLYGON_ROWS = np.array(
 )
 #: Compliance added to the contact QP, relative to its largest diagonal entry [-].
 _REGULARIZATION = 1e-7
-
-
-def _norm(v: np.ndarray) -> float:
-    """Length of a 3-vector (math.hypot: a tenth of np.linalg.norm's call overhead)."""
-    return math.hypot(v[0], v[1], v[2])
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors without np.cross's per-call axis handling."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 def _indefinite(matrix: np.ndarray) -> bool:
@@ -253,7 +242,7 @@ class ContactStep:
         """
         known = dict(known)
         sliding = directions.setdefault("sliding", {})
-        added: list = []  # sliding directions lent to candidates that closed
+        added = []  # sliding directions lent to candidates that closed
         tried = set(known.items())
         for _ in range(3):
             result = self._known_pass(
@@ -298,7 +287,7 @@ class ContactStep:
             sub, geometry, forces, anchors, directions
         )
         sliding = directions["sliding"]
-        changes: dict = {}
+        changes = {}
         if sub:
             G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
             X, y = self.solves(
@@ -318,7 +307,7 @@ class ContactStep:
                 return None
             compliance, offset = self.law_terms(sub, geometry, slack, lam_hat, sliding)
             linear = slack - A @ current - G @ y
-            pulling: list = []
+            pulling = []
             solution = self.state_solution(sub, known, A, linear, compliance, offset, pulling)
             if solution is None and not pulling:
                 return None
@@ -520,98 +509,11 @@ class ContactStep:
     ) -> str:  # noqa: ANN001
         """Why a converged state is not a stable equilibrium, or "" if it is.
 
-        Stable: the stiffness, with the contact forces turning with the obstacles' normals and
-        the tissues' springs, is positive definite on the motions that keep every pushing
-        rigid contact on its wall (the null space of their normal rows). Dense up to
-        :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
-        whole stiffness is positive definite. ``newton``: the iterate's
-        :class:`models.newton_matrix.NewtonMatrix`, if it was factorized (its dense matrix and
-        Cholesky outcome are reused).
+        See :func:`models.contact_stability.instability`.
         """
-        chain = self.chain
-        free = setup.first_coordinate
-        assert evaluation.tangent is not None
-        tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
-        pushing = [k for k in keys if k in forces and geometry[k][2] @ forces[k] > 0.0]
-        if tangent.size > DENSE_LIMIT or not pushing:
-            if newton is not None and newton.positive_definite is not None:
-                stable = newton.positive_definite  # the same Cholesky as factor_checked's
-            elif newton is not None and newton.dense is not None:
-                # factor_checked's test of an unsymmetric tangent, on the dense matrix at hand.
-                _, info = scipy.linalg.lapack.dpotrf(newton.symmetric_dense(), lower=1, clean=0)
-                stable = info == 0
-            else:
-                try:
-                    _, stable = tangent.factor_checked()
-                except np.linalg.LinAlgError:
-                    stable = False
-            return "" if stable else "the catheter is unstable under these loads (buckling)"
-        if newton is not None and newton.dense is not None:
-            H = newton.symmetric_dense()
-        else:
-            H = tangent.dense()
-            H = 0.5 * (H + H.T)
-        # Quick accept: with walls whose normals do not turn toward instability (planes, or
-        # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
-        # stays so with the contacts (tissue springs and held points only add stiffness).
-        lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
-        M = self.curvature_stiffness(pushing, geometry, lam, gradients)
-        if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
-            if newton is not None and newton.definite_with_margin is not None:
-                definite = newton.definite_with_margin  # this very Cholesky, done already
-            else:
-                scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-                _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
-                definite = info == 0
-            if definite:
-                return ""
-        rigid_rows = []
-        if pushing:
-            s = np.array([self.samples[k[0]] for k in pushing])
-            jac = configuration.position_jacobians(s)[:, :, free:]
-            jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
-            J = jac.reshape(3 * len(pushing), -1)
-            if M is not None:
-                H = H - J.T @ M @ J
-            for j, key in enumerate(pushing):
-                normal = geometry[key][2]
-                obstacle = self.environment.obstacles[key[1]]
-                force = forces[key]
-                normal_force = float(normal @ force)
-                tangential = _norm(force - normal_force * normal)
-                sticking = tangential < obstacle.friction_coefficient * normal_force * (1 - 1e-6)
-                if obstacle.tissue is None:
-                    rigid_rows.append(normal @ jac[j])
-                if sticking:
-                    # A sticking contact holds the point in its tangent plane too.
-                    basis = np.linalg.svd(normal[None])[2][1:]  # two tangents
-                    rigid_rows.extend(basis @ jac[j])
-                elif obstacle.friction_coefficient > 0.0 and tangential > 0.0:
-                    # A sliding contact resists, to first order, every tangential motion but
-                    # the one along its slip (its friction does the work mu lambda |dt| > f.dt
-                    # otherwise): the point moves only along the slip line. (On that line the
-                    # quadratic form is even, so its half-line, along the slip, is the line.)
-                    across = _cross3(normal, force - normal_force * normal) / tangential
-                    rigid_rows.append(across @ jac[j])
-                if obstacle.tissue is not None:
-                    depth = np.array([max(-geometry[key][1], 1e-12)])
-                    spring = float(obstacle.tissue.stiffness(depth)[0])
-                    row = normal @ jac[j]
-                    H = H + spring * np.outer(row, row)
-        if rigid_rows:
-            N = np.array(rigid_rows)
-            _, values, vt = np.linalg.svd(N)
-            rank = int(np.sum(values > 1e-10 * max(values[0], 1e-300)))
-            Z = vt[rank:].T  # the motions that keep the held points where they are
-            H = Z.T @ H @ Z
-        if H.size == 0:
-            return ""
-        # Positive definite within rounding: Cholesky of H plus 1e-12 of its scale.
-        scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-        _, info = scipy.linalg.lapack.dpotrf(H + 1e-12 * scale * np.eye(len(H)), lower=1)
-        if info != 0:
-            return "the catheter is unstable under these loads (buckling against its contacts)"
-        return ""
+        return instability(
+            self, configuration, evaluation, keys, geometry, forces, setup, newton, gradients
+        )
 
     def solves(  # noqa: PLR0913
         self,
