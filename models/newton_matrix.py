@@ -96,11 +96,12 @@ class NewtonMatrix:
             # The symmetric tangent less 1e-12 of its scale: when positive definite, its
             # Cholesky factor serves the Newton step (a relative change of 1e-12 of the
             # matrix, not of the residual) and is the stability test's quick accept.
-            margin = self.symmetric_dense()
-            scale = float(np.max(np.abs(np.diagonal(margin)), initial=1e-300))
-            cholesky, info = scipy.linalg.lapack.dpotrf(
-                margin - 1e-12 * scale * np.eye(len(margin)), lower=1, clean=0
+            shifted = self.symmetric_dense().copy()
+            diagonal = shifted.reshape(-1)[:: len(shifted) + 1]  # a view of the diagonal
+            shifted.reshape(-1)[:: len(shifted) + 1] = diagonal - 1e-12 * float(
+                np.max(np.abs(diagonal), initial=1e-300)
             )
+            cholesky, info = scipy.linalg.lapack.dpotrf(shifted, lower=1, clean=0, overwrite_a=1)
             self.definite_with_margin = info == 0
             if info == 0:
                 self.positive_definite = True
