@@ -1,0 +1,237 @@
+"""The simulator's shortcuts change its speed, not its states.
+
+Each shortcut of the contact simulation (the start extrapolated from the last states, the
+contact states tried as equations on the candidates they involve before the QP, the sample
+points of 1-Lipschitz obstacles not queried again while they stay far) is switched off here,
+and the same scenario stream must give the same states: shapes within 1e-9 m, contact forces
+within 1e-6 of the largest, the same contacts sliding. The states are converged to 1e-8 in
+joint angles and relative force changes, so the two runs can differ by about that, not more.
+The extrapolation weights are checked on polynomials they must reproduce exactly, and the
+Newton matrix's factorizations against dense solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import Catheter, PointLoad, Section, StaticsSolver, StructuredTangent, Tendon, scenarios
+from models import simulator as simulator_module
+from models.contact_step import ContactStep
+from models.newton_matrix import NewtonMatrix
+from models.predictor import extrapolation_weights
+from models.simulator import ContactSimulator
+
+#: Shape agreement of two runs [m]: converged joint angles agree to ~1e-8 rad, which moves
+#: points on a ~0.1 m catheter by ~1e-9 m.
+SHAPE_TOLERANCE = 1e-9
+#: Force agreement relative to the largest contact force [-]: forces converge to a relative
+#: change of 1e-8 per iteration (the step tolerance), far below this.
+FORCE_TOLERANCE = 1e-6
+
+
+def run(scenario: scenarios.Scenario) -> list:
+    """Tip positions, contact forces and sliding flags of every state of a stream."""
+    scenario.reset()
+    out = []
+    for _, state in scenario.run(scenario.simulator()):
+        contacts = [(c.arc_length, c.force, c.sliding) for c in state.contacts]
+        out.append((state.equilibrium.tip_position, contacts))
+    return out
+
+
+def assert_same(fast: list, plain: list, what: str) -> None:
+    assert len(fast) == len(plain)
+    largest = max((np.linalg.norm(c[1]) for _, cs in plain for c in cs), default=1.0)
+    for step, ((tip_a, contacts_a), (tip_b, contacts_b)) in enumerate(zip(fast, plain)):
+        np.testing.assert_allclose(
+            tip_a, tip_b, rtol=0, atol=SHAPE_TOLERANCE, err_msg=f"{what}: tip at step {step}"
+        )
+        assert len(contacts_a) == len(contacts_b), f"{what}: contacts at step {step}"
+        for a, b in zip(contacts_a, contacts_b):
+            assert a[0] == pytest.approx(b[0], abs=1e-12), f"{what}: arc length at {step}"
+            np.testing.assert_allclose(
+                a[1], b[1], rtol=0, atol=FORCE_TOLERANCE * largest, err_msg=f"{what}: {step}"
+            )
+            assert a[2] == b[2], f"{what}: sliding at step {step}"
+
+
+STREAMS = {
+    "press_wall": lambda: scenarios.press_wall(steps=16),
+    "moving_wall": lambda: scenarios.moving_wall(periods=0.5, steps_per_period=24),
+    "vessel_insertion": lambda: scenarios.vessel_insertion(steps=12),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STREAMS))
+def test_prediction_changes_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS[name]())
+    monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without prediction")
+
+
+@pytest.mark.parametrize("name", ["press_wall", "moving_wall"])
+def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS[name]())
+    monkeypatch.setattr(ContactStep, "known_set_step", lambda *_: None)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the known-state step")
+
+
+def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = run(STREAMS["vessel_insertion"]())
+    monkeypatch.setattr(simulator_module, "_LIPSCHITZ", ())
+    assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
+
+
+def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The prediction saves Newton iterations on a ramp (else it is dead code)."""
+
+    def iterations() -> int:
+        scenario = STREAMS["press_wall"]()
+        return sum(state.iterations for _, state in scenario.run(scenario.simulator()))
+
+    fast = iterations()
+    monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
+    assert fast < iterations()
+
+
+def test_extrapolation_reproduces_polynomials() -> None:
+    rng = np.random.default_rng(3)
+    direction = rng.normal(size=5)
+    base = rng.normal(size=5)
+    # Steps of different lengths along one line: s = 0 (latest), -1, -1.6; next at 0.7.
+    s = np.array([0.0, -1.0, -1.6])
+    drives = [base + si * direction for si in s]
+    target = base + 0.7 * direction
+    linear = extrapolation_weights(drives[:2], target)
+    quadratic = extrapolation_weights(drives, target)
+    assert linear is not None and quadratic is not None
+    assert linear @ (2.0 + 3.0 * s[:2]) == pytest.approx(2.0 + 3.0 * 0.7, rel=1e-12)
+    values = 1.0 - 2.0 * s + 0.5 * s**2
+    assert quadratic @ values == pytest.approx(1.0 - 1.4 + 0.5 * 0.49, rel=1e-12)
+    assert quadratic.sum() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_extrapolation_refuses_other_directions() -> None:
+    drives = [np.array([1.0, 0.0]), np.array([0.0, 0.0])]
+    assert extrapolation_weights(drives, np.array([2.0, 1e-3])) is None  # off the line
+    assert extrapolation_weights(drives, np.array([0.5, 0.0])) is None  # backwards
+    assert extrapolation_weights(drives, np.array([1.0, 0.0])) is None  # no change
+    assert extrapolation_weights(drives, np.array([3.5, 0.0])) is None  # too far ahead
+    assert extrapolation_weights(drives[:1], np.array([2.0, 0.0])) is None  # one state
+    assert extrapolation_weights(drives, np.array([2.0, 0.0, 0.0])) is None  # shapes
+    weights = extrapolation_weights(drives, np.array([2.0, 0.0]))
+    assert weights is not None
+    np.testing.assert_allclose(weights, [2.0, -1.0])
+
+
+def _tangent(rng: np.random.Generator, friction: float, definite: bool):  # noqa: ANN202
+    """A statics tangent of a 13-link chain at a random shape (unsymmetric with friction)."""
+    catheter = Catheter(
+        name="test",
+        length=0.08,
+        outer_diameter=3e-3,
+        sections=(Section(length=0.08, bending_stiffness=4e-4, torsional_stiffness=3e-4),),
+        tendons=(Tendon(1.2e-3, 0.3, friction_coefficient=friction),),
+    )
+    solver = StaticsSolver(catheter.discretize(13))
+    # A tip load that buckles the chain (indefinite) or a small one (definite) [N].
+    force = [0.0, 0.0, -0.01 if definite else -2.0]
+    problem = solver.problem([0.3], [PointLoad(0.08, force=force)])
+    q = rng.normal(scale=0.02, size=solver.chain.nv)
+    tangent = solver.evaluate(q, problem).tangent
+    assert tangent is not None
+    return tangent
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.1])
+@pytest.mark.parametrize("definite", [True, False])
+def test_newton_matrix_solves_like_the_tangent(friction: float, definite: bool) -> None:
+    rng = np.random.default_rng(7)
+    tangent = _tangent(rng, friction, definite)
+    dense = tangent.dense()
+    assert tangent.symmetric == (friction == 0.0)
+    newton = NewtonMatrix(tangent)
+    rhs = rng.normal(size=(tangent.size, 4))
+    for symmetric_part in (False, True):
+        for shift in (0.0, 1e-2):
+            matrix = 0.5 * (dense + dense.T) if symmetric_part else dense
+            matrix = matrix + shift * np.abs(np.diag(matrix)).max() * np.eye(len(matrix))
+            reference = np.linalg.solve(matrix, rhs)
+            solved = newton.factor(shift, symmetric_part).solve(rhs)
+            # Rounding of two factorizations of one matrix, amplified by its condition.
+            bound = 1e-12 * np.linalg.cond(matrix) * np.abs(reference).max()
+            assert np.abs(solved - reference).max() <= bound, (symmetric_part, shift)
+    # The Cholesky outcome of the unshifted symmetric tangent is its definiteness, and with a
+    # margin of 1e-12 of its scale the stability test's quick accept.
+    if tangent.symmetric:
+        assert newton.positive_definite == tangent.factor_checked()[1] == definite
+        symmetric = 0.5 * (dense + dense.T)
+        margin = 1e-12 * np.abs(np.diag(symmetric)).max()
+        eigenvalues = np.linalg.eigvalsh(symmetric - margin * np.eye(len(dense)))
+        assert newton.definite_with_margin == (eigenvalues[0] > 0.0) == definite
+    else:
+        assert newton.positive_definite is None
+        assert newton.definite_with_margin is None
+
+
+@pytest.mark.parametrize(("lower", "upper"), [(0, 0), (4, 0), (0, 3), (5, 2)])
+def test_dense_tangent_entry_by_entry(lower: int, upper: int) -> None:
+    """StructuredTangent.dense (masked copies) against its definition, entry by entry."""
+    rng = np.random.default_rng(5)
+    n, d = 6, 3
+    blocks = rng.normal(size=(n, d, d))
+    U, V = rng.normal(size=(n, d, lower)), rng.normal(size=(n, d, lower))
+    W, Z = rng.normal(size=(n, d, upper)), rng.normal(size=(n, d, upper))
+    dense = StructuredTangent(blocks, U, V, W, Z).dense()
+    for k in range(n):
+        for i in range(n):
+            block = dense[k * d : (k + 1) * d, i * d : (i + 1) * d]
+            if k > i:
+                expected = U[k] @ V[i].T
+            elif k < i:
+                expected = W[k] @ Z[i].T
+            else:
+                expected = blocks[k]
+            np.testing.assert_allclose(block, expected, rtol=1e-14, atol=1e-14)
+
+
+def test_sliding_contact_on_a_sphere_is_stable() -> None:
+    """The atrium with friction: the tip slides on the wall, and the state is stable.
+
+    Sliding, the tip's friction resists to first order every tangential motion but the one
+    along its slip; the stability test held only its normal and called these states buckled
+    (from step 25 on, the first sliding one).
+    """
+    scenario = scenarios.atrium(friction_coefficient=0.2)
+    simulator = scenario.simulator()
+    sliding = 0
+    for time in scenario.times[:28]:
+        scenario.move_obstacles(float(time))
+        inputs = scenario.inputs(float(time))
+        state = simulator.solve(inputs.tensions, inputs.insertion, inputs.roll)
+        sliding += any(contact.sliding for contact in state.contacts)
+    assert sliding >= 3
+
+
+def test_an_obstacle_replaced_at_the_same_pose_is_queried_again() -> None:
+    """The query bounds carried between calls belong to the obstacle they were queried on.
+
+    A wall far from the tip is replaced, in the environment's list, by another one through the
+    same reference point (the same pose), tilted so that the tip would be 0.5 mm inside it:
+    the next call must find the contact, as a fresh simulator does (frictionless: no path).
+    """
+    from models import ContactSimulator, Environment, Plane, presets
+
+    catheter = presets.yaftian()
+    point = [6e-3, 0.0, 0.0]  # [m]: 2.8 mm beside the bent tip's surface
+    environment = Environment([Plane(point, [-1.0, 0.0, 0.0])])
+    simulator = ContactSimulator(catheter, environment, 50)
+    assert not simulator.solve([1.0, 0.0]).contacts
+    tilt = 0.0835  # [rad]: the tip's surface 0.5 mm inside the tilted wall
+    tilted = [-np.cos(tilt), 0.0, -np.sin(tilt)]
+    environment.obstacles[0] = Plane(point, tilted)
+    state = simulator.solve([1.0, 0.0])
+    fresh = ContactSimulator(catheter, Environment([Plane(point, tilted)]), 50).solve([1.0, 0.0])
+    assert state.contacts and state.complementarity < 1e-9
+    np.testing.assert_allclose(state.total_contact_force, fresh.total_contact_force, atol=1e-9)
