@@ -191,7 +191,11 @@ class Linearizer:
             if clamp is not None:
                 # Set on the fresh problem, as the simulator does (no second validation).
                 problem.joint_stiffness = clamp.joint_stiffness
-            evaluation = self._statics.evaluate(q, problem)
+            # One kinematics pass serves the statics and the predictions (as the simulator).
+            configuration = Configuration(chain, q)
+            jacobian = configuration.joint_jacobian
+            kinematics = (jacobian[3:].T.reshape(chain.n_links, -1, 3), configuration.frames)
+            evaluation = self._statics.evaluate(q, problem, kinematics=kinematics)
             r = evaluation.residual
             assert evaluation.tangent is not None  # asked for
             if clamp is None:
@@ -208,7 +212,6 @@ class Linearizer:
             return None
         if not np.all(np.isfinite(r)):
             return None
-        configuration = Configuration(chain, q)
         h, C = model.predict(configuration)
         G = np.empty((chain.nv, layout.size))
         tangents, points = np.zeros((0, 3)), np.zeros((0, 3))
