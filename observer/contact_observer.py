@@ -50,6 +50,7 @@ from ._checks import brief, number, numbers
 from .affine_system import AffineSystems
 from .axial_memory import AxialMemory, axial_ratios
 from .axial_prior import AxialPrior
+from .budget import FrameBudget
 from .chi_square import ChiSquareTests
 from .cones import Cones
 from .contact_search import ContactSearch
@@ -149,6 +150,13 @@ class ContactObserver:
             ``(0, 0)``: a fixed free length. Known ``contact_locations`` are then places on
             the catheter counted from the exit at zero insertion (``[L]``: the tip).
             Not with ``refinement="nlp"``.
+        frame_budget: Linearizations of the fit one frame may do (each about 1-1.5 ms at 50
+            links: an equilibrium evaluation, its tangent factorized, the kinematics and a
+            small QP), >= 2; ``None``: every frame finishes its fit and its contact search.
+            With a budget, a frame whose fit or search is not done when it runs out returns
+            on time with status ``searching`` (the current iterate's numbers) and the next
+            frame goes on from there: a new contact takes a few frames to be confirmed.
+            See :mod:`observer.budget`.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -174,6 +182,7 @@ class ContactObserver:
         axial_prior: bool = True,
         axial_memory: float = 10.0,
         insertion_range: tuple[float, float] = (0.0, 0.0),
+        frame_budget: int | None = None,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -195,6 +204,7 @@ class ContactObserver:
             axial_prior=axial_prior,
             axial_memory=axial_memory,
             insertion_range=insertion_range,
+            frame_budget=frame_budget,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -337,6 +347,28 @@ class ContactObserver:
         self._memory.clear()
         self._reuse.reset()
 
+    def prepare(self, shape: ShapeMeasurement, insertion: float = 0.0) -> None:
+        """Build ahead what the frames of this sensor layout need, so that no frame builds it.
+
+        The streaming shortcut checks a fit on a reused linearization with a CasADi function
+        built once per number of contacts and sensor layout (about 0.1 s each at 50 links,
+        about 1 s at 400). Without a ``frame_budget`` the first frame that needs one builds
+        it; with a budget, frames never build one (they fit in full instead), so call this
+        once before a budgeted stream to give them the shortcut. A no-op when the shortcut
+        is off (``linearization_tolerance=0``, ``refinement="nlp"``) or the introducer
+        clamps the chain at ``insertion``.
+
+        Args:
+            shape: A shape measurement with the stream's sensors (its values are not used).
+            insertion: The stream's insertion [m].
+
+        Raises:
+            InputError: On an invalid shape or insertion.
+        """
+        frame = self._frame(np.zeros(self.catheter.n_tendons), shape, None, insertion)
+        if self._reuses(frame):
+            self._reuse.prepare(frame.model, self.settings.max_contacts)
+
     def estimate(
         self,
         tensions: np.ndarray,
@@ -368,14 +400,19 @@ class ContactObserver:
         if self._last_insertion is not None and frame.clamped and insertion != self._last_insertion:
             self._memory.clear()  # advancing slides the catheter through its contacts
         state = self._warm_start(frame)
-        fit, iterations, linearized = self._fit_frame(frame, state)
+        budget = FrameBudget(self.settings.frame_budget)
+        fit, iterations, linearized = self._fit_frame(frame, state, budget)
         stale = self._stale_memory(fit)
         if stale:
             # A contact's friction state changed (it started to slide, or it is another
-            # contact): the data contradict the remembered ratio. Forget it and fit again.
+            # contact): the data contradict the remembered ratio. Forget it and fit again
+            # (in the next frame if this one's budget is spent).
             self._memory.forget(stale)
-            fit, more, linearized = self._fit_frame(frame, state)
-            iterations += more
+            if budget.allows(2):
+                fit, more, linearized = self._fit_frame(frame, state, budget)
+                iterations += more
+            else:
+                fit.stopped = budget.cut = True
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
         estimate.insertion = frame.introducer.insertion if frame.introducer else 0.0
@@ -385,8 +422,16 @@ class ContactObserver:
             self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones))
         else:
             self._memory.clear()
-        if linearized or (not fit.failed and fit.converged):
-            self._state = WarmStart(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
+        if linearized or (not fit.failed and (fit.converged or fit.stopped)):
+            if fit.restart:
+                self._state = WarmStart(fit.q, fit.tensions)
+            elif fit.next_contacts is not None:
+                arcs, forces = fit.next_contacts
+                self._state = WarmStart(fit.q, fit.tensions, list(arcs), list(forces))
+            else:
+                self._state = WarmStart(
+                    fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces)
+                )
             self._state_exit = frame.exit_arc_length
             # (A reused linearization has kept its anchors already.)
             lin = fit.linearization
@@ -428,31 +473,48 @@ class ContactObserver:
         return WarmStart(q, state.tensions, arc_lengths, list(state.forces))
 
     # ------------------------------------------------------------------ the pipeline
-    def _fit_frame(self, frame: FrameData, state: WarmStart) -> tuple[Fit, int, bool]:
-        """The frame's fit from the warm start: its linearizations, and whether it reused one."""
-        fast = self._reuse.fit(frame, state) if self._reuses(frame) else None
+    def _fit_frame(
+        self, frame: FrameData, state: WarmStart, budget: FrameBudget
+    ) -> tuple[Fit, int, bool]:
+        """The frame's fit from the warm start: its linearizations, and whether it reused one.
+
+        Every stage takes its linearizations from ``budget``; one that finds it spent leaves
+        the fit ``stopped`` for the next frame.
+        """
+        fast = self._reuse.fit(frame, state, budget) if self._reuses(frame) else None
         if fast is not None:
             return fast[0], fast[1], True
-        fit = self._solver.fit(
+        solver = self._solver
+        fit = solver.fit(
             frame,
             state.q,
             state.tensions,
             state.arc_lengths,
             state.forces,
             max_iterations=min(_WARM_ITERATIONS, self.settings.max_iterations),
+            budget=budget,
         )
         iterations = fit.iterations
-        if self._released(frame, fit) and state.arc_lengths:
-            fit = self._solver.fit(frame, state.q, frame.tensions, [], [])
-            iterations += fit.iterations
-        if not fit.failed:
-            fit, extra = self._search.select(frame, fit)
+        if state.arc_lengths and self._released(frame, fit):
+            if budget.allows(2):
+                fit = solver.fit(frame, state.q, frame.tensions, [], [], budget=budget)
+                iterations += fit.iterations
+            else:
+                fit.stopped = budget.cut = True
+                fit.restart = True  # the next frame starts over from no contact
+        if not fit.failed and not fit.stopped:
+            fit, extra = self._search.select(frame, fit, budget)
             iterations += extra
-        if not fit.failed and not fit.converged:
-            incomplete = fit.search_incomplete
-            fit = self._solver.fit(frame, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
-            fit.search_incomplete = incomplete
-            iterations += fit.iterations
+        if not fit.failed and not fit.converged and not fit.stopped:
+            if budget.allows(2):
+                incomplete = fit.search_incomplete
+                fit = solver.fit(
+                    frame, fit.q, fit.tensions, fit.arc_lengths, fit.forces, budget=budget
+                )
+                fit.search_incomplete = incomplete
+                iterations += fit.iterations
+            else:
+                fit.stopped = budget.cut = True
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._exact.refine(frame, fit)
         return fit, iterations, False

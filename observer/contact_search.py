@@ -16,6 +16,7 @@ import numpy as np
 
 from models import PRBChain
 
+from .budget import FrameBudget
 from .chi_square import ChiSquareTests
 from .fit import Fit, FrameData
 from .gauss_newton import GaussNewton
@@ -53,16 +54,24 @@ class ContactSearch:
         self.friction_coefficient = friction_coefficient
         self.max_contacts = max_contacts
 
-    def select(self, frame: FrameData, fit: Fit) -> tuple[Fit, int]:
-        """The fit with contacts added, merged and dropped, and the iterations it took."""
+    def select(
+        self, frame: FrameData, fit: Fit, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int]:
+        """The fit with contacts added, merged and dropped, and the iterations it took.
+
+        With a ``budget``, the search stops where the frame's linearizations run out: the fit
+        returned is then ``stopped`` (the next frame goes on from it). A proposal whose fit
+        was cut short is kept in it, to be confirmed or dropped by the next frame's tests.
+        """
+        budget = FrameBudget(None) if budget is None else budget
         extra = 0
         if fit.converged:  # the tests that drop contacts need a converged fit
-            fit, merged_iterations = self.merge_and_drop(frame, fit)
+            fit, merged_iterations = self.merge_and_drop(frame, fit, budget)
             extra += merged_iterations
         # Each round proposes one contact; a round that ends with no more contacts than it
         # started with (the new one was merged or dropped) ends the search.
         for _ in range(self.max_contacts):
-            if len(fit.arc_lengths) >= self.max_contacts:
+            if fit.stopped or len(fit.arc_lengths) >= self.max_contacts:
                 break
             before = len(fit.arc_lengths)
             if fit.chi_square <= self.tests.threshold(self.tests.dof(frame, before)):
@@ -71,6 +80,11 @@ class ContactSearch:
             if proposal is None:
                 break
             s_new, f_new = proposal
+            if not budget.allows(2):
+                # chi^2 asks for another contact: the next frame starts with the proposal.
+                fit.stopped = budget.cut = True
+                fit.next_contacts = ([*fit.arc_lengths, s_new], [*fit.forces, f_new])
+                break
             trial = self.solver.fit(
                 frame,
                 fit.q,
@@ -78,8 +92,11 @@ class ContactSearch:
                 [*fit.arc_lengths, s_new],
                 [*fit.forces, f_new],
                 travel=True,
+                budget=budget,
             )
             extra += trial.iterations
+            if trial.stopped and not trial.failed:
+                return trial, extra  # the proposal is confirmed (or dropped) next frame
             gain = fit.chi_square - trial.chi_square
             if trial.failed or not trial.converged:
                 # chi^2 asks for another contact but its fit did not converge: the search is
@@ -88,14 +105,19 @@ class ContactSearch:
                 break
             if gain < self.tests.threshold(self.tests.per_contact):
                 break
-            fit, merged_iterations = self.merge_and_drop(frame, trial)
+            fit, merged_iterations = self.merge_and_drop(frame, trial, budget)
             extra += merged_iterations
             if len(fit.arc_lengths) <= before:
                 break
         return fit, extra
 
-    def merge_and_drop(self, frame: FrameData, fit: Fit) -> tuple[Fit, int]:
-        """Merge contacts that are too close, drop insignificant ones, refit if changed."""
+    def merge_and_drop(
+        self, frame: FrameData, fit: Fit, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int]:
+        """Merge contacts that are too close, drop insignificant ones, refit if changed.
+
+        A refit that the ``budget`` cuts short ends the round (the fit is ``stopped``).
+        """
         extra = 0
         for _ in range(2 * self.max_contacts + 1):
             merged = self._merged(fit.arc_lengths, fit.forces)
@@ -103,12 +125,19 @@ class ContactSearch:
                 merged = self._without_weakest(fit)
             if merged is None:
                 return fit, extra
+            if budget is not None and not budget.allows(2):
+                # The set must change, but not in this frame: the next frame starts with it.
+                fit.stopped = budget.cut = True
+                fit.next_contacts = merged
+                return fit, extra
             s, f = merged
-            refit = self.solver.fit(frame, fit.q, fit.tensions, s, f)
+            refit = self.solver.fit(frame, fit.q, fit.tensions, s, f, budget=budget)
             extra += refit.iterations
             if refit.failed:
                 return fit, extra
             fit = refit
+            if fit.stopped:
+                return fit, extra
         return fit, extra
 
     def _merged(

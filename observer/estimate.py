@@ -18,6 +18,11 @@ class EstimateStatus(StrEnum):
     more contacts than ``max_contacts``, a load the model does not have (a distributed
     load, a moment), or sensor noise above the stds given. The numbers are the best fit of
     the model, and their covariance does not include the misfit.
+
+    ``searching``: the frame's budget of work (``frame_budget`` of the observer) ran out
+    before its fit converged or its contact search finished; the numbers are the current
+    iterate (a proposed contact may be in it, unconfirmed), and the next frame goes on from
+    it. Not to be used as an estimate.
     """
 
     OK = "ok"
@@ -26,6 +31,7 @@ class EstimateStatus(StrEnum):
     ILL_CONDITIONED = "ill_conditioned"
     SOLVER_FAILED = "solver_failed"
     POOR_FIT = "poor_fit"
+    SEARCHING = "searching"
 
 
 @dataclass

@@ -92,6 +92,16 @@ class Fit:
         search_incomplete: The contact search stopped before it was done (or, in
             streaming, a location reached a joint).
         refinement_failure: Why the exact-cone NLP failed, if it did.
+        stopped: The frame's budget of linearizations ended the fit (or the search) before
+            it was done: the next frame goes on from it (status ``searching``).
+        restart: The contacts of a ``stopped`` fit are released (their forces vanished):
+            the next frame starts from no contact.
+        next_contacts: The contact set (arc lengths [m], forces [N]) a ``stopped`` search
+            chose for the next frame to start from (a proposal added, a contact merged or
+            dropped), or ``None``: this fit's.
+        stepped: The fit is the affine optimum one small step beyond its linearization
+            (:func:`observer.gauss_newton.fit`, with a frame budget): not an anchor for
+            reuse.
         factor: Factorization of the tangent at ``q`` (for contact proposals).
         jacobian: Weighted measurement Jacobian C (m, nv).
         residual: Weighted measurement residual (m,).
@@ -121,6 +131,10 @@ class Fit:
     failed: bool = False
     search_incomplete: bool = False
     refinement_failure: str = ""
+    stopped: bool = False
+    stepped: bool = False
+    restart: bool = False
+    next_contacts: tuple[list[float], list[np.ndarray]] | None = None
     factor: TangentFactor | None = None
     jacobian: np.ndarray | None = None
     residual: np.ndarray | None = None

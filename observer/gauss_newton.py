@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .budget import FrameBudget
 from .cones import Cones
 from .fit import Fit, FrameData
 from .layout import ParameterLayout
@@ -35,6 +36,15 @@ _EQUILIBRIUM_TOL = 1e-6
 #: Levenberg-Marquardt damping of the Gauss-Newton step, relative to the normal matrix's
 #: diagonal [-]: enough to keep the QP positive definite, too little to slow convergence.
 _STEP_DAMPING = 1e-6
+#: With a frame budget, a fit whose next step would move the estimate by at most this many of
+#: its standard deviations [-] takes that step without linearizing again: the affine model's
+#: optimum, within 0.1 standard deviations of the fit's (1 % of its variance), as a reused
+#: linearization is accepted (``linearization_tolerance``). It saves the last linearization
+#: of a converging fit, which only confirms that the step is small.
+_BUDGET_SHIFT = 0.1
+#: ... if the equilibrium correction of that linearization is at most this [rad] (the step's
+#: first-order equilibrium is then good to about its square).
+_BUDGET_EQUILIBRIUM = 1e-4
 #: Largest arc-length step of a contact per Gauss-Newton iteration, in link lengths [-]: the
 #: trust radius starts at one link (the position has a kink at every joint) and doubles while
 #: the location keeps moving the same way.
@@ -109,6 +119,7 @@ class GaussNewton:
         forces: Sequence[np.ndarray],
         max_iterations: int | None = None,
         travel: bool = False,
+        budget: FrameBudget | None = None,
     ) -> Fit:
         """Gauss-Newton fit of a fixed number of contacts from the given start.
 
@@ -123,8 +134,13 @@ class GaussNewton:
                 may have to make room: the locations' trust radii may grow (see
                 ``_TRUST_LINKS``). Otherwise locations start near their optimum, and a
                 contact whose force vanishes must not wander off fast.
+            budget: The frame's budget of linearizations; each iteration takes one, and one
+                is kept for the linearization at the last point. A fit it cuts short ends
+                unconverged with ``stopped`` set. ``None``: no limit.
         """
         max_iterations = self.max_iterations if max_iterations is None else max_iterations
+        budget = FrameBudget(None) if budget is None else budget
+        stopped = False
         q = np.array(q, dtype=float)
         tensions = np.array(tensions, dtype=float)
         s = [float(x) for x in arc_lengths]
@@ -135,7 +151,13 @@ class GaussNewton:
         # joint would hop across it forever; each reversal of its step halves its radius.
         trust = np.full(layout.n_contacts, self.sites.link_length)
         last_ds = np.zeros(layout.n_contacts)
+        iteration = 0
         for iteration in range(1, max_iterations + 1):
+            if iteration > 1 and not budget.allows(2):
+                stopped = budget.cut = True
+                iteration -= 1
+                break
+            budget.take()
             lin = self.linearizer.linearize(frame, q, tensions, s, f)
             if lin is None:
                 return Fit.failure(q, tensions, s, f, iteration)
@@ -153,14 +175,20 @@ class GaussNewton:
             if _converged(lin, step, P):
                 return fit_from_linearization(lin, q, tensions, s, f, True, iteration)
             q = q - lin.geometry.Zr - lin.geometry.ZG @ step
+            if budget.limit < np.inf and _close_enough(lin, step, P):
+                tensions = self._apply(layout, step, s, f, tensions, low)
+                return _stepped_fit(lin, step, q, tensions, s, f, iteration)
             ds = step[layout.locations]
             self._adapt_trust(trust, ds, last_ds, travel)
             last_ds = ds
             tensions = self._apply(layout, step, s, f, tensions, low)
+        budget.take()
         final = self.linearizer.linearize(frame, q, tensions, s, f)
         if final is None:
-            return Fit.failure(q, tensions, s, f, max_iterations)
-        return fit_from_linearization(final, q, tensions, s, f, False, max_iterations)
+            return Fit.failure(q, tensions, s, f, iteration)
+        fit = fit_from_linearization(final, q, tensions, s, f, False, iteration)
+        fit.stopped = stopped
+        return fit
 
     def _damped(self, N: np.ndarray, layout: ParameterLayout) -> np.ndarray:
         """The QP's Hessian: the normal matrix, damped.
@@ -232,6 +260,39 @@ class GaussNewton:
                 np.clip(arc_lengths[c] + step[layout.location(c)], low, self.sites.length)
             )
         return tensions + step[layout.tensions]
+
+
+def _close_enough(lin: Linearization, step: np.ndarray, P: np.ndarray) -> bool:
+    """Whether the step moves the estimate by at most ``_BUDGET_SHIFT`` standard deviations."""
+    return (
+        step @ P @ step <= _BUDGET_SHIFT**2
+        and np.max(np.abs(lin.geometry.Zr), initial=0.0) <= _BUDGET_EQUILIBRIUM
+    )
+
+
+def _stepped_fit(
+    lin: Linearization,
+    step: np.ndarray,
+    q: np.ndarray,
+    tensions: np.ndarray,
+    arc_lengths: list[float],
+    forces: list[np.ndarray],
+    iterations: int,
+) -> Fit:
+    """The fit at the affine model's optimum, one small ``step`` beyond ``lin``'s point.
+
+    Joint angles, parameters and residuals are the affine predictions at the step; the
+    normal matrix, sensitivities and shape (contact positions, tangents) are those of the
+    linearization, a step of at most ``_BUDGET_SHIFT`` standard deviations away.
+    """
+    fit = fit_from_linearization(lin, q, tensions, arc_lengths, forces, True, iterations)
+    predicted = lin.e0 + lin.S @ step
+    m, n_t = len(lin.e), lin.layout.n_tendons
+    fit.residual = predicted[:m]
+    fit.augmented_residual = predicted
+    fit.chi_square = float(predicted[: m + n_t] @ predicted[: m + n_t])
+    fit.stepped = True
+    return fit
 
 
 def _converged(lin: Linearization, step: np.ndarray, P: np.ndarray) -> bool:

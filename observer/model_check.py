@@ -55,6 +55,10 @@ class ModelCheck:
                 self._functions.pop(next(iter(self._functions)))
         return function
 
+    def built(self, model: MeasurementModel, n_contacts: int) -> bool:
+        """Whether the function for this contact count and sensor layout is built already."""
+        return (n_contacts, model.structure) in self._functions
+
     def _build(self, model: MeasurementModel, n_contacts: int) -> BufferedFunction:
         if self.symbolic is None:
             self.symbolic = SymbolicChain(self.chain)

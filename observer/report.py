@@ -66,6 +66,11 @@ class Reporter:
         max_iterations = self.settings.max_iterations
         if fit.failed:
             return EstimateStatus.SOLVER_FAILED, "a QP or linear solve failed"
+        if fit.stopped:
+            return EstimateStatus.SEARCHING, (
+                "the frame's budget of linearizations ran out before the fit converged or the "
+                "contact search finished; the next frame goes on from here"
+            )
         if not fit.converged:
             message = f"Gauss-Newton did not converge in {max_iterations} iterations"
             return EstimateStatus.NOT_CONVERGED, message

@@ -48,6 +48,7 @@ class ObserverSettings:
         axial_memory: Correlation time of the temporal axial prior [frames], finite, >= 0.
         insertion_range: Smallest and largest insertion out of the introducer [m], finite,
             lower <= upper; ``(0, 0)``: a fixed free length (the catheter's).
+        frame_budget: Linearizations per frame, >= 2, or ``None`` (no limit).
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -71,6 +72,7 @@ class ObserverSettings:
     axial_prior: bool = True
     axial_memory: float = 10.0
     insertion_range: tuple[float, float] = (0.0, 0.0)
+    frame_budget: int | None = None
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -102,6 +104,14 @@ class ObserverSettings:
         self._set("axial_prior", flag(self.axial_prior, "axial_prior"))
         self._set("axial_memory", number(self.axial_memory, "axial_memory", low=0.0, unit="frames"))
         self._set("insertion_range", _insertion_range(self.insertion_range))
+        if self.frame_budget is not None:
+            # Two: one linearization to step, one at the point reached.
+            self._set("frame_budget", integer(self.frame_budget, "frame_budget", 2))
+            if self.refinement == "nlp":
+                raise InputError(
+                    'frame_budget: the "nlp" refinement is not budgeted (0.1-0.3 s per frame); '
+                    'use refinement="qp" with a frame budget'
+                )
         if self.refinement == "nlp" and self.insertion_range != (0.0, 0.0):
             raise InputError(
                 'refinement: "nlp" does not model the introducer; use "qp" with an '

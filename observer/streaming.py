@@ -19,6 +19,7 @@ from models import PRBChain
 
 from .affine_system import AffineSystems, System
 from .anchor import Anchor, RecentAnchors, Truth, loads_close, make_anchor, secant_anchor
+from .budget import FrameBudget
 from .contact_search import ContactSearch
 from .fit import Fit, FrameData, WarmStart
 from .linearization import Linearization, Linearizer
@@ -73,7 +74,14 @@ class LinearizationReuse:
         """Keep the linearization of a full fit for the next frames."""
         self.anchors.keep(make_anchor(model, lin, fit, self.fixed_locations))
 
-    def fit(self, frame: FrameData, warm: WarmStart) -> tuple[Fit, int] | None:
+    def prepare(self, model: MeasurementModel, max_contacts: int) -> None:
+        """Build the check functions of a sensor layout for 0 to ``max_contacts`` contacts."""
+        for n_c in range(max_contacts + 1):
+            self.check.function(model, n_c)
+
+    def fit(
+        self, frame: FrameData, warm: WarmStart, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int] | None:
         """This frame's fit on a recent linearization and its linearizations, or ``None``.
 
         The frame is fitted on the most recently used linearization of its contacts and sensor
@@ -82,10 +90,21 @@ class LinearizationReuse:
         fit, then relinearized at the fit (one equilibrium linearization, no iterations; a
         location stopped at a joint goes onto the link beyond it, and one stopped there from
         both sides is at its optimum), each fit checked again. ``None``: the full fit.
+
+        With a frame ``budget``, the relinearization takes one of its linearizations (and is
+        skipped if fewer than three are left: the full fit needs two), and a check function
+        that is not built yet is not built in the frame (the shortcut is skipped; see
+        :meth:`prepare`).
         """
         s = np.array(warm.arc_lengths)
         anchor = self.anchors.usable(frame.model.structure, s)
         if anchor is None:
+            return None
+        if (
+            budget is not None
+            and budget.limit < np.inf
+            and not self.check.built(frame.model, len(s))
+        ):
             return None
         fitted = self.systems.consistent_fit(frame, anchor, warm)
         if fitted is None:
@@ -106,6 +125,10 @@ class LinearizationReuse:
             refit = self.systems.linear_fit(frame, secant, shifted)
             if refit is not None and self._check_affine(frame, secant, refit)[0]:
                 return (refit, 0) if self.search.holds(frame, refit) else None
+        if budget is not None:
+            if not budget.allows(3):
+                return None
+            budget.take()
         return self._relinearized(frame, warm, fit, system)
 
     def _relinearized(

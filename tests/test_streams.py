@@ -1,0 +1,132 @@
+"""Bounded work per frame: the observer's frame budget, the ``searching`` status, prepare().
+
+Streams from a 64-link PRB chain with the sensors' noise (:func:`tests.scenarios.prb_stream`),
+finer than the observers' 50 links, whose tensions and contacts jump between frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import presets
+from observer import ContactObserver, EstimateStatus, InputError, ShapeMeasurement
+from observer.linearization import Linearizer
+from tests.scenarios import long_catheter, prb_stream
+
+
+@pytest.fixture
+def count_linearizations(monkeypatch):
+    """Counts the equilibrium linearizations evaluated (cache hits excluded)."""
+    calls = []
+    evaluate = Linearizer._evaluate
+
+    def counted(self, *args, **kwargs):
+        calls.append(1)
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(Linearizer, "_evaluate", counted)
+    return calls
+
+
+def _jumping_stream(rng, n_frames=24):
+    """One unknown contact on the 120 mm catheter: off, on from frame 6, off from 18.
+
+    The tension jumps by up to 20 % of its range (0.2-0.8 N) every frame, the force's
+    magnitude by up to 20 % of 30-150 mN.
+    """
+    tension, magnitude = 0.5, 0.09
+    tensions, contacts = [], []
+    for i in range(n_frames):
+        tension = float(np.clip(tension + rng.uniform(-0.12, 0.12), 0.2, 0.8))
+        magnitude = float(np.clip(magnitude + rng.uniform(-0.024, 0.024), 0.03, 0.15))
+        tensions.append([tension, 0.0])
+        contacts.append([(0.086, magnitude * np.array([0.85, 0.53, 0.0]))] if 6 <= i < 18 else [])
+    return prb_stream(long_catheter(), tensions, contacts, rng, curvatures=True), contacts
+
+
+@pytest.mark.parametrize("budget", [3, 5])
+def test_no_frame_exceeds_its_budget(count_linearizations, budget):
+    rng = np.random.default_rng(31)
+    frames, _ = _jumping_stream(rng)
+    observer = ContactObserver(long_catheter(), max_contacts=3, frame_budget=budget)
+    observer.prepare(frames[0][1])
+    for i, (tensions, shape) in enumerate(frames):
+        count_linearizations.clear()
+        estimate = observer.estimate(tensions, shape)
+        assert len(count_linearizations) <= budget, (
+            f"frame {i}: {len(count_linearizations)} linearizations for a budget of {budget}"
+            f" ({estimate.status})"
+        )
+        if estimate.status is EstimateStatus.SEARCHING:
+            assert "budget" in estimate.message
+
+
+def test_a_new_contact_is_confirmed_within_five_frames():
+    # A small budget makes the new contact's search span frames (status searching), and it
+    # is confirmed (status ok, the force right) within five frames of its appearance.
+    rng = np.random.default_rng(32)
+    frames, contacts = _jumping_stream(rng)
+    observer = ContactObserver(long_catheter(), max_contacts=3, frame_budget=4)
+    observer.prepare(frames[0][1])
+    statuses, confirmed = [], None
+    for i, (tensions, shape) in enumerate(frames):
+        estimate = observer.estimate(tensions, shape)
+        statuses.append(estimate.status)
+        near = [c for c in estimate.contacts if abs(c.arc_length - 0.086) < 5e-3]
+        if i >= 6 and confirmed is None and estimate.status is EstimateStatus.OK and near:
+            confirmed = i
+            # Within 10 mN of a 30-150 mN force: its std is about 2 mN with FBG + positions.
+            error = np.linalg.norm(near[0].force - contacts[i][0][1])
+            assert error < 0.01, f"frame {i}: force error {1e3 * error:.1f} mN"
+    assert EstimateStatus.SEARCHING in statuses, "the budget never cut a frame short"
+    assert confirmed is not None and confirmed - 6 <= 5, f"confirmed at frame {confirmed}"
+    for i in range(6):
+        assert statuses[i] is not EstimateStatus.OK, f"frame {i} (free): {statuses[i]}"
+
+
+def test_unbudgeted_observer_is_unchanged():
+    # frame_budget=None is the observer as before: never searching, same numbers.
+    rng = np.random.default_rng(33)
+    frames, _ = _jumping_stream(rng, n_frames=10)
+    plain = ContactObserver(long_catheter(), max_contacts=3)
+    explicit = ContactObserver(long_catheter(), max_contacts=3, frame_budget=None)
+    for tensions, shape in frames:
+        first, second = plain.estimate(tensions, shape), explicit.estimate(tensions, shape)
+        assert first.status is second.status and first.status is not EstimateStatus.SEARCHING
+        np.testing.assert_array_equal(first.tensions, second.tensions)
+
+
+def test_prepare_builds_what_frames_would_build():
+    catheter = presets.yaftian()
+    observer = ContactObserver(
+        catheter, max_contacts=1, contact_locations=[catheter.length], frame_budget=4
+    )
+    s = np.linspace(catheter.length / 32, catheter.length, 32)
+    shape = ShapeMeasurement(arc_lengths=s, positions=np.zeros((32, 3)), position_std=1e-4)
+    model = observer._frame(np.zeros(2), shape, None).model
+    checks = observer._reuse.check
+    assert not checks.built(model, 1)
+    observer.prepare(shape)
+    assert checks.built(model, 0) and checks.built(model, 1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"frame_budget": 1}, "frame_budget"),
+        ({"frame_budget": 2.5}, "frame_budget"),
+        ({"frame_budget": "4"}, "frame_budget"),
+        ({"frame_budget": True}, "frame_budget"),
+        ({"frame_budget": 4, "refinement": "nlp"}, "not budgeted"),
+    ],
+)
+def test_bad_frame_budget_is_refused(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        ContactObserver(presets.yaftian(), n_links=20, **kwargs)
+
+
+def test_prepare_checks_its_shape():
+    observer = ContactObserver(presets.yaftian(), n_links=20)
+    with pytest.raises(InputError, match="shape"):
+        observer.prepare("not a shape")  # type: ignore[arg-type]
