@@ -35,7 +35,11 @@ contacts may act is :class:`observer.sites.ContactSites`. Per frame: the warm st
 previous fit) is fitted on a reused linearization if one holds; otherwise the previous
 contacts are refitted by Gauss-Newton, the search adds, merges and drops contacts, the exact
 cones refine if asked, a remembered friction state that the data contradict is dropped (and
-the frame fitted again), and the report gives the status.
+the frame fitted again), and the report gives the status. With a ``frame_budget``
+(:mod:`observer.budget`) every stage takes its linearizations from the frame's budget, and
+what does not fit goes on in the next frame (status ``searching``). With an
+``insertion_range`` (:mod:`observer.introducer`) each frame clamps the part of the chain
+inside the introducer.
 """
 
 from __future__ import annotations
@@ -484,6 +488,9 @@ class ContactObserver:
         fast = self._reuse.fit(frame, state, budget) if self._reuses(frame) else None
         if fast is not None:
             return fast[0], fast[1], True
+        if budget.limit < np.inf and self._reuse.relinearized_at is not None:
+            # The shortcut's relinearization, paid from the budget: go on from there.
+            state = self._reuse.relinearized_at
         solver = self._solver
         fit = solver.fit(
             frame,

@@ -214,7 +214,8 @@ class GaussNewton:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Step bounds: locations on the body within their trust radii, tensions >= 0.
 
-        ``low``: the smallest arc length a location may take [m] (see :meth:`fit`).
+        ``low``: the smallest arc length a location may take [m]: the first joint, or the
+        introducer's exit if it is farther.
         """
         lb = np.full(layout.size, -np.inf)
         ub = np.full(layout.size, np.inf)

@@ -65,6 +65,10 @@ class LinearizationReuse:
         self.anchors = RecentAnchors(merge_distance)
         self.tolerance = tolerance
         self.fixed_locations = fixed_locations
+        #: Where the last :meth:`fit` relinearized, if it then gave up: a start for the full
+        #: fit closer to this frame's data than the previous frame's fit (its linearization
+        #: is the linearizer's cached one).
+        self.relinearized_at: WarmStart | None = None
 
     def reset(self) -> None:
         """Forget the recent linearizations (the check functions stay: they need the chain only)."""
@@ -96,6 +100,7 @@ class LinearizationReuse:
         that is not built yet is not built in the frame (the shortcut is skipped; see
         :meth:`prepare`).
         """
+        self.relinearized_at = None
         s = np.array(warm.arc_lengths)
         anchor = self.anchors.usable(frame.model.structure, s)
         if anchor is None:
@@ -148,6 +153,7 @@ class LinearizationReuse:
         lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
         if lin is None:
             return None
+        self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
         renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
         self.anchors.keep(renewed)
         fitted = self.systems.consistent_fit(frame, renewed, warm)

@@ -76,9 +76,13 @@ def test_a_new_contact_is_confirmed_within_five_frames():
         near = [c for c in estimate.contacts if abs(c.arc_length - 0.086) < 5e-3]
         if i >= 6 and confirmed is None and estimate.status is EstimateStatus.OK and near:
             confirmed = i
-            # Within 10 mN of a 30-150 mN force: its std is about 2 mN with FBG + positions.
-            error = np.linalg.norm(near[0].force - contacts[i][0][1])
-            assert error < 0.01, f"frame {i}: force error {1e3 * error:.1f} mN"
+            # Across the catheter (base x-y, the backbone is near the z axis) within 10 mN of
+            # a 30-150 mN force: its std is about 2 mN with FBG + positions. Along it (z),
+            # weakly observed (std about 10 mN), within 3 of its reported standard deviations.
+            error = near[0].force - contacts[i][0][1]
+            assert np.linalg.norm(error[:2]) < 0.01, f"frame {i}: force error {error} N"
+            std = np.sqrt(near[0].force_covariance[2, 2])
+            assert abs(error[2]) < 3 * std, f"frame {i}: axial error {error[2]}, std {std}"
     assert EstimateStatus.SEARCHING in statuses, "the budget never cut a frame short"
     assert confirmed is not None and confirmed - 6 <= 5, f"confirmed at frame {confirmed}"
     for i in range(6):
