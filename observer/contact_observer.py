@@ -161,6 +161,12 @@ class ContactObserver:
             on time with status ``searching`` (the current iterate's numbers) and the next
             frame goes on from there: a new contact takes a few frames to be confirmed.
             See :mod:`observer.budget`.
+        frame_time: Wall time one frame may take [s], > 0, or ``None``: as ``frame_budget``,
+            but counted in time (an iteration starts only if it is expected to end in
+            time, its cost measured on the previous ones), so that a long or finely
+            discretized catheter is bounded too. The answer then depends on the machine's
+            speed and load; a frame does at least two linearizations (plus the streaming
+            shortcut's checks), whatever the time. Both limits may be given.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -187,6 +193,7 @@ class ContactObserver:
         axial_memory: float = 10.0,
         insertion_range: tuple[float, float] = (0.0, 0.0),
         frame_budget: int | None = None,
+        frame_time: float | None = None,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -209,6 +216,7 @@ class ContactObserver:
             axial_memory=axial_memory,
             insertion_range=insertion_range,
             frame_budget=frame_budget,
+            frame_time=frame_time,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -219,6 +227,8 @@ class ContactObserver:
         #: Chain arc length of the introducer's exit in the warm start's frame [m].
         self._state_exit = 0.0
         self._last_insertion: float | None = None
+        #: Running estimate of one fit iteration's wall time [s], for ``frame_time``.
+        self._iteration_cost = 0.0
 
     def _build_pipeline(self, settings: ObserverSettings, sites: ContactSites) -> None:
         """The stages of the estimate, each given the pieces it needs."""
@@ -356,8 +366,9 @@ class ContactObserver:
 
         The streaming shortcut checks a fit on a reused linearization with a CasADi function
         built once per number of contacts and sensor layout (about 0.1 s each at 50 links,
-        about 1 s at 400). Without a ``frame_budget`` the first frame that needs one builds
-        it; with a budget, frames never build one (they fit in full instead), so call this
+        about 1 s at 400). Without a frame budget (``frame_budget``, ``frame_time``) the
+        first frame that needs one builds it; with a budget, frames never build one (they
+        fit in full instead), so call this
         once before a budgeted stream to give them the shortcut. A no-op when the shortcut
         is off (``linearization_tolerance=0``, ``refinement="nlp"``) or the introducer
         clamps the chain at ``insertion``.
@@ -404,7 +415,8 @@ class ContactObserver:
         if self._last_insertion is not None and frame.clamped and insertion != self._last_insertion:
             self._memory.clear()  # advancing slides the catheter through its contacts
         state = self._warm_start(frame)
-        budget = FrameBudget(self.settings.frame_budget)
+        settings = self.settings
+        budget = FrameBudget(settings.frame_budget, settings.frame_time, self._iteration_cost)
         fit, iterations, linearized = self._fit_frame(frame, state, budget)
         stale = self._stale_memory(fit)
         if stale:
@@ -417,6 +429,7 @@ class ContactObserver:
                 iterations += more
             else:
                 fit.stopped = budget.cut = True
+        self._iteration_cost = budget.iteration_cost
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
         estimate.insertion = frame.introducer.insertion if frame.introducer else 0.0
@@ -488,7 +501,7 @@ class ContactObserver:
         fast = self._reuse.fit(frame, state, budget) if self._reuses(frame) else None
         if fast is not None:
             return fast[0], fast[1], True
-        if budget.limit < np.inf and self._reuse.relinearized_at is not None:
+        if budget.limited and self._reuse.relinearized_at is not None:
             # The shortcut's relinearization, paid from the budget: go on from there.
             state = self._reuse.relinearized_at
         solver = self._solver
@@ -498,7 +511,7 @@ class ContactObserver:
             state.tensions,
             state.arc_lengths,
             state.forces,
-            max_iterations=min(_WARM_ITERATIONS, self.settings.max_iterations),
+            max_iterations=self._warm_iterations(budget),
             budget=budget,
         )
         iterations = fit.iterations
@@ -525,6 +538,18 @@ class ContactObserver:
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._exact.refine(frame, fit)
         return fit, iterations, False
+
+    def _warm_iterations(self, budget: FrameBudget) -> int:
+        """Iterations of the previous frame's contacts before the contact set is questioned.
+
+        With a frame budget, two fewer than it leaves (at least two): a fit of the old set
+        that does not converge in that many most likely lacks a contact, and the search
+        needs two to try one in this frame.
+        """
+        limit = min(_WARM_ITERATIONS, self.settings.max_iterations)
+        if budget.remaining < np.inf:
+            limit = min(limit, max(2, int(budget.remaining) - 2))
+        return limit
 
     def _released(self, frame: FrameData, fit: Fit) -> bool:
         """Whether the warm fit asks to start over from no contact.

@@ -175,7 +175,7 @@ class GaussNewton:
             if _converged(lin, step, P):
                 return fit_from_linearization(lin, q, tensions, s, f, True, iteration)
             q = q - lin.geometry.Zr - lin.geometry.ZG @ step
-            if budget.limit < np.inf and _close_enough(lin, step, P):
+            if budget.limited and _close_enough(lin, step, P):
                 tensions = self._apply(layout, step, s, f, tensions, low)
                 return _stepped_fit(lin, step, q, tensions, s, f, iteration)
             ds = step[layout.locations]

@@ -49,6 +49,7 @@ class ObserverSettings:
         insertion_range: Smallest and largest insertion out of the introducer [m], finite,
             lower <= upper; ``(0, 0)``: a fixed free length (the catheter's).
         frame_budget: Linearizations per frame, >= 2, or ``None`` (no limit).
+        frame_time: Wall time per frame [s], > 0, or ``None`` (no limit).
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -73,6 +74,7 @@ class ObserverSettings:
     axial_memory: float = 10.0
     insertion_range: tuple[float, float] = (0.0, 0.0)
     frame_budget: int | None = None
+    frame_time: float | None = None
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -107,11 +109,18 @@ class ObserverSettings:
         if self.frame_budget is not None:
             # Two: one linearization to step, one at the point reached.
             self._set("frame_budget", integer(self.frame_budget, "frame_budget", 2))
-            if self.refinement == "nlp":
-                raise InputError(
-                    'frame_budget: the "nlp" refinement is not budgeted (0.1-0.3 s per frame); '
-                    'use refinement="qp" with a frame budget'
-                )
+        if self.frame_time is not None:
+            self._set(
+                "frame_time",
+                number(self.frame_time, "frame_time", low=0.0, low_open=True, unit="s"),
+            )
+        if self.refinement == "nlp" and (
+            self.frame_budget is not None or self.frame_time is not None
+        ):
+            raise InputError(
+                'frame_budget, frame_time: the "nlp" refinement is not budgeted (0.1-0.3 s '
+                'per frame); use refinement="qp" with a frame budget'
+            )
         if self.refinement == "nlp" and self.insertion_range != (0.0, 0.0):
             raise InputError(
                 'refinement: "nlp" does not model the introducer; use "qp" with an '

@@ -105,11 +105,7 @@ class LinearizationReuse:
         anchor = self.anchors.usable(frame.model.structure, s)
         if anchor is None:
             return None
-        if (
-            budget is not None
-            and budget.limit < np.inf
-            and not self.check.built(frame.model, len(s))
-        ):
+        if budget is not None and budget.limited and not self.check.built(frame.model, len(s)):
             return None
         fitted = self.systems.consistent_fit(frame, anchor, warm)
         if fitted is None:

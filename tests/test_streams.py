@@ -62,6 +62,26 @@ def test_no_frame_exceeds_its_budget(count_linearizations, budget):
             assert "budget" in estimate.message
 
 
+def test_a_time_limit_cuts_frames_to_two_linearizations(count_linearizations):
+    # A frame time far below one linearization's: once an iteration's cost is measured (in
+    # the first frame), every frame does the unconditional two (a step and the point it
+    # reaches) and reports searching unless they sufficed.
+    rng = np.random.default_rng(34)
+    frames, _ = _jumping_stream(rng, n_frames=12)
+    observer = ContactObserver(long_catheter(), max_contacts=3, frame_time=1e-9)
+    observer.prepare(frames[0][1])
+    for i, (tensions, shape) in enumerate(frames):
+        count_linearizations.clear()
+        estimate = observer.estimate(tensions, shape)
+        if i >= 1:
+            assert len(count_linearizations) <= 2, f"frame {i}: {len(count_linearizations)}"
+        assert estimate.status in (
+            EstimateStatus.SEARCHING,
+            EstimateStatus.OK,
+            EstimateStatus.NO_CONTACT,
+        ), f"frame {i}: {estimate.status} {estimate.message}"
+
+
 def test_a_new_contact_is_confirmed_within_five_frames():
     # A small budget makes the new contact's search span frames (status searching), and it
     # is confirmed (status ok, the force right) within five frames of its appearance.
@@ -123,6 +143,11 @@ def test_prepare_builds_what_frames_would_build():
         ({"frame_budget": "4"}, "frame_budget"),
         ({"frame_budget": True}, "frame_budget"),
         ({"frame_budget": 4, "refinement": "nlp"}, "not budgeted"),
+        ({"frame_time": 0.0}, "frame_time"),
+        ({"frame_time": -1e-3}, "frame_time"),
+        ({"frame_time": np.nan}, "frame_time"),
+        ({"frame_time": "1 ms"}, "frame_time"),
+        ({"frame_time": 0.005, "refinement": "nlp"}, "not budgeted"),
     ],
 )
 def test_bad_frame_budget_is_refused(kwargs, match):
