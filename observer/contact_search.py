@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from models import PRBChain
+from models import Configuration, PRBChain
+from models.kinematics import hat
 
 from .budget import FrameBudget
 from .chi_square import ChiSquareTests
@@ -241,9 +242,8 @@ class ContactSearch:
             candidates = candidates[candidates >= lowest]
             if candidates.size == 0:
                 return None
-        jac = configuration.position_jacobians(candidates)  # (K, 3, nv)
         K = len(candidates)
-        S_candidates = -(jac.reshape(3 * K, self.chain.nv) @ X).T  # (m, 3K)
+        S_candidates = -_point_sensitivities(self.chain, configuration, candidates, X)  # (m, 3K)
         S_candidates = np.vstack([S_candidates, np.zeros((fit.sensitivity.shape[0] - m, 3 * K))])
         residual = np.concatenate([fit.residual, fit.augmented_residual[m:]])
         active = fit.sensitivity
@@ -268,3 +268,29 @@ class ContactSearch:
         bound = self.friction_coefficient * np.linalg.norm(lateral)
         force = lateral + np.clip(axial, -bound, bound) * tangent
         return s, force
+
+
+def _point_sensitivities(
+    chain: PRBChain, configuration: Configuration, arc_lengths: np.ndarray, X: np.ndarray
+) -> np.ndarray:
+    r"""The products :math:`(J(s_k) X)^T` for every candidate point at once, (m, 3K).
+
+    A point :math:`p` on link :math:`j` has Jacobian columns :math:`m_i - \hat p\, a_i` for
+    the coordinates :math:`i` proximal to it (:func:`models.kinematics.point_jacobians`),
+    so :math:`J(s) X = M_j - \hat p\, A_j` with the prefix sums
+    :math:`M_j = \sum_{i \le j} m_i X_i^T` and :math:`A_j = \sum_{i \le j} a_i X_i^T` over
+    the rows :math:`X_i` of ``X`` (nv, m). One pass over the coordinates serves every
+    candidate: O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows as
+    the square of the links (K is about the number of links).
+    """
+    J = configuration.joint_jacobian  # (6, nv): axis moments, then axes
+    m = X.shape[1]
+    moments = np.cumsum(J[:3, :, None] * X[None], axis=1)  # (3, nv, m)
+    axes = np.cumsum(J[3:, :, None] * X[None], axis=1)
+    points, link = configuration.frames.points(chain, chain.check_arc_lengths(arc_lengths))
+    last = (link + 1) * chain.dof_per_joint - 1  # the last coordinate moving each point
+    inside = last >= 0  # a point on the base stub does not move
+    M = np.where(inside[None, :, None], moments[:, np.maximum(last, 0)], 0.0)  # (3, K, m)
+    A = np.where(inside[None, :, None], axes[:, np.maximum(last, 0)], 0.0)
+    product = M - np.einsum("kij,jkm->ikm", hat(points), A)  # (3, K, m)
+    return product.transpose(2, 1, 0).reshape(m, 3 * len(arc_lengths))

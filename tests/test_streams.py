@@ -159,3 +159,22 @@ def test_prepare_checks_its_shape():
     observer = ContactObserver(presets.yaftian(), n_links=20)
     with pytest.raises(InputError, match="shape"):
         observer.prepare("not a shape")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("torsion", [True, False])
+def test_candidate_sensitivities_are_the_jacobians_times_x(torsion):
+    # The proposal's O(nv m) prefix sums must equal the Jacobians (tested against finite
+    # differences in test_derivatives) times X, for points on every link, the base stub and
+    # the tip, at a seeded random bent configuration; rounding only (1e-12 of the scale).
+    from models import Configuration
+    from observer.contact_search import _point_sensitivities
+
+    catheter = presets.yaftian()
+    chain = catheter.discretize(30, torsion=torsion)
+    rng = np.random.default_rng(35)
+    configuration = Configuration(chain, rng.normal(scale=0.2, size=chain.nv))
+    s = np.concatenate([[0.0, 0.5 * chain.joint_arc_lengths[0]], chain.link_midpoints, [0.04]])
+    X = rng.normal(size=(chain.nv, 7))
+    expected = (configuration.position_jacobians(s).reshape(3 * len(s), chain.nv) @ X).T
+    found = _point_sensitivities(chain, configuration, s, X)
+    np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12 * np.max(np.abs(expected)))
