@@ -13,6 +13,10 @@ the rows of the scaling table), read by simulated sensors with realistic noise: 
   places carries a force (30-150 mN) that comes and goes on its own schedule, so 0-3
   contacts touch at once and the set changes every few frames.
 
+Observers: as built by default; with :meth:`ContactObserver.prepare` called first (the
+streaming shortcut's check functions built before the stream, not in its first frames); and
+with a frame budget of linearizations (``frame_budget``) or of wall time (``frame_time``).
+
 Printed per stream: the distribution of the observer's time per frame (median, p90, p99,
 max) as CPU time of the calling thread (``time.thread_time``: the machine may be shared; the
 wall time is printed beside it), the statuses, how many frames a contact that appears takes
@@ -180,7 +184,7 @@ def multi_stream(n_frames: int, rng: np.random.Generator, fine_links: int = 128)
 
 def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
     """Run the observer over a stream; times, statuses, detection delays and errors."""
-    cpu, wall, statuses = [], [], []
+    cpu, wall, statuses, reused = [], [], [], 0
     lateral, total, right, ok_frames = [], [], 0, 0
     delays: list[int] = []
     pending: dict[float, int] = {}  # true place -> frame it appeared
@@ -191,6 +195,7 @@ def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
         cpu.append(time.thread_time() - start_cpu)
         wall.append(time.perf_counter() - start_wall)
         statuses.append(estimate.status.value)
+        reused += estimate.linearized
         places = {s for s, _ in frame.contacts}
         for s in places - previous:
             pending[s] = i
@@ -224,6 +229,7 @@ def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
         "total": float(np.sqrt(np.mean(total))) if total else np.nan,
         "right": right / max(ok_frames, 1),
         "ok_share": ok_frames / len(frames),
+        "reused": reused / len(frames),
     }
 
 
@@ -244,7 +250,7 @@ def _print_quality(name: str, result: dict) -> None:
     print(
         f"  {name:<52} {1e3 * result['lateral']:7.1f} {1e3 * result['total']:7.1f} "
         f"{100 * result['right']:6.0f}% | {np.median(delays) if delays.size else np.nan:5.1f} "
-        f"{worst:5d} {result['missed']:4d} | {share}"
+        f"{worst:5d} {result['missed']:4d} | {100 * result['reused']:4.0f}% | {share}"
     )
 
 
@@ -287,6 +293,7 @@ SETUPS = (
     ("prepare()", {}, True),
     ("prepare(), frame_budget=4", {"frame_budget": 4}, True),
     ("prepare(), frame_budget=6", {"frame_budget": 6}, True),
+    ("prepare(), frame_time=10 ms", {"frame_time": 0.01}, True),
 )
 
 
@@ -333,11 +340,12 @@ def main() -> None:
     print(
         "\nAccuracy on the same streams: frames with status ok or no_contact (a missed contact"
         " counts its whole force);\ndelay: frames from a contact's appearance until an ok"
-        " estimate has it within 5 mm (target <= 5); miss: never reported"
+        " estimate has it within 5 mm (target <= 5); miss: never reported;\nreuse: frames"
+        " fitted on a reused linearization (the streaming shortcut)"
     )
     print(
         f"  {'stream, observer':<52} {'lat mN':>7} {'tot mN':>7} {'count':>7} | {'delay':>5} "
-        f"{'worst':>5} {'miss':>4} | statuses"
+        f"{'worst':>5} {'miss':>4} | {'reuse':>5} | statuses"
     )
     for kind in ("tip", "multi"):
         for label, _, _ in SETUPS:
