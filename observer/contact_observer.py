@@ -471,8 +471,9 @@ class ContactObserver:
         """The previous fit moved to this frame's insertion (or the neutral shape).
 
         The joints now inside the introducer are straightened; a contact of unknown place
-        keeps its distance from the exit (the walls stay where they are while the catheter
-        slides through them), within the free part.
+        on the body keeps its distance from the exit (the walls stay where they are while
+        the catheter slides through them), within the free part; one at the tip stays at the
+        tip (the tip pushes on what it touches).
         """
         state = self._state
         if state is None:
@@ -486,7 +487,11 @@ class ContactObserver:
         arc_lengths = list(state.arc_lengths)
         if not self.sites.fixed:
             low = max(self.sites.first_joint, frame.lowest_arc_length)
-            arc_lengths = [float(np.clip(s + shift, low, self.sites.length)) for s in arc_lengths]
+            tip = self.sites.length
+            arc_lengths = [
+                s if s >= tip - 1e-12 * tip else float(np.clip(s + shift, low, tip))
+                for s in arc_lengths
+            ]
         return WarmStart(q, state.tensions, arc_lengths, list(state.forces))
 
     # ------------------------------------------------------------------ the pipeline
@@ -511,7 +516,7 @@ class ContactObserver:
             state.tensions,
             state.arc_lengths,
             state.forces,
-            max_iterations=self._warm_iterations(budget),
+            max_iterations=min(_WARM_ITERATIONS, self.settings.max_iterations),
             budget=budget,
         )
         iterations = fit.iterations
@@ -538,18 +543,6 @@ class ContactObserver:
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._exact.refine(frame, fit)
         return fit, iterations, False
-
-    def _warm_iterations(self, budget: FrameBudget) -> int:
-        """Iterations of the previous frame's contacts before the contact set is questioned.
-
-        With a frame budget, two fewer than it leaves (at least two): a fit of the old set
-        that does not converge in that many most likely lacks a contact, and the search
-        needs two to try one in this frame.
-        """
-        limit = min(_WARM_ITERATIONS, self.settings.max_iterations)
-        if budget.remaining < np.inf:
-            limit = min(limit, max(2, int(budget.remaining) - 2))
-        return limit
 
     def _released(self, frame: FrameData, fit: Fit) -> bool:
         """Whether the warm fit asks to start over from no contact.
