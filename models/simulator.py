@@ -63,27 +63,42 @@ free part of its segment, so that the shape changes continuously with the insert
 lengths given to and returned by the simulator count from the introducer's exit; the catheter's
 material (sensors fixed on it) moves with the insertion. Roll turns the whole catheter about the
 base axis.
+
+Parts. This module holds the Newton-QP iteration of a call; the result types are in
+:mod:`models.simulation_state`, a call's checked inputs in :mod:`models.simulation_setup`, the
+candidate contact points in :mod:`models.candidates`, what a state leaves for the next call in
+:mod:`models.simulation_memory`, the contact laws of one iteration in
+:mod:`models.contact_step`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ._validation import finite_array, finite_float, positive_float
+from ._vectors import norm3 as _norm
+from .candidates import CandidateSearch
 from .catheter import Catheter
-from .chain import PRBChain
 from .configuration import Configuration
-from .contact_step import ContactStep, _norm
+from .contact_step import ContactStep
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
-from .loads import PointLoad, check_loads
+from .loads import PointLoad
 from .newton_matrix import NewtonMatrix
-from .obstacles import Plane, Sphere, Vessel
-from .predictor import extrapolation_weights
+from .simulation_memory import (
+    Memory,
+    StickPoints,
+    committed,
+    drive_vector,
+    predicted_start,
+    stick_points,
+    unmoved_bounds,
+)
+from .simulation_setup import CallSetup, call_setup, extended_catheter, to_world
+from .simulation_state import SimulatedContact, SimulatedShape, SimulationState
 from .statics import JOINT_RANGE, StaticsSolver
 
 __all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
@@ -102,187 +117,6 @@ _GAP_TOLERANCE = 1e-9
 _CONE_TOLERANCE = 1e-9
 #: A candidate whose normal force is below this share of the largest is not reported [-].
 _FORCE_FLOOR = 1e-9
-#: Obstacles whose signed distance changes no faster than the point moves (1-Lipschitz: the
-#: distance to a plane or a sphere, a vessel's largest r(sigma) - |p - c(sigma)|). Exact
-#: types: a subclass may redefine the distance.
-_LIPSCHITZ = (Plane, Sphere, Vessel)
-
-
-def extended_catheter(catheter: Catheter, extra: float) -> Catheter:
-    """The catheter with ``extra`` [m] more of its proximal section: what insertion pushes out.
-
-    Tendon anchors and helix starts move distally with the material.
-    """
-    if extra == 0.0:
-        return catheter
-    sections = list(catheter.sections)
-    sections[0] = replace(sections[0], length=sections[0].length + extra)
-    tendons = [
-        replace(
-            tendon,
-            anchor=None if tendon.anchor is None else tendon.anchor + extra,
-            helix_start=tendon.helix_start + extra if tendon.helix_pitch else tendon.helix_start,
-        )
-        for tendon in catheter.tendons
-    ]
-    return Catheter(
-        length=catheter.length + extra,
-        outer_diameter=catheter.outer_diameter,
-        sections=tuple(sections),
-        tendons=tuple(tendons),
-        name=catheter.name,
-    )
-
-
-def _rotation_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-@dataclass(frozen=True)
-class SimulatedContact:
-    """One contact the simulator found.
-
-    Attributes:
-        arc_length: Where on the catheter, from the introducer's exit [m].
-        position: Centreline point in the base frame [m], (3,).
-        force: Force of the obstacle on the catheter, base frame [N], (3,).
-        normal: Obstacle normal at the contact, into free space, (3,).
-        penetration: Depth of the catheter's surface in the obstacle [m] (0 for rigid walls
-            up to the tolerance; the tissue's indentation for compliant ones).
-        sliding: Whether the contact slips (its friction force is on the cone).
-        obstacle: Index of the obstacle in ``Environment.obstacles``.
-    """
-
-    arc_length: float
-    position: np.ndarray
-    force: np.ndarray
-    normal: np.ndarray
-    penetration: float
-    sliding: bool
-    obstacle: int
-
-
-class SimulatedShape:
-    """The catheter's shape in a simulated state, queried like :class:`models.Equilibrium`.
-
-    Arc lengths count from the introducer's exit, in [0, free_length]; positions and rotations
-    are in the base frame (the exit, before roll).
-
-    Attributes:
-        chain: The chain of the longest free length (its material).
-        q: Joint angles of that chain [rad] (zero inside the introducer).
-        free_length: Length out of the introducer [m].
-        roll: Roll about the base axis [rad].
-    """
-
-    def __init__(self, chain: PRBChain, q: np.ndarray, exit_arc_length: float, roll: float):
-        self.chain = chain
-        self.q = q
-        self.configuration = Configuration(chain, q)
-        self.exit_arc_length = exit_arc_length
-        self.free_length = chain.catheter.length - exit_arc_length
-        self.roll = roll
-        self._rotation = _rotation_z(roll)
-
-    def _chain_arc_lengths(self, arc_lengths: object) -> np.ndarray:
-        ndim = np.ndim(arc_lengths)  # type: ignore[arg-type]  # any input; checked below
-        s = np.atleast_1d(finite_array(arc_lengths, "arc_lengths", [None] * ndim))
-        if s.ndim != 1:
-            raise ParameterError(f"arc_lengths: expected a scalar or 1-D array, got {s.shape}")
-        if np.any(s < 0.0) or np.any(s > self.free_length * (1 + 1e-9)):
-            raise ParameterError(
-                f"arc_lengths: must lie in [0, {self.free_length:g}] m (the free length out of "
-                f"the introducer), got {s[(s < 0) | (s > self.free_length)][0]:g}"
-            )
-        return np.minimum(s, self.free_length) + self.exit_arc_length
-
-    def positions(self, arc_lengths: object) -> np.ndarray:
-        """Backbone positions in the base frame, (N, 3) [m]."""
-        p = self.configuration.positions(self._chain_arc_lengths(arc_lengths))
-        p[:, 2] -= self.exit_arc_length
-        return p @ self._rotation.T
-
-    def rotations(self, arc_lengths: object) -> np.ndarray:
-        """Rotations body-to-base, (N, 3, 3)."""
-        return self._rotation @ self.configuration.rotations(self._chain_arc_lengths(arc_lengths))
-
-    def tangents(self, arc_lengths: object) -> np.ndarray:
-        """Unit backbone tangents, (N, 3)."""
-        return self.rotations(arc_lengths)[:, :, 2]
-
-    def curvatures(self, arc_lengths: object) -> np.ndarray:
-        """Body-frame curvatures (u1, u2, twist), (N, 3) [1/m]."""
-        return self.configuration.curvatures(self._chain_arc_lengths(arc_lengths))
-
-    @property
-    def tip_position(self) -> np.ndarray:
-        """Tip position, (3,) [m]."""
-        return self.positions([self.free_length])[0]
-
-    @property
-    def tip_rotation(self) -> np.ndarray:
-        """Tip rotation, tip frame to base frame, (3, 3)."""
-        return self.rotations([self.free_length])[0]
-
-
-@dataclass
-class SimulationState:
-    """A quasi-static state of the catheter in its environment.
-
-    Attributes:
-        equilibrium: The shape (:class:`SimulatedShape`).
-        contacts: The contacts, each a :class:`SimulatedContact`.
-        converged: Whether every convergence test passed (a state that did not raises
-            :class:`models.ConvergenceError` unless ``solve(..., raise_on_failure=False)``).
-        residual: Infinity norm of the equilibrium residual [N*m].
-        complementarity: Largest violation of unilateral contact: rigid penetration [m] and
-            force times gap over the force scale [m], whichever is larger.
-        cone: Largest excess of a friction force over mu times its normal force [N].
-        iterations: Newton-QP iterations.
-        tensions: Proximal tendon tensions [N].
-        insertion: Insertion [m].
-        roll: Roll [rad].
-        solve_time: Wall time [s].
-    """
-
-    equilibrium: SimulatedShape
-    contacts: list[SimulatedContact]
-    converged: bool
-    residual: float
-    complementarity: float
-    cone: float
-    iterations: int
-    tensions: np.ndarray
-    insertion: float
-    roll: float
-    solve_time: float = 0.0
-    message: str = ""
-
-    @property
-    def total_contact_force(self) -> np.ndarray:
-        """Sum of the contact forces on the catheter, base frame [N], (3,)."""
-        return np.sum([c.force for c in self.contacts], axis=0) if self.contacts else np.zeros(3)
-
-
-@dataclass
-class _Memory:
-    """What a state leaves for the next call: the shape, forces and stick points."""
-
-    q: np.ndarray
-    forces: dict = field(default_factory=dict)  # (sample, obstacle) -> force in the chain frame
-    anchors: dict = field(default_factory=dict)  # (sample, obstacle) -> (world point, pose)
-    poses: list = field(default_factory=list)  # (reference point, rotation) of each obstacle
-    #: Contact state ("off", "stick", "slide") and sliding direction of each candidate at the
-    #: converged state: the first iteration of the next call tries them before the QP.
-    states: dict = field(default_factory=dict)
-    sliding: dict = field(default_factory=dict)
-    #: What drove the state (inputs, loads, obstacle poses) as one vector, and the drives,
-    #: shapes and forces of up to two states before it, latest first (models.predictor).
-    drive: np.ndarray | None = None
-    history: tuple = ()
-    configuration: Configuration | None = None  # at q, with its kinematics
-    seen: dict = field(default_factory=dict)  # the candidates' query bounds (_candidates)
 
 
 class ContactSimulator:
@@ -358,7 +192,8 @@ class ContactSimulator:
         self._contact = ContactStep(
             environment, self.chain, self._samples, self.radius, self.force_scale, self.qp_solver
         )
-        self._memory: _Memory | None = None
+        self._candidates = CandidateSearch(environment, self.chain, self._samples, self.radius)
+        self._memory: Memory | None = None
         #: Inputs of the last converged call: tensions [N], insertion [m], roll [rad] (at rest:
         #: no tension, the insertion in range nearest to none, no roll).
         self._inputs = (np.zeros(catheter.n_tendons), min(max(0.0, low), high), 0.0)
@@ -428,7 +263,7 @@ class ContactSimulator:
         self._inputs = (setup.tensions.copy(), setup.insertion, setup.roll)
         return state
 
-    def _advance(self, setup: _Setup) -> SimulationState:
+    def _advance(self, setup: CallSetup) -> SimulationState:
         """One quasi-static step from the previous state; commits it when it converged."""
         memory = self._memory
         q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
@@ -440,12 +275,14 @@ class ContactSimulator:
         if configuration is None or not np.array_equal(configuration.q, q):
             configuration = Configuration(self.chain, q)
         self._check_clear(configuration, setup)
-        anchors = self._anchors(configuration, memory, setup)
-        drive = self._drive(setup)
+        obstacles = self.environment.obstacles
+        points = to_world(configuration.positions(self._samples), setup)
+        anchors = stick_points(points, memory, obstacles, setup.active)
+        drive = drive_vector(setup, obstacles)
         predicted = self._predicted(memory, drive, setup)
         # Per obstacle, where each sample was last queried and its gap (_candidates), kept
         # from the previous calls while the obstacle stays where it was.
-        seen = {} if memory is None else self._unmoved(memory.seen, memory.poses)
+        seen = {} if memory is None else unmoved_bounds(memory.seen, memory.poses, obstacles)
         for start in ([predicted] if predicted else []) + [(configuration, forces)]:
             directions: dict = {}  # friction directions, contact states (models.contact_step)
             if memory is not None:
@@ -465,155 +302,31 @@ class ContactSimulator:
             # A prediction that did not converge: again from the previous state itself.
         return state
 
-    def _unmoved(self, seen: dict, poses: list) -> dict:
-        """The query bounds of the obstacles that did not move since ``poses``, copied."""
-        out = {}
-        obstacles = self.environment.obstacles
-        for o, (queried, points, gaps) in seen.items():
-            if o >= len(obstacles) or obstacles[o] is not queried:
-                continue  # another obstacle now
-            obstacle = obstacles[o]
-            reference, rotation = poses[o]
-            if np.array_equal(obstacle.reference_point, reference) and np.array_equal(
-                obstacle.rotation, rotation
-            ):
-                out[o] = (points.copy(), gaps.copy())
-        return out
+    def _predicted(self, memory: Memory | None, drive: np.ndarray, setup: CallSetup):  # noqa: ANN202
+        """The start extrapolated along the drive (:mod:`models.simulation_memory`)."""
+        return predicted_start(memory, drive, self.chain, setup.first_coordinate)
 
-    def _drive(self, setup: _Setup) -> np.ndarray:
-        """Inputs, user loads and obstacle poses of a call as one vector (for the predictor)."""
-        parts = [setup.tensions, [setup.insertion, setup.roll], *setup.user_arrays[:3]]
-        for obstacle in self.environment.obstacles:
-            parts += [obstacle.reference_point, obstacle.rotation.ravel()]
-        return np.concatenate([np.ravel(part) for part in parts])
-
-    def _predicted(self, memory: _Memory | None, drive: np.ndarray, setup: _Setup):  # noqa: ANN202
-        """Start extrapolated from the last states when the drive keeps its direction.
-
-        See :mod:`models.predictor`. Returns the start configuration and forces, or None
-        (start from the previous state).
-        """
-        if memory is None or memory.drive is None:
-            return None
-        states = [(memory.drive, memory.q, memory.forces), *memory.history]
-        weights = extrapolation_weights([d for d, _, _ in states], drive)
-        if weights is None:
-            return None
-        q = sum(w * state[1] for w, state in zip(weights, states))
-        assert isinstance(q, np.ndarray)
-        q[: setup.first_coordinate] = 0.0
-        if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
-            return None
-        # Each force from the states that carry it (as many as the weights use).
-        by_count: dict[int, np.ndarray | None] = {len(weights): weights}
-        if len(weights) == 3:
-            by_count[2] = extrapolation_weights([d for d, _, _ in states[:2]], drive)
-        forces = {}
-        for key, force in memory.forces.items():
-            count = 1
-            while count < len(weights) and key in states[count][2]:
-                count += 1
-            used = by_count.get(count)
-            if used is None:
-                forces[key] = force
-            else:
-                forces[key] = sum(w * state[2][key] for w, state in zip(used, states))
-        return Configuration(self.chain, q), forces
-
-    # --------------------------------------------------------------------------- internals
-    def _setup(self, tensions, insertion, roll, loads) -> _Setup:  # noqa: ANN001
-        chain = self.chain
-        tension = chain.check_tensions(tensions)
-        insertion = finite_float(insertion, "insertion")
-        low, high = self.insertion_range
-        if not low - 1e-12 <= insertion <= high + 1e-12:
-            raise ParameterError(
-                f"insertion: must lie in the insertion range [{low:g}, {high:g}] m, got "
-                f"{insertion:g} (set insertion_range when building the simulator)"
-            )
-        roll = finite_float(roll, "roll")
-        exit_arc_length = min(max(high - insertion, 0.0), chain.catheter.length)
-        bounds = chain.segment_bounds
-        first = int(np.searchsorted(bounds[1:], exit_arc_length, side="right"))
-        first = min(first, chain.n_links - 1)
-        stiffness = np.array(chain.joint_stiffness)
-        free_part = bounds[first + 1] - max(exit_arc_length, bounds[first])
-        # The joint whose segment the exit cuts bends only over the free part of it.
-        stiffness[first] *= chain.segment_lengths[first] / max(
-            free_part, 1e-9 * chain.catheter.length
-        )
-        rotation = _rotation_z(roll)
-        gravity = None if self.gravity is None else rotation.T @ self.gravity
-        user = []
-        free_length = _FreeLength(chain.catheter.length - exit_arc_length)
-        for load in check_loads(free_length, loads)[0]:  # type: ignore[arg-type]  # duck-typed
-            user.append(
-                replace(
-                    load,
-                    arc_length=load.arc_length + exit_arc_length,
-                    force=load.force if load.follower else rotation.T @ load.force,
-                    moment=load.moment if load.follower else rotation.T @ load.moment,
-                )
-            )
-        active = np.flatnonzero(self._samples >= exit_arc_length)
-        user_arrays = (
-            np.array([load.arc_length for load in user], dtype=float),
-            np.array([load.force for load in user]).reshape(-1, 3),
-            np.array([load.moment for load in user]).reshape(-1, 3),
-            np.array([load.follower for load in user], dtype=bool),
-        )
-        return _Setup(
-            tension,
+    def _setup(self, tensions, insertion, roll, loads) -> CallSetup:  # noqa: ANN001
+        return call_setup(
+            self.chain,
+            self._samples,
+            self.insertion_range,
+            self.gravity,
+            tensions,
             insertion,
             roll,
-            rotation,
-            exit_arc_length,
-            first * chain.dof_per_joint,
-            stiffness,
-            gravity,
-            tuple(user),
-            active,
-            user_arrays,
+            loads,
         )
 
-    def _to_world(self, points: np.ndarray, setup: _Setup) -> np.ndarray:
-        shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
-        return shifted @ setup.rotation.T
-
-    def _anchors(
-        self, configuration: Configuration, memory: _Memory | None, setup: _Setup
-    ) -> _Anchors:
-        """Where each sample point's slip counts from in this call (per obstacle).
-
-        A contact that held at the previous call slips from where it stuck; any other point
-        from where it was at the start of this call. Both ride along with their obstacle's
-        motion since the previous call, so that slip is relative to the obstacle.
-        """
-        points = self._to_world(configuration.positions(self._samples), setup)
-        moved, held = [], {}
-        for o, obstacle in enumerate(self.environment.obstacles):
-            if memory is None:
-                moved.append(points)
-                continue
-            reference0, rotation0 = memory.poses[o]
-            turn = obstacle.rotation @ rotation0.T
-            moved.append((points - reference0) @ turn.T + obstacle.reference_point)
-            for key, point in memory.anchors.items():
-                if key[1] == o:
-                    held[key] = turn @ (point - reference0) + obstacle.reference_point
-        active = np.zeros(len(self._samples), dtype=bool)
-        active[setup.active] = True
-        return _Anchors(moved, active, held)
-
-    def _check_clear(self, configuration: Configuration, setup: _Setup) -> None:
+    def _check_clear(self, configuration: Configuration, setup: CallSetup) -> None:
         if self._memory is not None:
             return  # later calls: obstacles may move into the catheter, contact pushes it out
         s = self._samples[setup.active]
-        points = self._to_world(configuration.positions(s), setup)
+        points = to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
     def _iterate(  # noqa: PLR0913
-        self, configuration, forces: dict, anchors: _Anchors, directions: dict, setup, seen: dict
+        self, configuration, forces: dict, anchors: StickPoints, directions: dict, setup, seen: dict
     ):  # noqa: ANN001, ANN202
         chain = self.chain
         q = configuration.q
@@ -639,8 +352,10 @@ class ContactSimulator:
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
-            keys, geometry = self._candidates(points, forces, setup, reach, seen, gradients)
-            forces = self._reseated(forces, normals, geometry)
+            keys, geometry = self._candidates.candidates(
+                points, forces, setup, reach, seen, gradients
+            )
+            forces = self._candidates.reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
             jacobian = configuration.joint_jacobian
@@ -716,7 +431,7 @@ class ContactSimulator:
                 return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
-            alpha, configuration, points = self._penetration_search(
+            alpha, configuration, points = self._candidates.penetration_search(
                 q, dq, alpha, geometry, points, setup
             )
             q = q.copy()
@@ -743,79 +458,7 @@ class ContactSimulator:
         state.converged = True
         return state
 
-    def _penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
-        """Shorten a step that would push the catheter deep into a rigid wall.
-
-        The contact QP keeps the linearized gaps open; a large step (a big change of the
-        inputs) can still land far inside a curved or distant wall, where the next
-        linearization is poor (the catheter then looks buckled by a huge contact force). The
-        step is halved, at most six times, until no sample point ends more than a tenth of
-        the radius deeper than the deepest one now. ``start`` holds the sample points now
-        (chain frame) [m]: a step that moves none of them by a tenth of the radius cannot
-        land that deep in a plane or a sphere (their signed distances change no faster than
-        the point moves), so it is taken without querying them.
-
-        Returns:
-            The step length and the configuration at the end of the step with its sample
-            points (chain frame), or ``None, None`` if the last halving was not tried.
-        """
-        current = min((g for _, g, _ in geometry.values()), default=0.0)
-        allowed = min(current, 0.0) - 0.1 * self.radius
-        s = self._samples[setup.active]
-        free = setup.first_coordinate
-        rigid = [o for o in self.environment.obstacles if o.tissue is None]
-        lipschitz = all(type(o) in _LIPSCHITZ for o in rigid)
-        for _ in range(6):
-            trial = q.copy()
-            trial[free:] += alpha * dq
-            configuration = Configuration(self.chain, trial)
-            positions = configuration.positions(s)
-            if not rigid:
-                return alpha, configuration, positions
-            if lipschitz:
-                moved = positions - start
-                # 0.09, not 0.1: a margin for the rounding of the distances [-].
-                if float(np.max(np.einsum("ij,ij->i", moved, moved))) < (0.09 * self.radius) ** 2:
-                    return alpha, configuration, positions
-            points = self._to_world(positions, setup)
-            deepest = min(
-                (
-                    float(np.min(p.distance)) - self.radius
-                    for o, p in zip(self.environment.obstacles, self.environment.query(points))
-                    if o.tissue is None
-                ),
-                default=0.0,
-            )
-            if deepest >= allowed:
-                return alpha, configuration, positions
-            alpha *= 0.5
-        return alpha, None, None
-
-    @staticmethod
-    def _reseated(forces: dict, normals: dict, geometry: dict) -> dict:
-        """Contact forces carried over to their points' current normals.
-
-        On a curved obstacle the normal turns as the point moves: the normal force follows it
-        (a frictionless contact stays frictionless) and the friction force is turned into the
-        new tangent plane with its magnitude kept.
-        """
-        out = {}
-        for key, force in forces.items():
-            old = normals.get(key)
-            if old is None or key not in geometry:
-                out[key] = force
-                continue
-            new = geometry[key][2]
-            normal_force = float(old @ force)
-            tangential = force - normal_force * old
-            turned = tangential - float(new @ tangential) * new
-            size, turned_size = _norm(tangential), _norm(turned)
-            if turned_size > 0.0:
-                turned *= size / turned_size
-            out[key] = normal_force * new + turned
-        return out
-
-    def _problem(self, forces: dict, setup: _Setup):  # noqa: ANN202
+    def _problem(self, forces: dict, setup: CallSetup):  # noqa: ANN202
         """The statics problem with the current contact forces as dead point loads."""
         user = setup.user_arrays
         s = np.array([self._samples[k[0]] for k in forces])
@@ -832,61 +475,6 @@ class ContactSimulator:
         # Set on the fresh problem, not dataclasses.replace: that would validate it again.
         problem.joint_stiffness = setup.stiffness
         return problem
-
-    def _candidates(self, positions, forces, setup, margin, seen, gradients):  # noqa: ANN001, ANN202, PLR0913
-        """Sample points near an obstacle (or carrying a force): keys and their geometry.
-
-        ``positions`` are the active sample points in the chain frame [m]. ``seen`` holds,
-        per 1-Lipschitz obstacle (:data:`_LIPSCHITZ`), every sample's point (base frame) and
-        gap when it was last queried (-inf if never), from this call or, if the obstacle has
-        not moved since, the previous ones: a point whose last gap, less how far it moved
-        since, is still beyond the margin cannot be near, and is not queried again. The normal
-        derivatives at the points carrying a force (the contact QP's curvature stiffness) are
-        probed in the same query of a curved obstacle and kept in ``gradients``.
-        """
-        active = setup.active
-        points = self._to_world(positions, setup)
-        keys, geometry = [], {}
-        for o, obstacle in enumerate(self.environment.obstacles):
-            loaded = np.array([k[0] for k in forces if k[1] == o], dtype=int)
-            wanted = np.zeros(len(active), dtype=bool)
-            if len(loaded):
-                # np.isin(active, loaded) for the sorted active indices, without its sort.
-                where = np.minimum(np.searchsorted(active, loaded), len(active) - 1)
-                wanted[where[active[where] == loaded]] = True
-            lipschitz = type(obstacle) in _LIPSCHITZ
-            if lipschitz:
-                if o not in seen:  # never queried: no bound (-inf)
-                    seen[o] = (
-                        np.zeros((len(self._samples), 3)),
-                        np.full(len(self._samples), -np.inf),
-                    )
-                last_points, last_gaps = seen[o]
-                moved = points - last_points[active]
-                reach = last_gaps[active] - np.sqrt(np.einsum("ij,ij->i", moved, moved))
-                asked = np.flatnonzero(wanted | (reach < margin))
-            else:
-                asked = np.arange(len(active))
-            if not asked.size:
-                continue
-            curved = np.flatnonzero(wanted[asked]) if type(obstacle) is not Plane else []
-            probes = gradients.probes(points[asked[curved]]) if len(curved) else np.empty((0, 3))
-            proximity = obstacle.query(np.vstack([points[asked], probes]))
-            if len(curved):
-                gradients.keep(
-                    [(int(active[asked[c]]), o) for c in curved],
-                    points[asked[curved]],
-                    proximity.normal[len(asked) :],
-                )
-            gap = proximity.distance[: len(asked)] - self.radius
-            if lipschitz:
-                last_points[active[asked]], last_gaps[active[asked]] = points[asked], gap
-            for c in np.flatnonzero((gap < margin) | wanted[asked]):
-                i = asked[c]
-                key = (int(active[i]), o)
-                keys.append(key)
-                geometry[key] = (points[i], float(gap[c]), proximity.normal[c])
-        return keys, geometry
 
     def _state(self, configuration, keys, geometry, forces, setup, iterations) -> SimulationState:  # noqa: ANN001
         shape = SimulatedShape(
@@ -935,16 +523,9 @@ class ContactSimulator:
         self, q: np.ndarray, forces: dict, geometry: dict, directions: dict, drive: np.ndarray
     ) -> None:
         """Keep the state for the next call: shape, forces, stick points, contact states."""
-        kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
-        anchors = {key: geometry[key][0].copy() for key in kept}
-        poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
-        states = {key: directions.get("states", {}).get(key, "off") for key in geometry}
-        sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
-        memory = self._memory
-        history: tuple = ()
-        if memory is not None and memory.drive is not None:
-            history = ((memory.drive, memory.q, memory.forces), *memory.history[:1])
-        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history)
+        self._memory = committed(
+            self._memory, q, forces, geometry, directions, drive, self.environment.obstacles
+        )
 
 
 def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> tuple:
@@ -969,69 +550,3 @@ def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> 
     # Converged when neither the shape [rad] nor the forces (relative) still move.
     size = max(alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12))
     return size, after
-
-
-@dataclass(frozen=True)
-class _Setup:
-    """Validated inputs of one call, in the chain's frame."""
-
-    tensions: np.ndarray
-    insertion: float
-    roll: float
-    rotation: np.ndarray  # roll: chain frame to base frame
-    exit_arc_length: float  # chain arc length at the introducer's exit [m]
-    first_coordinate: int  # first free joint coordinate
-    stiffness: np.ndarray  # joint stiffness with the exit's joint stiffened [N*m/rad]
-    gravity: np.ndarray | None  # chain frame [m/s^2]
-    loads: tuple  # user loads, chain frame and arc lengths
-    active: np.ndarray  # indices of the sample points out of the introducer
-    user_arrays: tuple  # the user loads as arrays: arc lengths, forces, moments, follower
-
-
-class _Anchors:
-    """Stick points by (sample, obstacle) key, looked up only for the candidates that ask.
-
-    Args:
-        moved: Per obstacle, every sample point at the start of the call moved with the
-            obstacle since the previous call, (n_samples, 3) [m].
-        active: Which samples are out of the introducer, (n_samples,) bool.
-        held: Stick points of the contacts that held at the previous call [m].
-    """
-
-    def __init__(self, moved: list[np.ndarray], active: np.ndarray, held: dict) -> None:
-        self._moved = moved
-        self._active = active
-        self._held = held
-
-    def __contains__(self, key: object) -> bool:
-        if key in self._held:
-            return True
-        if not isinstance(key, tuple) or len(key) != 2:
-            return False
-        sample, obstacle = int(key[0]), int(key[1])
-        return bool(self._active[sample]) and 0 <= obstacle < len(self._moved)
-
-    def __getitem__(self, key: tuple[int, int]) -> np.ndarray:
-        point = self._held.get(key)
-        if point is not None:
-            return point
-        if key not in self:
-            raise KeyError(key)
-        return self._moved[key[1]][key[0]]
-
-
-class _FreeLength:
-    """Validates load arc lengths against the free length (for :func:`check_loads`)."""
-
-    def __init__(self, length: float) -> None:
-        self.length = length
-
-    def check_arc_lengths(self, arc_lengths: object, name: str) -> np.ndarray:
-        s = np.atleast_1d(np.asarray(arc_lengths, dtype=float))
-        bad = (s < 0.0) | (s > self.length * (1 + 1e-9)) | ~np.isfinite(s)
-        if np.any(bad):
-            raise ParameterError(
-                f"{name}: must lie in [0, {self.length:g}] m (from the introducer's exit), "
-                f"got {s[bad][0]:g}"
-            )
-        return np.minimum(s, self.length)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from models import Catheter, PointLoad, Section, StaticsSolver, StructuredTangent, Tendon, scenarios
-from models import simulator as simulator_module
+from models import candidates as candidates_module
 from models.contact_step import ContactStep
 from models.newton_matrix import NewtonMatrix
 from models.predictor import extrapolation_weights
@@ -79,7 +79,7 @@ def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch
 
 def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
     fast = run(STREAMS["vessel_insertion"]())
-    monkeypatch.setattr(simulator_module, "_LIPSCHITZ", ())
+    monkeypatch.setattr(candidates_module, "_LIPSCHITZ", ())
     assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
 
 
