@@ -231,7 +231,18 @@ class Centerline:
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = at - slope / curvature
             good = (curvature < 0.0) & (newton >= low) & (newton <= high)
-            updated = np.where(good, newton, 0.5 * (low + high))
+            fallback = 0.5 * (low + high)
+            if self._constant_radius:
+                # On the centreline r - |p - c| has a kink at its maximum, where Newton's
+                # steps fail and bisection took ~30 halvings; with a constant radius its
+                # maximizer is the closest centreline point, the minimizer of the smooth
+                # |p - c|^2 / 2, whose Newton step converges quadratically there too.
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    closest = at - g / dg
+                fallback = np.where(
+                    (dg < 0.0) & (closest >= low) & (closest <= high), closest, fallback
+                )
+            updated = np.where(good, newton, fallback)
             sigma[active], lo[active], hi[active] = updated, low, high
             step = np.abs(updated - at)
             # After a Newton step delta the error is ~ delta^2 / |p - c| (f''' ~ 1 / rho^2,

@@ -15,7 +15,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import Catheter, PointLoad, Section, StaticsSolver, StructuredTangent, Tendon, scenarios
+from models import (
+    Catheter,
+    PointLoad,
+    Section,
+    StaticsSolver,
+    StructuredTangent,
+    Tendon,
+    Vessel,
+    scenarios,
+)
 from models import candidates as candidates_module
 from models.contact_step import ContactStep
 from models.newton_matrix import NewtonMatrix
@@ -235,3 +244,45 @@ def test_an_obstacle_replaced_at_the_same_pose_is_queried_again() -> None:
     fresh = ContactSimulator(catheter, Environment([Plane(point, tilted)]), 50).solve([1.0, 0.0])
     assert state.contacts and state.complementarity < 1e-9
     np.testing.assert_allclose(state.total_contact_force, fresh.total_contact_force, atol=1e-9)
+
+
+def test_closest_point_on_a_vessel_axis_takes_few_iterations(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Points on (or within 1e-7 m of) a constant-radius vessel's centreline.
+
+    There r - |p - c| has a kink at its maximum; the closest-point Newton step replaces ~30
+    bisections. Reference: a vessel bent on a circle (a torus, as in test_environment), whose
+    distance is r - |p - circle| (the spline deviates from the circle by ~2e-10 m); and the
+    same query with the shortcut off (bisection), which must agree to the search's tolerance.
+    """
+    bend, radius = 0.03, 0.008
+    theta = np.linspace(0.0, np.pi, 81)
+    vessel = Vessel(
+        np.column_stack([bend * np.cos(theta), bend * np.sin(theta), 0 * theta]), radius
+    )
+    line = vessel._centerline
+    rng = np.random.default_rng(5)
+    s = rng.uniform(0.1, 0.9, 40) * vessel.length
+    off = rng.normal(size=(40, 3)) * np.repeat([0.0, 1e-10, 1e-7, 1e-9], 10)[:, None]
+    points = vessel.point_at(s) + off
+    calls = [0]
+    jet = line._jet
+
+    def counted(sigma: np.ndarray) -> tuple:
+        calls[0] += 1
+        return jet(sigma)
+
+    monkeypatch.setattr(line, "_jet", counted)
+    sigma = line.closest_parameter(points)
+    fast_calls = calls[0]
+    distance = vessel.query(points).distance
+    to_circle = np.hypot(np.hypot(points[:, 0], points[:, 1]) - bend, points[:, 2])
+    np.testing.assert_allclose(distance, radius - to_circle, rtol=0, atol=1e-9)
+    monkeypatch.setattr(line, "_constant_radius", False)
+    calls[0] = 0
+    bisected = line.closest_parameter(points)
+    # Both stop within ~1e-12 of the parameter range (0.094 m) of the maximizer; on the axis
+    # the kink makes the distance exact to that, off it the two are the same stationary point.
+    np.testing.assert_allclose(sigma, bisected, rtol=0, atol=1e-12)
+    assert fast_calls <= 10 < calls[0], (fast_calls, calls[0])
