@@ -25,6 +25,7 @@ __all__ = [
     "StickPoints",
     "committed",
     "drive_vector",
+    "exit_relative",
     "predicted_start",
     "stick_points",
     "unmoved_bounds",
@@ -47,6 +48,8 @@ class Memory:
     #: shapes and forces of up to two states before it, latest first (models.predictor).
     drive: np.ndarray | None = None
     history: tuple = ()
+    #: Chain arc length at the introducer's exit in the state [m] (the history's: 4th entry).
+    exit_arc_length: float = 0.0
     configuration: Configuration | None = None  # at q, with its kinematics
     seen: dict = field(default_factory=dict)  # the candidates' query bounds (models.candidates)
 
@@ -91,6 +94,7 @@ def committed(  # noqa: PLR0913
     directions: dict,
     drive: np.ndarray,
     obstacles: Sequence,
+    exit_arc_length: float,
 ) -> Memory:
     """The memory of a converged state: shape, forces, stick points, contact states.
 
@@ -102,6 +106,7 @@ def committed(  # noqa: PLR0913
         directions: Contact states and sliding directions (models.contact_step).
         drive: The state's drive (:func:`drive_vector`).
         obstacles: The environment's obstacles, at their poses of this state.
+        exit_arc_length: Chain arc length at the introducer's exit [m].
     """
     kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
     anchors = {key: geometry[key][0].copy() for key in kept}
@@ -110,8 +115,9 @@ def committed(  # noqa: PLR0913
     sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
     history: tuple = ()
     if previous is not None and previous.drive is not None:
-        history = ((previous.drive, previous.q, previous.forces), *previous.history[:1])
-    return Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history)
+        last = (previous.drive, previous.q, previous.forces, previous.exit_arc_length)
+        history = (last, *previous.history[:1])
+    return Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history, exit_arc_length)
 
 
 def stick_points(
@@ -175,7 +181,11 @@ def drive_vector(setup: CallSetup, obstacles: Sequence) -> np.ndarray:
 
 
 def predicted_start(
-    memory: Memory | None, drive: np.ndarray, chain: PRBChain, first_coordinate: int
+    memory: Memory | None,
+    drive: np.ndarray,
+    chain: PRBChain,
+    first_coordinate: int,
+    exit_arc_length: float,
 ) -> tuple[Configuration, dict] | None:
     """Start extrapolated from the last states when the drive keeps its direction.
 
@@ -186,17 +196,21 @@ def predicted_start(
         drive: This call's drive (:func:`drive_vector`).
         chain: The simulator's chain.
         first_coordinate: First free joint coordinate (the ones before are clamped).
+        exit_arc_length: Chain arc length at the introducer's exit in this call [m].
 
     Returns:
         The start configuration and forces, or None (start from the previous state).
     """
     if memory is None or memory.drive is None:
         return None
-    states = [(memory.drive, memory.q, memory.forces), *memory.history]
-    weights = extrapolation_weights([d for d, _, _ in states], drive)
+    states = [(memory.drive, memory.q, memory.forces, memory.exit_arc_length), *memory.history]
+    weights = extrapolation_weights([state[0] for state in states], drive)
     if weights is None:
         return None
-    q = sum(w * state[1] for w, state in zip(weights, states))
+    q = sum(
+        w * exit_relative(state[1], state[3], exit_arc_length, chain)
+        for w, state in zip(weights, states)
+    )
     assert isinstance(q, np.ndarray)
     q[:first_coordinate] = 0.0
     if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
@@ -204,7 +218,7 @@ def predicted_start(
     # Each force from the states that carry it (as many as the weights use).
     by_count: dict[int, np.ndarray | None] = {len(weights): weights}
     if len(weights) == 3:
-        by_count[2] = extrapolation_weights([d for d, _, _ in states[:2]], drive)
+        by_count[2] = extrapolation_weights([state[0] for state in states[:2]], drive)
     forces = {}
     for key, force in memory.forces.items():
         count = 1
@@ -216,3 +230,31 @@ def predicted_start(
         else:
             forces[key] = sum(w * state[2][key] for w, state in zip(used, states))
     return Configuration(chain, q), forces
+
+
+def exit_relative(q: np.ndarray, exit_then: float, exit_now: float, chain: PRBChain) -> np.ndarray:
+    """Joint angles of a state with their bending profile moved along with the introducer's exit.
+
+    With insertion, the shape near the exit moves with the exit (the catheter pushed along a
+    vessel keeps its shape in space while its material advances), not with the material: the
+    joint at a distance d from the exit now gets the curvature (angle per segment length) of
+    the material that was at d from the exit then, interpolated between the joints (held at
+    the ends). The predicted start of a call only, never a state.
+
+    Args:
+        q: Joint angles of a state [rad], (nv,).
+        exit_then: Chain arc length at the exit in that state [m].
+        exit_now: Chain arc length at the exit now [m].
+        chain: The simulator's chain.
+
+    Returns:
+        The moved joint angles [rad], (nv,); ``q`` itself if the exit did not move.
+    """
+    if exit_then == exit_now:
+        return q
+    lengths = chain.segment_lengths[:, None]
+    curvature = q.reshape(chain.n_links, chain.dof_per_joint) / lengths  # [rad/m]
+    joints = chain.joint_arc_lengths
+    then = joints + (exit_then - exit_now)  # the same distance from the exit, then
+    moved = [np.interp(then, joints, column) for column in curvature.T]
+    return (np.column_stack(moved) * lengths).ravel()

@@ -48,7 +48,9 @@ ones on their slip lines).
 
 Speed. A call whose drive (inputs, loads, obstacle poses) moves along the line of the last
 changes starts from the states extrapolated along it (:mod:`models.predictor`), so a warm step
-of a ramp or a moving wall usually takes one or two Newton iterations. An iterate whose residual
+of a ramp or a moving wall usually takes one or two Newton iterations (with insertion, each
+state's bending profile is first moved along with the introducer's exit,
+:func:`models.simulation_memory.exit_relative`). An iterate whose residual
 and contact laws hold and whose Newton step is below the tolerance is the state (its step is
 not taken and tested again). The tangent is assembled densely and factorized once per iterate
 (Cholesky when symmetric, :mod:`models.newton_matrix`), and that factorization also answers the
@@ -291,7 +293,7 @@ class ContactSimulator:
                 start[0], dict(start[1]), anchors, directions, setup, seen
             )
             if state.converged:
-                self._commit(q, new_forces, geometry, directions, drive)
+                self._commit(q, new_forces, geometry, directions, drive, setup)
                 assert self._memory is not None
                 self._memory.configuration = state.equilibrium.configuration
                 # With the obstacles they were queried on (the list may be edited).
@@ -304,7 +306,9 @@ class ContactSimulator:
 
     def _predicted(self, memory: Memory | None, drive: np.ndarray, setup: CallSetup):  # noqa: ANN202
         """The start extrapolated along the drive (:mod:`models.simulation_memory`)."""
-        return predicted_start(memory, drive, self.chain, setup.first_coordinate)
+        return predicted_start(
+            memory, drive, self.chain, setup.first_coordinate, setup.exit_arc_length
+        )
 
     def _setup(self, tensions, insertion, roll, loads) -> CallSetup:  # noqa: ANN001
         return call_setup(
@@ -520,11 +524,18 @@ class ContactSimulator:
         )
 
     def _commit(  # noqa: PLR0913
-        self, q: np.ndarray, forces: dict, geometry: dict, directions: dict, drive: np.ndarray
+        self,
+        q: np.ndarray,
+        forces: dict,
+        geometry: dict,
+        directions: dict,
+        drive: np.ndarray,
+        setup: CallSetup,
     ) -> None:
         """Keep the state for the next call: shape, forces, stick points, contact states."""
+        obstacles = self.environment.obstacles
         self._memory = committed(
-            self._memory, q, forces, geometry, directions, drive, self.environment.obstacles
+            self._memory, q, forces, geometry, directions, drive, obstacles, setup.exit_arc_length
         )
 
 

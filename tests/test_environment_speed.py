@@ -24,6 +24,7 @@ from models import (
     Tendon,
     Vessel,
     scenarios,
+    simulation_memory,
 )
 from models import candidates as candidates_module
 from models.contact_step import ContactStep
@@ -69,6 +70,7 @@ STREAMS = {
     "press_wall": lambda: scenarios.press_wall(steps=16),
     "moving_wall": lambda: scenarios.moving_wall(periods=0.5, steps_per_period=24),
     "vessel_insertion": lambda: scenarios.vessel_insertion(steps=12),
+    "atrium": lambda: scenarios.atrium(steps=21),
 }
 
 
@@ -102,6 +104,44 @@ def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> Non
     fast = iterations()
     monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
     assert fast < iterations()
+
+
+def test_exit_relative_prediction_saves_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With insertion, the start moved along with the introducer's exit saves iterations."""
+    # The benchmark's vessel stream (48 steps); in 12 steps, four times longer, it gains nothing.
+    streams = {"atrium": STREAMS["atrium"], "vessel": lambda: scenarios.vessel_insertion(steps=48)}
+
+    def iterations(name: str) -> int:
+        scenario = streams[name]()
+        return sum(state.iterations for _, state in scenario.run(scenario.simulator()))
+
+    fast = {name: iterations(name) for name in streams}
+    monkeypatch.setattr(simulation_memory, "exit_relative", lambda q, *_: q)
+    plain = {name: iterations(name) for name in fast}
+    assert all(fast[name] < plain[name] for name in fast), (fast, plain)
+
+
+def test_exit_relative_moves_the_bending_profile() -> None:
+    """Angles of a curvature profile fixed relative to the exit, moved with the exit.
+
+    A curvature linear in the distance from the exit is reproduced exactly by the linear
+    interpolation between joints (rounding only), away from the two ends where it is held.
+    """
+    chain = scenarios.vessel_insertion(steps=2).simulator().chain
+    joints, lengths = chain.joint_arc_lengths, chain.segment_lengths
+    slope = np.array([3.0, -2.0, 1.0])[: chain.dof_per_joint]  # [1/m^2] per joint direction
+
+    def angles(exit_arc_length: float) -> np.ndarray:
+        curvature = (joints - exit_arc_length)[:, None] * slope  # [1/m]
+        return (curvature * lengths[:, None]).ravel()
+
+    then, now = 0.004, 0.0013
+    moved = simulation_memory.exit_relative(angles(then), then, now, chain)
+    inner = (joints + (then - now) <= joints[-1]) & (joints + (then - now) >= joints[0])
+    mask = np.repeat(inner, chain.dof_per_joint)
+    np.testing.assert_allclose(moved[mask], angles(now)[mask], rtol=0, atol=1e-15)
+    q = angles(then)
+    assert simulation_memory.exit_relative(q, then, then, chain) is q
 
 
 def test_extrapolation_reproduces_polynomials() -> None:
