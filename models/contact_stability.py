@@ -31,7 +31,8 @@ def instability(  # noqa: PLR0913
     :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
     whole stiffness is positive definite. ``newton``: the iterate's
     :class:`models.newton_matrix.NewtonMatrix`, if it was factorized (its dense matrix and
-    Cholesky outcome are reused).
+    Cholesky outcome are reused). A stiffness positive definite on every motion (less 1e-12
+    of its scale) is accepted without the projection on the motions the contacts allow.
     """
     chain = step.chain
     free = setup.first_coordinate
@@ -103,6 +104,10 @@ def instability(  # noqa: PLR0913
                 spring = float(obstacle.tissue.stiffness(depth)[0])
                 row = normal @ jac[j]
                 H = H + spring * np.outer(row, row)
+    if rigid_rows and _definite_with_margin(H):
+        # Positive definite on every motion: on those the contacts allow too (one Cholesky
+        # instead of the null space's SVD and projection).
+        return ""
     if rigid_rows:
         N = np.array(rigid_rows)
         _, values, vt = np.linalg.svd(N)
@@ -117,3 +122,10 @@ def instability(  # noqa: PLR0913
     if info != 0:
         return "the catheter is unstable under these loads (buckling against its contacts)"
     return ""
+
+
+def _definite_with_margin(H: np.ndarray) -> bool:
+    """Whether the symmetric ``H`` less 1e-12 of its largest diagonal entry is positive definite."""
+    scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
+    _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
+    return info == 0

@@ -23,6 +23,7 @@ from models import (
     StructuredTangent,
     Tendon,
     Vessel,
+    contact_stability,
     scenarios,
     simulation_memory,
 )
@@ -92,6 +93,29 @@ def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None
     fast = run(STREAMS["vessel_insertion"]())
     monkeypatch.setattr(candidates_module, "_LIPSCHITZ", ())
     assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
+
+
+@pytest.mark.parametrize("name", ["vessel_insertion", "atrium"])
+def test_definite_stiffness_shortcut_changes_no_state(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stiffness definite on every motion is accepted without the contacts' projection.
+
+    Switched off, every state goes through the null space of the contact rows; the states
+    must be the same, and the shortcut must have been taken (else it is dead code).
+    """
+    taken = []
+    definite = contact_stability._definite_with_margin
+
+    def counted(H: np.ndarray) -> bool:
+        taken.append(definite(H))
+        return taken[-1]
+
+    monkeypatch.setattr(contact_stability, "_definite_with_margin", counted)
+    fast = run(STREAMS[name]())
+    assert any(taken), name
+    monkeypatch.setattr(contact_stability, "_definite_with_margin", lambda _: False)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the shortcut")
 
 
 def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
