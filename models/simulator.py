@@ -282,7 +282,7 @@ class ContactSimulator:
         anchors = stick_points(points, memory, obstacles, setup.active)
         drive = drive_vector(setup, obstacles)
         predicted = self._predicted(memory, drive, setup)
-        # Per obstacle, where each sample was last queried and its gap (_candidates), kept
+        # Per obstacle, where each sample was last queried and its gap (models.candidates), kept
         # from the previous calls while the obstacle stays where it was.
         seen = {} if memory is None else unmoved_bounds(memory.seen, memory.poses, obstacles)
         for start in ([predicted] if predicted else []) + [(configuration, forces)]:
