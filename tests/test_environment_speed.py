@@ -15,8 +15,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import Catheter, PointLoad, Section, StaticsSolver, StructuredTangent, Tendon, scenarios
-from models import simulator as simulator_module
+from models import (
+    Catheter,
+    PointLoad,
+    Section,
+    StaticsSolver,
+    StructuredTangent,
+    Tendon,
+    Vessel,
+    contact_stability,
+    scenarios,
+    simulation_memory,
+)
+from models import candidates as candidates_module
 from models.contact_step import ContactStep
 from models.newton_matrix import NewtonMatrix
 from models.predictor import extrapolation_weights
@@ -60,6 +71,7 @@ STREAMS = {
     "press_wall": lambda: scenarios.press_wall(steps=16),
     "moving_wall": lambda: scenarios.moving_wall(periods=0.5, steps_per_period=24),
     "vessel_insertion": lambda: scenarios.vessel_insertion(steps=12),
+    "atrium": lambda: scenarios.atrium(steps=21),
 }
 
 
@@ -79,8 +91,31 @@ def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch
 
 def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
     fast = run(STREAMS["vessel_insertion"]())
-    monkeypatch.setattr(simulator_module, "_LIPSCHITZ", ())
+    monkeypatch.setattr(candidates_module, "_LIPSCHITZ", ())
     assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
+
+
+@pytest.mark.parametrize("name", ["vessel_insertion", "atrium"])
+def test_definite_stiffness_shortcut_changes_no_state(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stiffness definite on every motion is accepted without the contacts' projection.
+
+    Switched off, every state goes through the null space of the contact rows; the states
+    must be the same, and the shortcut must have been taken (else it is dead code).
+    """
+    taken = []
+    definite = contact_stability._definite_with_margin
+
+    def counted(H: np.ndarray) -> bool:
+        taken.append(definite(H))
+        return taken[-1]
+
+    monkeypatch.setattr(contact_stability, "_definite_with_margin", counted)
+    fast = run(STREAMS[name]())
+    assert any(taken), name
+    monkeypatch.setattr(contact_stability, "_definite_with_margin", lambda _: False)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the shortcut")
 
 
 def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -93,6 +128,44 @@ def test_shortcuts_take_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> Non
     fast = iterations()
     monkeypatch.setattr(ContactSimulator, "_predicted", lambda *_: None)
     assert fast < iterations()
+
+
+def test_exit_relative_prediction_saves_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With insertion, the start moved along with the introducer's exit saves iterations."""
+    # The benchmark's vessel stream (48 steps); in 12 steps, four times longer, it gains nothing.
+    streams = {"atrium": STREAMS["atrium"], "vessel": lambda: scenarios.vessel_insertion(steps=48)}
+
+    def iterations(name: str) -> int:
+        scenario = streams[name]()
+        return sum(state.iterations for _, state in scenario.run(scenario.simulator()))
+
+    fast = {name: iterations(name) for name in streams}
+    monkeypatch.setattr(simulation_memory, "exit_relative", lambda q, *_: q)
+    plain = {name: iterations(name) for name in fast}
+    assert all(fast[name] < plain[name] for name in fast), (fast, plain)
+
+
+def test_exit_relative_moves_the_bending_profile() -> None:
+    """Angles of a curvature profile fixed relative to the exit, moved with the exit.
+
+    A curvature linear in the distance from the exit is reproduced exactly by the linear
+    interpolation between joints (rounding only), away from the two ends where it is held.
+    """
+    chain = scenarios.vessel_insertion(steps=2).simulator().chain
+    joints, lengths = chain.joint_arc_lengths, chain.segment_lengths
+    slope = np.array([3.0, -2.0, 1.0])[: chain.dof_per_joint]  # [1/m^2] per joint direction
+
+    def angles(exit_arc_length: float) -> np.ndarray:
+        curvature = (joints - exit_arc_length)[:, None] * slope  # [1/m]
+        return (curvature * lengths[:, None]).ravel()
+
+    then, now = 0.004, 0.0013
+    moved = simulation_memory.exit_relative(angles(then), then, now, chain)
+    inner = (joints + (then - now) <= joints[-1]) & (joints + (then - now) >= joints[0])
+    mask = np.repeat(inner, chain.dof_per_joint)
+    np.testing.assert_allclose(moved[mask], angles(now)[mask], rtol=0, atol=1e-15)
+    q = angles(then)
+    assert simulation_memory.exit_relative(q, then, then, chain) is q
 
 
 def test_extrapolation_reproduces_polynomials() -> None:
@@ -235,3 +308,45 @@ def test_an_obstacle_replaced_at_the_same_pose_is_queried_again() -> None:
     fresh = ContactSimulator(catheter, Environment([Plane(point, tilted)]), 50).solve([1.0, 0.0])
     assert state.contacts and state.complementarity < 1e-9
     np.testing.assert_allclose(state.total_contact_force, fresh.total_contact_force, atol=1e-9)
+
+
+def test_closest_point_on_a_vessel_axis_takes_few_iterations(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Points on (or within 1e-7 m of) a constant-radius vessel's centreline.
+
+    There r - |p - c| has a kink at its maximum; the closest-point Newton step replaces ~30
+    bisections. Reference: a vessel bent on a circle (a torus, as in test_environment), whose
+    distance is r - |p - circle| (the spline deviates from the circle by ~2e-10 m); and the
+    same query with the shortcut off (bisection), which must agree to the search's tolerance.
+    """
+    bend, radius = 0.03, 0.008
+    theta = np.linspace(0.0, np.pi, 81)
+    vessel = Vessel(
+        np.column_stack([bend * np.cos(theta), bend * np.sin(theta), 0 * theta]), radius
+    )
+    line = vessel._centerline
+    rng = np.random.default_rng(5)
+    s = rng.uniform(0.1, 0.9, 40) * vessel.length
+    off = rng.normal(size=(40, 3)) * np.repeat([0.0, 1e-10, 1e-7, 1e-9], 10)[:, None]
+    points = vessel.point_at(s) + off
+    calls = [0]
+    jet = line._jet
+
+    def counted(sigma: np.ndarray) -> tuple:
+        calls[0] += 1
+        return jet(sigma)
+
+    monkeypatch.setattr(line, "_jet", counted)
+    sigma = line.closest_parameter(points)
+    fast_calls = calls[0]
+    distance = vessel.query(points).distance
+    to_circle = np.hypot(np.hypot(points[:, 0], points[:, 1]) - bend, points[:, 2])
+    np.testing.assert_allclose(distance, radius - to_circle, rtol=0, atol=1e-9)
+    monkeypatch.setattr(line, "_constant_radius", False)
+    calls[0] = 0
+    bisected = line.closest_parameter(points)
+    # Both stop within ~1e-12 of the parameter range (0.094 m) of the maximizer; on the axis
+    # the kink makes the distance exact to that, off it the two are the same stationary point.
+    np.testing.assert_allclose(sigma, bisected, rtol=0, atol=1e-12)
+    assert fast_calls <= 10 < calls[0], (fast_calls, calls[0])
