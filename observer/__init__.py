@@ -6,6 +6,7 @@ The Meshcat viewer lives in :mod:`observer.viz` and is imported on first use, so
 
 from .camera import CameraShape, ImageFrame, extract_centerline, render_catheter_image
 from .contact_observer import Contact, ContactEstimate, ContactObserver, EstimateStatus, Surface
+from .control import ControlStatus, SteeringCommand, SteeringMPC, TipTarget
 from .exceptions import InputError, MissingDependencyError, ObserverError
 from .measurement import ShapeMeasurement
 from .qp import QPSolver
@@ -19,6 +20,7 @@ __all__ = [
     "Contact",
     "ContactEstimate",
     "ContactObserver",
+    "ControlStatus",
     "EstimateStatus",
     "InputError",
     "MissingDependencyError",
@@ -26,5 +28,8 @@ __all__ = [
     "ObserverSettings",
     "QPSolver",
     "ShapeMeasurement",
+    "SteeringCommand",
+    "SteeringMPC",
     "Surface",
+    "TipTarget",
 ]

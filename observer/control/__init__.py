@@ -1,0 +1,22 @@
+"""Model-predictive steering of the catheter's tip: position and contact force.
+
+Example:
+    >>> from models import presets
+    >>> from observer import SteeringMPC, TipTarget
+    >>> mpc = SteeringMPC(presets.back2016(), n_links=30, horizon=10, dt=0.01)
+    >>> # cmd = mpc.step(tensions=T, shape=measurement, target=TipTarget(position=p_ref))
+"""
+
+from .actuators import ActuatorLayout
+from .command import ControlStatus, SteeringCommand
+from .mpc import SteeringMPC, tip_measurement
+from .target import TipTarget
+
+__all__ = [
+    "ActuatorLayout",
+    "ControlStatus",
+    "SteeringCommand",
+    "SteeringMPC",
+    "TipTarget",
+    "tip_measurement",
+]

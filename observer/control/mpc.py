@@ -1,0 +1,435 @@
+r"""Model-predictive steering of a tendon-driven catheter: tip position and contact force.
+
+:class:`SteeringMPC` is the facade of a pipeline whose stages each have a module:
+
+- the inputs and their limits (:mod:`observer.control.actuators`);
+- the prediction: the PRB statics linearized at the current inputs every step (real-time
+  iteration, :mod:`observer.control.prediction`), with the contact force's response when a
+  contact is estimated;
+- the offset-free feedback: output disturbance and wall motion
+  (:mod:`observer.control.feedback`);
+- the sparse horizon QP through qpsolvers, warm-started (:mod:`observer.control.horizon_qp`);
+- the result (:mod:`observer.control.command`).
+
+Timing convention. A step receives the measurements of one instant; command ``i`` of the
+horizon (``i = 0`` is applied now) takes effect ``dt * (i + 1 + delay)`` after it, with
+``delay`` the extra steps of latency of the loop (actuators, sensing). Position targets given
+as (horizon, 3) rows are read at those times.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from models import Catheter, ConvergenceError, ModelError
+
+from .._checks import integer, number, numbers
+from ..estimate import Contact, ContactEstimate, EstimateStatus
+from ..exceptions import InputError
+from ..measurement import ShapeMeasurement
+from .actuators import ActuatorLayout
+from .command import ControlStatus, SteeringCommand
+from .feedback import OutputDisturbance, WallMotion
+from .horizon_qp import HorizonQP, QPData
+from .prediction import Linearization, PRBPrediction
+from .target import TipTarget
+
+__all__ = ["SteeringMPC", "tip_measurement"]
+
+#: A force target's contact must carry at least this share of the target along its
+#: direction to be regulated; below it the tip is still approaching [-].
+_CONTACT_SHARE = 0.1
+#: A predicted tip error above this at the end of the horizon, with an input on its bound, is
+#: reported as out of reach [m].
+_REACH_TOLERANCE = 0.2e-3
+#: Slack of the force limit counted as a softened constraint [N].
+_SLACK_TOLERANCE = 1e-5
+
+
+def tip_measurement(shape: ShapeMeasurement, free_length: float | None = None) -> np.ndarray:
+    """The measured tip position of a shape measurement, base frame [m], (3,).
+
+    The EM tip position if measured; otherwise the last tracked point if it lies at the tip
+    (within 0.1 mm of ``free_length``; any last point when ``free_length`` is ``None``).
+
+    Raises:
+        InputError: If the shape does not observe the tip.
+    """
+    if shape.tip_position is not None:
+        return np.array(shape.tip_position, dtype=float)
+    if shape.arc_lengths is not None and shape.positions is not None and len(shape.arc_lengths):
+        if free_length is None or abs(float(shape.arc_lengths[-1]) - free_length) <= 1e-4:
+            return np.array(shape.positions[-1], dtype=float)
+    raise InputError(
+        "shape: the controller needs the tip's position: give tip_position, or track a point "
+        "at the tip (the last arc length equal to the free length)"
+    )
+
+
+class SteeringMPC:
+    """Model-predictive steering of the tip's position and contact force.
+
+    Args:
+        catheter: The catheter as the controller knows it (nominal, zero insertion).
+        n_links: Links of the controller's PRB chain.
+        horizon: Steps of the prediction, >= 1.
+        dt: Control period [s], > 0.
+        tension_bounds: (lower, upper) of every tendon's tension [N]; lower >= 0.
+        tension_rate: Largest change of a tension [N/s], > 0.
+        insertion_bounds: (lower, upper) insertion [m], or ``None``: insertion is not used.
+        insertion_rate: Largest insertion speed [m/s], > 0.
+        roll_rate: Largest roll speed [rad/s], or ``None``: roll is not used.
+        roll_bounds: (lower, upper) roll [rad], or ``None`` for no bounds.
+        force_limit: Largest contact force [N], > 0 (``np.inf``: none). Hard in the QP while
+            feasible; softened with an exact penalty otherwise (status ``force_limited``).
+        delay: Extra steps of latency between a command and the measurement that shows it.
+        qp_solver: qpsolvers backend (``benchmarks/control.py`` compares them).
+        position_scale: Tip error that costs as much as a full-rate move of every input
+            times ``1 / move_weight`` [m].
+        force_scale: Force error weighted like a ``position_scale`` tip error [N].
+        move_weight: Weight of a full-rate move of one input [-].
+        co_contraction_weight: Linear cost of tension [1/N], relative to a ``position_scale``
+            error; > 0 keeps antagonistic tendons from pulling against each other.
+        disturbance_gain: Gain of the output-disturbance filter [-], in (0, 1].
+        approach_speed: Speed of the tip toward the wall under a force target without a
+            contact [m/s], > 0.
+        wall_stiffness: Stiffness of the wall the controller assumes [N/m], > 0 (``np.inf``:
+            rigid).
+        wall_window: Samples of the wall-motion fit [-], >= 3.
+
+    Raises:
+        InputError: On invalid settings.
+    """
+
+    def __init__(  # noqa: PLR0913
+        self,
+        catheter: Catheter,
+        n_links: int = 50,
+        horizon: int = 10,
+        dt: float = 0.01,
+        tension_bounds: tuple[float, float] = (0.0, 5.0),
+        tension_rate: float = 20.0,
+        insertion_bounds: tuple[float, float] | None = None,
+        insertion_rate: float = 0.01,
+        roll_rate: float | None = None,
+        roll_bounds: tuple[float, float] | None = None,
+        force_limit: float = 0.4,
+        *,
+        delay: int = 0,
+        qp_solver: str = "osqp",
+        position_scale: float = 1e-4,
+        force_scale: float = 2e-3,
+        move_weight: float = 1e-3,
+        co_contraction_weight: float = 1e-3,
+        disturbance_gain: float = 0.3,
+        approach_speed: float = 2e-3,
+        wall_stiffness: float = np.inf,
+        wall_window: int = 12,
+    ) -> None:
+        if not isinstance(catheter, Catheter):
+            raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
+        if catheter.n_tendons == 0:
+            raise InputError("catheter: a steering controller needs at least one tendon")
+        self.catheter = catheter
+        self.horizon = integer(horizon, "horizon", 1)
+        self.dt = number(dt, "dt", low=0.0, low_open=True, unit="[s]")
+        self.delay = integer(delay, "delay", 0)
+        self.layout = ActuatorLayout.build(
+            catheter.n_tendons,
+            tension_bounds,
+            tension_rate,
+            insertion_bounds,
+            insertion_rate,
+            roll_rate,
+            roll_bounds,
+        )
+        self.force_limit = number(
+            force_limit, "force_limit", low=0.0, low_open=True, finite=False, unit="[N]"
+        )
+        self.position_scale = number(
+            position_scale, "position_scale", low=0.0, low_open=True, unit="[m]"
+        )
+        self.force_scale = number(force_scale, "force_scale", low=0.0, low_open=True, unit="[N]")
+        self.move_weight = number(move_weight, "move_weight", low=0.0, low_open=True)
+        self.co_contraction_weight = number(co_contraction_weight, "co_contraction_weight", low=0.0)
+        gain = number(disturbance_gain, "disturbance_gain", low=0.0, high=1.0, low_open=True)
+        self.approach_speed = number(
+            approach_speed, "approach_speed", low=0.0, low_open=True, unit="[m/s]"
+        )
+        stiffness = number(
+            wall_stiffness, "wall_stiffness", low=0.0, low_open=True, finite=False, unit="[N/m]"
+        )
+        self.wall_compliance = 0.0 if np.isinf(stiffness) else 1.0 / stiffness
+        self.model = PRBPrediction(catheter, integer(n_links, "n_links", 1), self.layout)
+        self.qp = HorizonQP(self.horizon, self.layout.size, qp_solver)
+        self._disturbance = OutputDisturbance(gain)
+        self._wall = WallMotion(integer(wall_window, "wall_window", 3), self.dt)
+        self._last: np.ndarray | None = None
+        self._contact_force = np.zeros(3)
+        # Times after the measurement at which each command of the horizon takes effect [s].
+        self._times = self.dt * (np.arange(self.horizon) + 1 + self.delay)
+
+    def reset(self) -> None:
+        """Forget the streaming state: last command, warm starts, disturbance, wall motion."""
+        self._last = None
+        self.model.reset()
+        self.qp.reset()
+        self._disturbance.reset()
+        self._wall.reset()
+
+    @property
+    def last_command(self) -> np.ndarray | None:
+        """The last commanded input vector (:class:`ActuatorLayout` order), or ``None``."""
+        return None if self._last is None else self._last.copy()
+
+    # ------------------------------------------------------------------------------ step
+    def step(
+        self,
+        tensions: np.ndarray,
+        shape: ShapeMeasurement,
+        insertion: float = 0.0,
+        roll: float = 0.0,
+        target: TipTarget | None = None,
+        estimate: ContactEstimate | None = None,
+    ) -> SteeringCommand:
+        """One control step: linearize at the current inputs, solve the horizon QP.
+
+        Args:
+            tensions: Measured proximal tensions, (n_tendons,) [N].
+            shape: The shape measurement of this instant (it must observe the tip).
+            insertion: Measured insertion [m].
+            roll: Measured roll [rad].
+            target: What the tip should do (:class:`TipTarget`).
+            estimate: The observer's contact estimate of this instant (only ``ok`` estimates
+                are used): the contact the prediction respects.
+
+        Returns:
+            The command; check ``status``.
+
+        Raises:
+            InputError: On invalid inputs.
+        """
+        start = time.perf_counter()
+        u_meas, y_meas = self._check(tensions, shape, insertion, roll, target, estimate)
+        assert target is not None  # checked
+        u_last = self._last if self._last is not None else self.layout.clip(u_meas)
+        contact, direction, measured_force = self._contact(estimate, target, y_meas)
+        try:
+            lin = self.model.linearize(
+                u_last,
+                None if contact is None else contact.arc_length,
+                None if contact is None else contact.force,
+                direction,
+                self.wall_compliance,
+            )
+        except (ConvergenceError, ModelError) as error:
+            return self._hold(
+                u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
+            )
+        data, status, message = self._qp_data(lin, u_meas, u_last, y_meas, target, measured_force)
+        solution = self.qp.solve(data)
+        if solution.inputs is None:
+            return self._hold(
+                u_last,
+                insertion,
+                roll,
+                y_meas,
+                start,
+                ControlStatus.SOLVER_FAILED,
+                f"QP backend {self.qp.solver!r} failed",
+            )
+        command = self.layout.clip(solution.inputs[0])
+        self._last = command
+        if status == ControlStatus.OK:
+            status, message = self._judge(solution, data)
+        forces = None
+        if solution.forces is not None and lin.contact is not None:
+            forces = solution.forces[:, None] * lin.contact.direction
+        tensions_out, d, phi = self.layout.split(command, insertion, roll)
+        return SteeringCommand(
+            tensions=tensions_out,
+            insertion=d,
+            roll=phi,
+            predicted_tip_positions=np.asarray(solution.tips),
+            predicted_contact_forces=forces,
+            status=status,
+            solve_time=time.perf_counter() - start,
+            qp_time=solution.solve_time,
+            message=message,
+            force_slack=solution.slack,
+            inputs_trajectory=solution.inputs,
+        )
+
+    # ------------------------------------------------------------------------- internals
+    def _check(self, tensions, shape, insertion, roll, target, estimate):  # noqa: ANN001, ANN202
+        n_t = self.catheter.n_tendons
+        tension = numbers(tensions, "tensions").reshape(-1)
+        if tension.shape != (n_t,):
+            raise InputError(
+                f"tensions: expected {n_t} values (one per tendon) [N], got {tension.size}"
+            )
+        if not np.all(np.isfinite(tension)) or np.any(tension < 0):
+            raise InputError(f"tensions: expected finite values >= 0 N, got {tension.tolist()}")
+        if not isinstance(shape, ShapeMeasurement):
+            raise InputError(
+                f"shape: expected an observer.ShapeMeasurement, got {type(shape).__name__}"
+            )
+        d = number(insertion, "insertion", unit="[m]")
+        phi = number(roll, "roll", unit="[rad]")
+        if not isinstance(target, TipTarget):
+            raise InputError(f"target: expected an observer.TipTarget, got {type(target).__name__}")
+        target.positions(self.horizon)  # the number of rows
+        target.forces(self.horizon)
+        if estimate is not None and not isinstance(estimate, ContactEstimate):
+            raise InputError(
+                "estimate: expected an observer.ContactEstimate or None, got "
+                f"{type(estimate).__name__}"
+            )
+        y = tip_measurement(shape, self.catheter.length + d if self.layout.use_insertion else None)
+        return self.layout.stack(tension, d, phi), y
+
+    def _contact(self, estimate, target: TipTarget, tip: np.ndarray):  # noqa: ANN001, ANN202
+        """The contact to predict with, the regulated direction and the measured force along it."""
+        if estimate is None or estimate.status != EstimateStatus.OK or not estimate.contacts:
+            self._wall.reset()
+            return None, None, None
+        contact: Contact = max(estimate.contacts, key=lambda c: c.arc_length)
+        self._contact_force = np.array(contact.force, dtype=float)
+        forces = target.forces(self.horizon)
+        if forces is not None:
+            direction = forces[0] / np.linalg.norm(forces[0])
+            along = float(contact.force @ direction)
+            if along < _CONTACT_SHARE * min(float(np.linalg.norm(forces[0])), self.force_limit):
+                self._wall.reset()
+                return None, None, None
+        else:
+            direction = contact.force / max(float(np.linalg.norm(contact.force)), 1e-12)
+            along = float(np.linalg.norm(contact.force))
+        # The wall's surface along the direction: the contact point plus the indentation.
+        self._wall.update(
+            float(contact.position @ direction) + along * self.wall_compliance, direction
+        )
+        return contact, direction, along
+
+    def _qp_data(
+        self, lin: Linearization, u_meas, u_last, y_meas, target: TipTarget, measured_force
+    ):  # noqa: ANN001, ANN202
+        layout, N = self.layout, self.horizon
+        J = lin.contact_tip_jacobian()
+        # Offset-free: the model's tip at the measured inputs against the measured tip.
+        disturbance = self._disturbance.update(y_meas, lin.tip + J @ (u_meas - lin.inputs))
+        y0 = lin.tip + disturbance
+        status, message = ControlStatus.OK, ""
+        targets = target.positions(N)
+        weight = np.array(target.position_weight) / self.position_scale**2
+        force0, gradient = None, np.zeros(layout.size)
+        offsets, tip_offsets = np.zeros(N), np.zeros((N, 3))
+        force_targets = None
+        forces = target.forces(N)
+        limit = np.inf
+        if lin.contact is not None and measured_force is not None:
+            c = lin.contact
+            gradient = -c.gradient / c.compliance
+            force0 = measured_force + gradient @ (lin.inputs - u_meas)
+            offsets = self._wall.displacement(self._times) / c.compliance
+            tip_offsets = offsets[:, None] * c.tip_coupling
+            limit = self._force_bound(c.direction, measured_force, self._contact_force)
+            if forces is not None:
+                force_targets = forces @ c.direction
+                if np.any(force_targets > limit):
+                    status = ControlStatus.FORCE_LIMITED
+                    message = (
+                        f"force target above the limit {self.force_limit:g} N: held at the limit"
+                    )
+                    force_targets = np.minimum(force_targets, limit)
+        elif forces is not None:
+            # No contact yet: approach the wall against the force's direction.
+            direction = forces[0] / np.linalg.norm(forces[0])
+            targets = y0[None, :] - np.outer(self._times, self.approach_speed * direction)
+            weight = np.ones(3) / self.position_scale**2
+            status, message = (
+                ControlStatus.APPROACHING,
+                "no contact estimated: approaching the wall",
+            )
+        scale = layout.rate * self.dt
+        tension_cost = np.zeros(layout.size)
+        tension_cost[layout.tensions] = self.co_contraction_weight
+        data = QPData(
+            u_bar=lin.inputs,
+            u_last=u_last,
+            scale=scale,
+            lower=layout.lower,
+            upper=layout.upper,
+            y0=y0,
+            tip_jacobian=J,
+            tip_offsets=tip_offsets,
+            targets=targets,
+            position_weight=weight,
+            force0=force0,
+            force_gradient=gradient,
+            force_offsets=offsets,
+            force_targets=force_targets,
+            force_weight=1.0 / self.force_scale**2,
+            force_limit=limit,
+            move_weight=np.full(layout.size, self.move_weight),
+            tension_cost=tension_cost,
+        )
+        return data, status, message
+
+    def _force_bound(self, direction: np.ndarray, along: float, force: np.ndarray) -> float:
+        """The bound on the force along ``direction`` that keeps its norm below the limit.
+
+        The estimate's friction share (tangential over normal force) is assumed to stay.
+        """
+        tangential = float(np.linalg.norm(force - along * direction))
+        share = tangential / along if along > 0 else 0.0
+        return self.force_limit / float(np.sqrt(1.0 + share**2))
+
+    def _judge(self, solution, data: QPData) -> tuple[ControlStatus, str]:  # noqa: ANN001
+        if solution.slack > _SLACK_TOLERANCE:
+            return ControlStatus.FORCE_LIMITED, (
+                f"the force limit could only be kept softened by {solution.slack:.3g} N over "
+                "the horizon"
+            )
+        if data.targets is not None and data.force0 is None:
+            error = float(
+                np.linalg.norm(
+                    (solution.tips[-1] - data.targets[-1])
+                    * np.sqrt(data.position_weight)
+                    * self.position_scale
+                )
+            )
+            if error > _REACH_TOLERANCE:
+                at_bound = np.isclose(solution.inputs[-1], data.lower, atol=1e-6) | np.isclose(
+                    solution.inputs[-1], data.upper, atol=1e-6
+                )
+                if np.any(at_bound[self.layout.tensions].any()) and self._saturated(solution, data):
+                    return ControlStatus.OUT_OF_REACH, (
+                        f"the target is {1e3 * error:.2f} mm beyond what the actuator bounds reach"
+                    )
+        return ControlStatus.OK, ""
+
+    def _saturated(self, solution, data: QPData) -> bool:  # noqa: ANN001
+        """Whether the error remains at the end of the horizon because of the bounds (not rates)."""
+        moves = (
+            np.abs(np.diff(solution.inputs[-3:], axis=0))
+            if len(solution.inputs) >= 3
+            else np.zeros(1)
+        )
+        return bool(np.all(moves < 0.5 * data.scale))
+
+    def _hold(self, u_last, insertion, roll, y, start, status, message):  # noqa: ANN001, ANN202
+        tensions, d, phi = self.layout.split(u_last, insertion, roll)
+        self._last = u_last
+        return SteeringCommand(
+            tensions=tensions,
+            insertion=d,
+            roll=phi,
+            predicted_tip_positions=np.tile(y, (self.horizon, 1)),
+            predicted_contact_forces=None,
+            status=status,
+            solve_time=time.perf_counter() - start,
+            message=message,
+        )

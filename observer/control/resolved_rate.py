@@ -1,0 +1,181 @@
+r"""Baseline: a resolved-rate (Jacobian) controller with the same model and feedback.
+
+Each step takes the same linearization as :class:`observer.SteeringMPC` (the PRB statics at
+the last command) and moves the inputs by the damped least-squares step toward the target
+
+.. math::
+
+    \delta u = J^T (J J^T + \mu^2 I)^{-1} K (r - y), \qquad
+    \delta\lambda\text{-step: } \delta u = -\frac{g\, c}{g^T g} k_f (\lambda^* - \hat\lambda),
+
+clipped to the rate limits and bounds (tensions additionally relaxed toward their lower
+bound by the common mode of antagonistic pairs, so that it does not co-contract either). It
+has no horizon, no constraint on the force other than clipping the force target, and no
+prediction of the wall's motion: the classical scheme the MPC must beat.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from models import Catheter, ConvergenceError, ModelError
+
+from .._checks import integer, number
+from ..estimate import ContactEstimate
+from ..measurement import ShapeMeasurement
+from .actuators import ActuatorLayout
+from .command import ControlStatus, SteeringCommand
+from .mpc import SteeringMPC
+from .target import TipTarget
+
+__all__ = ["ResolvedRateController", "antagonistic_pairs"]
+
+
+def antagonistic_pairs(catheter: Catheter) -> list[tuple[int, int]]:
+    """Tendons at opposite angles with the same offset: their common tension bends nothing."""
+    pairs = []
+    tendons = catheter.tendons
+    for i in range(len(tendons)):
+        for j in range(i + 1, len(tendons)):
+            turn = np.angle(np.exp(1j * (tendons[i].angle - tendons[j].angle)))
+            if abs(abs(turn) - np.pi) < 1e-9 and np.isclose(tendons[i].offset, tendons[j].offset):
+                pairs.append((i, j))
+    return pairs
+
+
+class ResolvedRateController:
+    """Jacobian (resolved-rate) steering with damped least squares.
+
+    Args:
+        catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
+            insertion_rate, roll_rate, force_limit, delay: As :class:`observer.SteeringMPC`
+            (``horizon`` only sets how many target rows are read).
+        gain: Share of the position error corrected per step [-], in (0, 1].
+        force_gain: Share of the force error corrected per step [-], in (0, 1].
+        damping: Damping of the least squares [m/unit input].
+    """
+
+    def __init__(  # noqa: PLR0913
+        self,
+        catheter: Catheter,
+        n_links: int = 50,
+        horizon: int = 10,
+        dt: float = 0.01,
+        tension_bounds: tuple[float, float] = (0.0, 5.0),
+        tension_rate: float = 20.0,
+        insertion_bounds: tuple[float, float] | None = None,
+        insertion_rate: float = 0.01,
+        roll_rate: float | None = None,
+        force_limit: float = 0.4,
+        *,
+        delay: int = 0,
+        gain: float = 0.5,
+        force_gain: float = 0.3,
+        damping: float = 1e-4,
+        approach_speed: float = 2e-3,
+        wall_stiffness: float = np.inf,
+    ) -> None:
+        # The input checks, the model and the contact selection are the MPC's.
+        self._mpc = SteeringMPC(
+            catheter,
+            n_links,
+            horizon,
+            dt,
+            tension_bounds,
+            tension_rate,
+            insertion_bounds,
+            insertion_rate,
+            roll_rate,
+            None,
+            force_limit,
+            delay=delay,
+            approach_speed=approach_speed,
+            wall_stiffness=wall_stiffness,
+            disturbance_gain=1.0,
+        )
+        self.horizon = integer(horizon, "horizon", 1)
+        self.dt = self._mpc.dt
+        self.layout: ActuatorLayout = self._mpc.layout
+        self.gain = number(gain, "gain", low=0.0, high=1.0, low_open=True)
+        self.force_gain = number(force_gain, "force_gain", low=0.0, high=1.0, low_open=True)
+        self.damping = number(damping, "damping", low=0.0)
+        self._pairs = antagonistic_pairs(catheter)
+
+    def reset(self) -> None:
+        """Forget the last command and the model's warm start."""
+        self._mpc.reset()
+
+    def step(
+        self,
+        tensions: np.ndarray,
+        shape: ShapeMeasurement,
+        insertion: float = 0.0,
+        roll: float = 0.0,
+        target: TipTarget | None = None,
+        estimate: ContactEstimate | None = None,
+    ) -> SteeringCommand:
+        """One step (arguments as :meth:`observer.SteeringMPC.step`)."""
+        start = time.perf_counter()
+        mpc, layout = self._mpc, self.layout
+        u_meas, y = mpc._check(tensions, shape, insertion, roll, target, estimate)  # noqa: SLF001
+        assert target is not None
+        u_last = mpc._last if mpc._last is not None else layout.clip(u_meas)  # noqa: SLF001
+        contact, direction, measured = mpc._contact(estimate, target, y)  # noqa: SLF001
+        try:
+            lin = mpc.model.linearize(
+                u_last,
+                None if contact is None else contact.arc_length,
+                None if contact is None else contact.force,
+                direction,
+                mpc.wall_compliance,
+            )
+        except (ConvergenceError, ModelError) as error:
+            return mpc._hold(
+                u_last, insertion, roll, y, start, ControlStatus.MODEL_FAILED, str(error)
+            )  # noqa: SLF001
+        status = ControlStatus.OK
+        move = np.zeros(layout.size)
+        forces = target.forces(self.horizon)
+        if lin.contact is not None and forces is not None and measured is not None:
+            c = lin.contact
+            wanted = min(float(forces[0] @ c.direction), mpc.force_limit)
+            g = c.gradient
+            move = (
+                -g * c.compliance * self.force_gain * (wanted - measured) / max(float(g @ g), 1e-18)
+            )
+        else:
+            J = lin.contact_tip_jacobian()
+            positions = target.positions(self.horizon)
+            if positions is None and forces is not None:
+                e = forces[0] / np.linalg.norm(forces[0])
+                goal = y - self.dt * (1 + mpc.delay) * mpc.approach_speed * e
+                status = ControlStatus.APPROACHING
+            else:
+                assert positions is not None
+                goal = positions[0]
+            miss = (goal - y) * np.asarray(target.position_weight)
+            scale = layout.rate * self.dt  # input units per step: conditions the damping
+            Js = J * scale
+            A = Js @ Js.T + (self.damping**2) * np.eye(3)
+            move = scale * (Js.T @ np.linalg.solve(A, self.gain * miss))
+        # No co-contraction: relax the common mode of each antagonistic pair (no tip motion).
+        for i, j in self._pairs:
+            common = min(u_last[i] + move[i], u_last[j] + move[j]) - layout.lower[i]
+            move[[i, j]] -= max(common, 0.0)
+        step = np.clip(move, -layout.rate * self.dt, layout.rate * self.dt)
+        command = layout.clip(u_last + step)
+        mpc._last = command  # noqa: SLF001
+        tensions_out, d, phi = layout.split(command, insertion, roll)
+        return SteeringCommand(
+            tensions=tensions_out,
+            insertion=d,
+            roll=phi,
+            predicted_tip_positions=np.tile(
+                lin.tip + lin.tip_jacobian @ (command - lin.inputs), (self.horizon, 1)
+            ),
+            predicted_contact_forces=None,
+            status=status,
+            solve_time=time.perf_counter() - start,
+        )

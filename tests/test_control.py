@@ -1,0 +1,222 @@
+"""Steering MPC: input checks, sensitivities against finite differences, constraints in loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import ContactSimulator, Environment, PointLoad, StaticsSolver, presets
+from observer import ControlStatus, InputError, ShapeMeasurement, SteeringMPC, TipTarget
+from observer.control.actuators import ActuatorLayout
+from observer.control.loop import (
+    PlantDifferences,
+    Reference,
+    controller_catheter,
+    plant_catheter,
+    run_closed_loop,
+)
+from observer.control.prediction import PRBPrediction
+
+
+@pytest.fixture
+def catheter():
+    return controller_catheter(presets.back2016())
+
+
+def _shape(tip):
+    return ShapeMeasurement(
+        arc_lengths=[0.02, 0.05625],
+        positions=[[0.0, 0.0, 0.02], tip],
+        position_std=1e-4,
+    )
+
+
+STRAIGHT_TIP = [0.0, 0.0, 0.05625]
+
+
+# ------------------------------------------------------------------------------ bad inputs
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"horizon": 0}, "horizon"),
+        ({"horizon": 2.5}, "horizon"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": -0.01}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"tension_bounds": (2.0, 1.0)}, "lower bound"),
+        ({"tension_bounds": (-1.0, 1.0)}, "tendons only pull"),
+        ({"tension_bounds": 3.0}, "pair"),
+        ({"insertion_bounds": (0.01, -0.01)}, "lower bound"),
+        ({"tension_rate": 0.0}, "tension_rate"),
+        ({"insertion_bounds": (-0.01, 0.01), "insertion_rate": -1.0}, "insertion_rate"),
+        ({"roll_rate": 0.0}, "roll_rate"),
+        ({"force_limit": 0.0}, "force_limit"),
+        ({"qp_solver": "no_such_solver"}, "unknown backend"),
+        ({"delay": -1}, "delay"),
+    ],
+)
+def test_bad_settings_are_refused(catheter, options, match):
+    with pytest.raises(InputError, match=match):
+        SteeringMPC(catheter, n_links=10, **options)
+
+
+def test_catheter_must_be_a_catheter():
+    with pytest.raises(InputError, match="Catheter"):
+        SteeringMPC("back2016")
+
+
+@pytest.mark.parametrize(
+    ("target", "match"),
+    [
+        ({"position": [np.nan, 0.0, 0.05]}, "finite"),
+        ({"position": [0.0, 0.05]}, r"\(3,\)"),
+        ({"position": np.zeros((4, 3))}, "one per step"),
+        ({"force": [0.0, 0.0, 0.0]}, "direction"),
+        ({"force": [np.inf, 0.0, 0.0]}, "finite"),
+        ({}, "give a position"),
+        ({"position": [0, 0, 0.05], "position_weight": [1, -1, 1]}, "position_weight"),
+    ],
+)
+def test_bad_targets_are_refused(catheter, target, match):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    with pytest.raises(InputError, match=match):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=TipTarget(**target))
+
+
+@pytest.mark.parametrize(
+    ("tensions", "match"),
+    [
+        (np.zeros(3), "4 values"),
+        ([0.1, 0.0, -0.1, 0.0], ">= 0"),
+        ([0.1, np.nan, 0.0, 0.0], "finite"),
+    ],
+)
+def test_bad_tensions_are_refused(catheter, tensions, match):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    with pytest.raises(InputError, match=match):
+        mpc.step(tensions, _shape(STRAIGHT_TIP), target=TipTarget(position=STRAIGHT_TIP))
+
+
+def test_bad_step_arguments_are_refused(catheter):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    target = TipTarget(position=STRAIGHT_TIP)
+    with pytest.raises(InputError, match="ShapeMeasurement"):
+        mpc.step(np.zeros(4), np.zeros((2, 3)), target=target)
+    with pytest.raises(InputError, match="TipTarget"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=STRAIGHT_TIP)
+    with pytest.raises(InputError, match="ContactEstimate"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate="contact")
+    with pytest.raises(InputError, match="insertion"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), insertion=np.nan, target=target)
+
+
+# --------------------------------------------------------------------------- sensitivities
+def _layout(n_tendons, insertion=False):
+    return ActuatorLayout.build(
+        n_tendons, (0.0, 5.0), 20.0, (-0.01, 0.01) if insertion else None, 0.01, None, None
+    )
+
+
+def test_tip_sensitivity_to_tensions_matches_finite_differences(catheter, rng):
+    """Tension columns of the tip Jacobian against central differences of the statics."""
+    prediction = PRBPrediction(catheter, 20, _layout(4))
+    solver = StaticsSolver(catheter.discretize(20))
+    for _ in range(3):
+        u = rng.uniform(0.0, 0.15, 4)
+        lin = prediction.linearize(u)
+        h = 1e-5  # [N]: central differences, truncation ~h^2 far below the tolerance
+        for j in range(4):
+            du = np.zeros(4)
+            du[j] = h
+            plus = solver.solve(u + du).tip_position
+            minus = solver.solve(u - du).tip_position
+            numeric = (plus - minus) / (2 * h)
+            assert np.allclose(lin.tip_jacobian[:, j], numeric, rtol=1e-4, atol=1e-7), j
+
+
+def test_contact_compliance_matches_finite_differences(catheter):
+    """C = e^T C e: tip motion along e per newton of a tip force along e (statics, loaded)."""
+    prediction = PRBPrediction(catheter, 20, _layout(4))
+    u = np.array([0.1, 0.0, 0.03, 0.0])
+    e = np.array([-0.8, 0.0, -0.6])
+    force = 0.05 * e
+    length = catheter.length
+    lin = prediction.linearize(u, length, force, e)
+    solver = StaticsSolver(catheter.discretize(20))
+    h = 1e-5  # [N]
+    plus = solver.solve(u, [PointLoad(length, force=force + h * e)]).tip_position
+    minus = solver.solve(u, [PointLoad(length, force=force - h * e)]).tip_position
+    assert lin.contact.compliance == pytest.approx(e @ (plus - minus) / (2 * h), rel=1e-4)
+
+
+def test_insertion_sensitivity_matches_a_longer_catheter(catheter):
+    """Constant curvature: inserting 1 mm moves the tip like a 1 mm longer free arc.
+
+    The simulator, an independent implementation of insertion, gives the reference.
+    """
+    prediction = PRBPrediction(catheter, 50, _layout(4, insertion=True))
+    u = np.array([0.1, 0.0, 0.0, 0.0, 0.0])
+    lin = prediction.linearize(u)
+    simulator = ContactSimulator(catheter, Environment([]), 50, insertion_range=(-1e-3, 1e-3))
+    plus = simulator.solve(u[:4], insertion=1e-3).equilibrium.tip_position
+    minus = simulator.solve(u[:4], insertion=-1e-3).equilibrium.tip_position
+    numeric = (plus - minus) / 2e-3
+    # The simulator's chain has other joints (the exit cuts a link): 1 % of the column.
+    assert np.allclose(lin.tip_jacobian[:, 4], numeric, atol=1e-2 * np.linalg.norm(numeric))
+
+
+# ------------------------------------------------------------------------------ closed loop
+def _free_space_loop(catheter, reference, steps, **options):
+    nominal = presets.back2016()
+    differences = PlantDifferences(links_factor=2, stiffness_factor=0.8)
+    simulator = ContactSimulator(
+        plant_catheter(nominal, differences), Environment([]), 40, insertion_range=(-5e-3, 5e-3)
+    )
+    settings = dict(
+        n_links=20,
+        horizon=10,
+        dt=0.01,
+        insertion_bounds=(-5e-3, 5e-3),
+        delay=differences.delay,
+        qp_solver="daqp",
+    )
+    settings.update(options)
+    mpc = SteeringMPC(catheter, **settings)
+    result = run_closed_loop(simulator, mpc, reference, steps, differences=differences)
+    return mpc, result
+
+
+def _check_constraints(mpc, result):
+    layout = mpc.layout
+    inputs = np.column_stack([result.commands[:, : layout.n_tendons], result.commands[:, -2]])
+    assert np.all(inputs >= layout.lower - 1e-9) and np.all(inputs <= layout.upper + 1e-9)
+    moves = np.abs(np.diff(inputs, axis=0))
+    assert np.all(moves <= layout.rate * mpc.dt * (1 + 1e-6) + 1e-12), np.max(
+        moves / (layout.rate * mpc.dt)
+    )
+
+
+def test_free_space_step_converges_without_co_contraction(catheter):
+    goal = np.array([3e-3, -2e-3, 0.0555])
+    mpc, result = _free_space_loop(catheter, Reference(position=lambda t: goal), 60)
+    errors = result.tip_errors()
+    # Plant 20 % softer, channel friction, noise 0.1 mm: the offset is removed by feedback.
+    assert np.sqrt(np.mean(errors[-20:] ** 2)) < 0.15e-3, errors[-20:]
+    _check_constraints(mpc, result)
+    tensions = result.commands[:, :4]
+    assert np.max(np.minimum(tensions[:, 0], tensions[:, 1])) < 1e-6  # antagonists: one slack
+    assert np.max(np.minimum(tensions[:, 2], tensions[:, 3])) < 1e-6
+
+
+def test_out_of_reach_target_gives_status_and_safe_command(catheter):
+    far = np.array([0.04, 0.0, 0.03])  # beyond 0.2 N of tension and 1 mm of insertion
+    mpc, result = _free_space_loop(
+        catheter,
+        Reference(position=lambda t: far),
+        40,
+        tension_bounds=(0.0, 0.2),
+        insertion_bounds=(-1e-3, 1e-3),
+    )
+    assert result.statuses[-1] == ControlStatus.OUT_OF_REACH, result.statuses[-5:]
+    _check_constraints(mpc, result)
+    assert result.commands[-1, 0] == pytest.approx(0.2)  # the closest it can get
