@@ -135,18 +135,28 @@ def test_tip_sensitivity_to_tensions_matches_finite_differences(catheter, rng):
 
 
 def test_contact_compliance_matches_finite_differences(catheter):
-    """C = e^T C e: tip motion along e per newton of a tip force along e (statics, loaded)."""
+    """Contact stiffness: the inverse of the tip's compliance under tip forces (statics)."""
     prediction = PRBPrediction(catheter, 20, _layout(4))
     u = np.array([0.1, 0.0, 0.03, 0.0])
     e = np.array([-0.8, 0.0, -0.6])
     force = 0.05 * e
     length = catheter.length
-    lin = prediction.linearize(u, length, force, e)
     solver = StaticsSolver(catheter.discretize(20))
     h = 1e-5  # [N]
-    plus = solver.solve(u, [PointLoad(length, force=force + h * e)]).tip_position
-    minus = solver.solve(u, [PointLoad(length, force=force - h * e)]).tip_position
-    assert lin.contact.compliance == pytest.approx(e @ (plus - minus) / (2 * h), rel=1e-4)
+    columns = []
+    for axis in np.eye(3):
+        plus = solver.solve(u, [PointLoad(length, force=force + h * axis)]).tip_position
+        minus = solver.solve(u, [PointLoad(length, force=force - h * axis)]).tip_position
+        columns.append((plus - minus) / (2 * h))
+    compliance = np.column_stack(columns)
+    stick = prediction.linearize(u, length, force, e, stick=True).contact
+    assert np.allclose(stick.force_per_wall, np.linalg.solve(compliance, e), rtol=1e-4)
+    slide = prediction.linearize(u, length, force, e, stick=False).contact
+    assert slide.normal_per_wall == pytest.approx(1.0 / (e @ compliance @ e), rel=1e-4)
+    # The tip held on the wall does not move with the inputs (stick).
+    assert np.allclose(
+        prediction.linearize(u, length, force, e).contact_tip_jacobian(), 0.0, atol=1e-9
+    )
 
 
 def test_insertion_sensitivity_matches_a_longer_catheter(catheter):

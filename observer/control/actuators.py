@@ -11,10 +11,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from models import Catheter
+
 from .._checks import number
 from ..exceptions import InputError
 
-__all__ = ["ActuatorLayout"]
+
+def antagonistic_pairs(catheter: Catheter) -> list[tuple[int, int]]:
+    """Tendons at opposite angles with the same offset: their common tension bends nothing."""
+    pairs = []
+    tendons = catheter.tendons
+    for i in range(len(tendons)):
+        for j in range(i + 1, len(tendons)):
+            turn = np.angle(np.exp(1j * (tendons[i].angle - tendons[j].angle)))
+            if abs(abs(turn) - np.pi) < 1e-9 and np.isclose(tendons[i].offset, tendons[j].offset):
+                pairs.append((i, j))
+    return pairs
+
+
+__all__ = ["ActuatorLayout", "antagonistic_pairs"]
 
 
 def _bounds(value: object, name: str, unit: str) -> tuple[float, float]:

@@ -16,17 +16,28 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from models import Catheter, ContactSimulator, sensors
+from models import (
+    Catheter,
+    ContactSimulator,
+    ConvergenceError,
+    LoadDeflectionTrial,
+    PointLoad,
+    fit_section_stiffness,
+    sensors,
+)
 
 from ..contact_observer import ContactObserver
 from ..measurement import ShapeMeasurement
 from .command import ControlStatus, SteeringCommand
+from .prediction import free_length_catheter
 from .target import TipTarget
 
 __all__ = [
+    "FreeLengthObservers",
     "LoopResult",
     "PlantDifferences",
     "Reference",
+    "calibrate_stiffness",
     "controller_catheter",
     "plant_catheter",
     "run_closed_loop",
@@ -74,6 +85,44 @@ def plant_catheter(catheter: Catheter, differences: PlantDifferences) -> Cathete
         replace(t, friction_coefficient=differences.channel_friction) for t in catheter.tendons
     )
     return replace(catheter, sections=sections, tendons=tendons)
+
+
+def calibrate_stiffness(
+    plant: Catheter,
+    told: Catheter,
+    rng: np.random.Generator,
+    *,
+    n_links: int = 200,
+    position_std: float = 1e-4,
+) -> Catheter:
+    """The catheter ``told`` with its bending stiffness fitted on bench trials of the plant.
+
+    The trials are what a bench calibration does before a procedure: tip forces of known
+    weight in four directions, tendons slack (so the unknown channel friction plays no part),
+    tracked points with ``position_std`` noise, simulated on the plant's finer chain; the fit
+    is :func:`models.fit_section_stiffness` on the controller's chain.
+
+    Raises:
+        models.ConvergenceError: If the fit fails.
+    """
+    chain = plant.discretize(n_links)
+    length = plant.length
+    s = np.linspace(length / 16, length, 16)
+    force = 0.3 * min(x.bending_stiffness for x in plant.sections) / length**2  # [N]: ~0.3 rad
+    trials = []
+    for angle in np.arange(4) * np.pi / 2:
+        load = PointLoad(length, force=force * np.array([np.cos(angle), np.sin(angle), 0.0]))
+        eq = chain.solve_statics(np.zeros(plant.n_tendons), [load])
+        measured = sensors.read_positions(eq, s, position_std, rng)
+        trials.append(
+            LoadDeflectionTrial(np.zeros(plant.n_tendons), [load], s, measured, position_std)
+        )
+    estimate = fit_section_stiffness(told, trials)
+    if not estimate.success:
+        raise ConvergenceError(
+            f"stiffness calibration failed: {estimate.message}", residual=np.inf, iterations=0
+        )
+    return estimate.catheter
 
 
 def controller_catheter(catheter: Catheter) -> Catheter:
@@ -152,6 +201,54 @@ class LoopResult:
         return np.sum(self.true_forces * direction, axis=1) - norm
 
 
+class FreeLengthObservers:
+    """Contact observers of the catheter at the free lengths that insertion gives.
+
+    A bridge for the loop while :meth:`observer.ContactObserver.estimate` takes no insertion:
+    one observer per free length on a grid of ``resolution`` (built on first use, each with its
+    own streaming state), fed with the measurement's arc lengths scaled to its length (at most
+    ``resolution / 2`` of the length apart).
+
+    Args:
+        factory: Builds the observer of a catheter (``lambda c: ContactObserver(c, ...)``).
+        catheter: The catheter at zero insertion.
+        resolution: Grid of the free lengths [m], > 0.
+    """
+
+    def __init__(
+        self,
+        factory: Callable[[Catheter], ContactObserver],
+        catheter: Catheter,
+        resolution: float = 5e-4,
+    ) -> None:
+        self.factory = factory
+        self.catheter = catheter
+        self.resolution = resolution
+        self._observers: dict[int, ContactObserver] = {}
+
+    def estimate(self, tensions: np.ndarray, shape: ShapeMeasurement, insertion: float):  # noqa: ANN201
+        """The estimate of the observer nearest to the free length ``L + insertion``."""
+        key = round(insertion / self.resolution)
+        observer = self._observers.get(key)
+        if observer is None:
+            catheter = free_length_catheter(self.catheter, key * self.resolution)
+            observer = self._observers[key] = self.factory(catheter)
+        ratio = (self.catheter.length + key * self.resolution) / (self.catheter.length + insertion)
+        fields = {
+            "arc_lengths": None if shape.arc_lengths is None else shape.arc_lengths * ratio,
+            "positions": shape.positions,
+            "position_std": shape.position_std,
+            "curvature_arc_lengths": None
+            if shape.curvature_arc_lengths is None
+            else shape.curvature_arc_lengths * ratio,
+            "curvatures": shape.curvatures,
+            "curvature_std": shape.curvature_std,
+        }
+        given = {k: v for k, v in fields.items() if v is not None}
+        scaled = ShapeMeasurement(**given)  # type: ignore[arg-type]  # its own fields
+        return observer.estimate(tensions, scaled)
+
+
 def run_closed_loop(  # noqa: PLR0913
     simulator: ContactSimulator,
     controller,  # noqa: ANN001 - SteeringMPC or a baseline with the same step()
@@ -160,7 +257,7 @@ def run_closed_loop(  # noqa: PLR0913
     *,
     dt: float = 0.01,
     differences: PlantDifferences | None = None,
-    observer: ContactObserver | None = None,
+    observer: ContactObserver | FreeLengthObservers | None = None,
     rng: np.random.Generator | None = None,
     move_obstacles: Callable[[float], None] | None = None,
     initial_tensions: np.ndarray | None = None,
@@ -205,7 +302,9 @@ def run_closed_loop(  # noqa: PLR0913
         state = simulator.solve(applied, insertion=insertion)
         shape, readings = _read(state, sensor_points, differences, rng)
         estimate = None
-        if observer is not None:
+        if isinstance(observer, FreeLengthObservers):
+            estimate = observer.estimate(readings.tensions, shape, insertion)
+        elif observer is not None:
             estimate = observer.estimate(readings.tensions, shape)
         times = t + dt * (np.arange(horizon) + 1 + differences.delay)
         command: SteeringCommand = controller.step(

@@ -25,11 +25,11 @@ import numpy as np
 
 from models import Catheter, ConvergenceError, ModelError
 
-from .._checks import integer, number, numbers
+from .._checks import flag, integer, number, numbers
 from ..estimate import Contact, ContactEstimate, EstimateStatus
 from ..exceptions import InputError
 from ..measurement import ShapeMeasurement
-from .actuators import ActuatorLayout
+from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
 from .feedback import OutputDisturbance, WallMotion
 from .horizon_qp import HorizonQP, QPData
@@ -44,6 +44,8 @@ _CONTACT_SHARE = 0.1
 #: A predicted tip error above this at the end of the horizon, with an input on its bound, is
 #: reported as out of reach [m].
 _REACH_TOLERANCE = 0.2e-3
+#: Contacts this share of the length from the tip are tip contacts [-].
+_TIP_ZONE = 0.05
 #: Slack of the force limit counted as a softened constraint [N].
 _SLACK_TOLERANCE = 1e-5
 
@@ -89,15 +91,26 @@ class SteeringMPC:
         position_scale: Tip error that costs as much as a full-rate move of every input
             times ``1 / move_weight`` [m].
         force_scale: Force error weighted like a ``position_scale`` tip error [N].
-        move_weight: Weight of a full-rate move of one input [-].
-        co_contraction_weight: Linear cost of tension [1/N], relative to a ``position_scale``
-            error; > 0 keeps antagonistic tendons from pulling against each other.
+        move_weight: Weight of a full-rate move of one input [-]: a scalar, or one per input
+            (tensions, then insertion and roll if used).
+        force_response_time: Time constant of the path along which the predicted force is
+            asked to reach its target [s], > 0 (robustness to a force response that the model
+            gets wrong, e.g. a wall stiffer than assumed).
+        co_contraction_weight: Linear cost of the slacker tendon's tension in each antagonistic
+            pair [1/N], relative to a ``position_scale`` error; > 0 keeps antagonistic
+            tendons from pulling against each other.
         disturbance_gain: Gain of the output-disturbance filter [-], in (0, 1].
         approach_speed: Speed of the tip toward the wall under a force target without a
             contact [m/s], > 0.
         wall_stiffness: Stiffness of the wall the controller assumes [N/m], > 0 (``np.inf``:
             rigid).
         wall_window: Samples of the wall-motion fit [-], >= 3.
+        stick: Predict a contact as sticking (held in every direction); ``False`` (default):
+            sliding freely along the wall. A tip pressed on a wall by insertion slides: the
+            sticking prediction makes the catheter axially rigid (orders of magnitude too stiff).
+        accept_poor_fit: Use estimates of status ``poor_fit`` too (the observer's model
+            differs from the catheter: its numbers are still the best fit; a controller in
+            closed loop meets that routinely). ``ok`` estimates are always used.
 
     Raises:
         InputError: On invalid settings.
@@ -121,12 +134,15 @@ class SteeringMPC:
         qp_solver: str = "osqp",
         position_scale: float = 1e-4,
         force_scale: float = 2e-3,
-        move_weight: float = 1e-3,
-        co_contraction_weight: float = 1e-3,
+        move_weight: float | np.ndarray = 1e-3,
+        force_response_time: float = 0.03,
+        co_contraction_weight: float = 1.0,
         disturbance_gain: float = 0.3,
         approach_speed: float = 2e-3,
         wall_stiffness: float = np.inf,
         wall_window: int = 12,
+        accept_poor_fit: bool = True,
+        stick: bool = False,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -152,20 +168,36 @@ class SteeringMPC:
             position_scale, "position_scale", low=0.0, low_open=True, unit="[m]"
         )
         self.force_scale = number(force_scale, "force_scale", low=0.0, low_open=True, unit="[N]")
-        self.move_weight = number(move_weight, "move_weight", low=0.0, low_open=True)
+        weights = numbers(move_weight, "move_weight")
+        if weights.shape not in ((), (self.layout.size,)):
+            raise InputError(
+                f"move_weight: expected a scalar or {self.layout.size} values (one per input), "
+                f"got shape {weights.shape}"
+            )
+        if not np.all(np.isfinite(weights)) or np.any(weights <= 0):
+            raise InputError(f"move_weight: expected finite values > 0, got {weights.tolist()}")
+        self.move_weight = np.broadcast_to(weights, (self.layout.size,)).copy()
+        self.force_response_time = number(
+            force_response_time, "force_response_time", low=0.0, low_open=True, unit="[s]"
+        )
         self.co_contraction_weight = number(co_contraction_weight, "co_contraction_weight", low=0.0)
         gain = number(disturbance_gain, "disturbance_gain", low=0.0, high=1.0, low_open=True)
         self.approach_speed = number(
             approach_speed, "approach_speed", low=0.0, low_open=True, unit="[m/s]"
         )
+        self.stick = flag(stick, "stick")
         stiffness = number(
             wall_stiffness, "wall_stiffness", low=0.0, low_open=True, finite=False, unit="[N/m]"
         )
         self.wall_compliance = 0.0 if np.isinf(stiffness) else 1.0 / stiffness
+        self._pairs = antagonistic_pairs(catheter)
         self.model = PRBPrediction(catheter, integer(n_links, "n_links", 1), self.layout)
         self.qp = HorizonQP(self.horizon, self.layout.size, qp_solver)
         self._disturbance = OutputDisturbance(gain)
         self._wall = WallMotion(integer(wall_window, "wall_window", 3), self.dt)
+        self.accepted_estimates = {EstimateStatus.OK}
+        if flag(accept_poor_fit, "accept_poor_fit"):
+            self.accepted_estimates.add(EstimateStatus.POOR_FIT)
         self._last: np.ndarray | None = None
         self._contact_force = np.zeros(3)
         # Times after the measurement at which each command of the horizon takes effect [s].
@@ -215,7 +247,10 @@ class SteeringMPC:
         u_meas, y_meas = self._check(tensions, shape, insertion, roll, target, estimate)
         assert target is not None  # checked
         u_last = self._last if self._last is not None else self.layout.clip(u_meas)
-        contact, direction, measured_force = self._contact(estimate, target, y_meas)
+        free_length = self.catheter.length + (
+            float(u_meas[self.layout.insertion]) if self.layout.insertion is not None else 0.0
+        )
+        contact, direction, measured_force = self._contact(estimate, target, y_meas, free_length)
         try:
             lin = self.model.linearize(
                 u_last,
@@ -223,6 +258,7 @@ class SteeringMPC:
                 None if contact is None else contact.force,
                 direction,
                 self.wall_compliance,
+                self.stick,
             )
         except (ConvergenceError, ModelError) as error:
             return self._hold(
@@ -290,9 +326,13 @@ class SteeringMPC:
         y = tip_measurement(shape, self.catheter.length + d if self.layout.use_insertion else None)
         return self.layout.stack(tension, d, phi), y
 
-    def _contact(self, estimate, target: TipTarget, tip: np.ndarray):  # noqa: ANN001, ANN202
+    def _contact(self, estimate, target: TipTarget, tip: np.ndarray, free_length: float):  # noqa: ANN001, ANN202
         """The contact to predict with, the regulated direction and the measured force along it."""
-        if estimate is None or estimate.status != EstimateStatus.OK or not estimate.contacts:
+        if (
+            estimate is None
+            or estimate.status not in self.accepted_estimates
+            or not estimate.contacts
+        ):
             self._wall.reset()
             return None, None, None
         contact: Contact = max(estimate.contacts, key=lambda c: c.arc_length)
@@ -308,9 +348,12 @@ class SteeringMPC:
             direction = contact.force / max(float(np.linalg.norm(contact.force)), 1e-12)
             along = float(np.linalg.norm(contact.force))
         # The wall's surface along the direction: the contact point plus the indentation.
-        self._wall.update(
-            float(contact.position @ direction) + along * self.wall_compliance, direction
-        )
+        # The wall's surface along the direction: the contact point plus the indentation. At
+        # the tip the measured tip is the better point (the fit's contact point carries the
+        # model's errors; a constant offset, the radius, does not matter for the motion).
+        at_tip = contact.arc_length >= free_length - _TIP_ZONE * self.catheter.length
+        point = tip if at_tip else contact.position
+        self._wall.update(float(point @ direction) + along * self.wall_compliance, direction)
         return contact, direction, along
 
     def _qp_data(
@@ -331,10 +374,11 @@ class SteeringMPC:
         limit = np.inf
         if lin.contact is not None and measured_force is not None:
             c = lin.contact
-            gradient = -c.gradient / c.compliance
+            gradient = c.normal_gradient
             force0 = measured_force + gradient @ (lin.inputs - u_meas)
-            offsets = self._wall.displacement(self._times) / c.compliance
-            tip_offsets = offsets[:, None] * c.tip_coupling
+            motion = self._wall.displacement(self._times)
+            offsets = motion * c.normal_per_wall
+            tip_offsets = motion[:, None] * (c.tip_coupling @ c.force_per_wall)
             limit = self._force_bound(c.direction, measured_force, self._contact_force)
             if forces is not None:
                 force_targets = forces @ c.direction
@@ -344,6 +388,10 @@ class SteeringMPC:
                         f"force target above the limit {self.force_limit:g} N: held at the limit"
                     )
                     force_targets = np.minimum(force_targets, limit)
+                # Approach the force target along a first-order path from the estimate: the
+                # loop stays stable with the force's response off by a factor of a few.
+                blend = np.exp(-self._times / self.force_response_time)
+                force_targets = force_targets + blend * (measured_force - force_targets)
         elif forces is not None:
             # No contact yet: approach the wall against the force's direction.
             direction = forces[0] / np.linalg.norm(forces[0])
@@ -354,8 +402,11 @@ class SteeringMPC:
                 "no contact estimated: approaching the wall",
             )
         scale = layout.rate * self.dt
+        # Against co-contraction: a cost on the slacker tendon of each antagonistic pair (the
+        # one whose pull only fights the other), so the pair's common mode goes to its bound.
         tension_cost = np.zeros(layout.size)
-        tension_cost[layout.tensions] = self.co_contraction_weight
+        for i, j in self._pairs:
+            tension_cost[j if u_last[i] >= u_last[j] else i] = self.co_contraction_weight
         data = QPData(
             u_bar=lin.inputs,
             u_last=u_last,
@@ -373,7 +424,7 @@ class SteeringMPC:
             force_targets=force_targets,
             force_weight=1.0 / self.force_scale**2,
             force_limit=limit,
-            move_weight=np.full(layout.size, self.move_weight),
+            move_weight=self.move_weight,
             tension_cost=tension_cost,
         )
         return data, status, message

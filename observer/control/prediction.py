@@ -17,8 +17,8 @@ theorem gives the sensitivities from one factorization of the tangent :math:`H`
 Insertion :math:`d` adds material at the introducer's exit: with the loads held, the part
 already out moves rigidly, translated along the base axis and turned by the base curvature
 :math:`\omega_0` over the new length, :math:`\partial p / \partial d = e_z + \omega_0 \times p`
-(exact for a uniform section with tip-anchored tendons; the model's chain keeps its nominal
-length, so larger insertions are a first-order extrapolation that the feedback corrects).
+(exact for a uniform section with tip-anchored tendons). The controller keeps one chain per
+free length on a grid (:class:`PRBPrediction`) and extrapolates to first order between.
 Roll turns the whole shape about the base axis, :math:`\partial p / \partial \phi = e_z
 \times p`.
 
@@ -38,15 +38,16 @@ the tip then moves by :math:`J_u^{tip} \delta u + C_{tc} e\, \delta\lambda`.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from models import Catheter, Configuration, PointLoad, StaticsSolver, tension_jacobian
+from models import Catheter, PointLoad, PRBChain, StaticsSolver, joint_strain, tension_jacobian
+from models.kinematics import chain_kinematics, point_jacobians
 
 from .actuators import ActuatorLayout
 
-__all__ = ["ContactLinearization", "Linearization", "PRBPrediction"]
+__all__ = ["ContactLinearization", "Linearization", "PRBPrediction", "free_length_catheter"]
 
 #: A Newton step moving a joint by more than this is followed by a full solve [rad]: the
 #: real-time iteration is only trusted close to the equilibrium.
@@ -66,17 +67,26 @@ class ContactLinearization:
     Attributes:
         position: Contact point in the base frame [m], (3,).
         direction: Unit direction :math:`e` the force is regulated along, (3,).
-        gradient: :math:`g`: the contact point's free motion along ``e`` per input, (n_u,)
-            [m/N, m/m, m/rad].
-        compliance: :math:`c = e^T C_{cc} e + 1/k` [m/N], > 0.
-        tip_coupling: Tip motion per newton of normal force, :math:`C_{tc} e` [m/N], (3,).
+        force_jacobian: Contact force on the catheter per input, (3, n_u) [N/N, N/m, N/rad].
+        force_per_wall: Contact force per metre of the wall's motion along ``e``, (3,) [N/m].
+        tip_coupling: Tip motion per contact force, :math:`C_{tc}`, (3, 3) [m/N].
     """
 
     position: np.ndarray
     direction: np.ndarray
-    gradient: np.ndarray
-    compliance: float
+    force_jacobian: np.ndarray
+    force_per_wall: np.ndarray
     tip_coupling: np.ndarray
+
+    @property
+    def normal_gradient(self) -> np.ndarray:
+        r"""Normal force :math:`e \cdot f` per input, (n_u,)."""
+        return self.direction @ self.force_jacobian
+
+    @property
+    def normal_per_wall(self) -> float:
+        """Normal force per metre of the wall's motion [N/m]."""
+        return float(self.direction @ self.force_per_wall)
 
 
 @dataclass
@@ -100,29 +110,79 @@ class Linearization:
         if self.contact is None:
             return self.tip_jacobian
         c = self.contact
-        return self.tip_jacobian - np.outer(c.tip_coupling, c.gradient) / c.compliance
+        return self.tip_jacobian + c.tip_coupling @ c.force_jacobian
+
+
+def free_length_catheter(catheter: Catheter, insertion: float) -> Catheter:
+    """The catheter out of the introducer at ``insertion`` [m]: its proximal section longer.
+
+    Tendon anchors and helix starts move distally with the material (as in
+    :class:`models.ContactSimulator`).
+    """
+    if insertion == 0.0:
+        return catheter
+    sections = list(catheter.sections)
+    sections[0] = replace(sections[0], length=sections[0].length + insertion)
+    tendons = tuple(
+        replace(
+            t,
+            anchor=None if t.anchor is None else t.anchor + insertion,
+            helix_start=t.helix_start + insertion if t.helix_pitch else t.helix_start,
+        )
+        for t in catheter.tendons
+    )
+    return replace(
+        catheter, length=catheter.length + insertion, sections=tuple(sections), tendons=tendons
+    )
+
+
+@dataclass
+class _FreeLengthModel:
+    """The chain of one free length, its solver and its warm start."""
+
+    chain: PRBChain
+    solver: StaticsSolver
+    q: np.ndarray | None = None
 
 
 class PRBPrediction:
-    """The PRB chain of the controller and its real-time linearization.
+    """The PRB chains of the controller and their real-time linearization.
+
+    The chain of the free length nearest to the insertion on a grid of ``resolution`` is
+    used (built on first use, links in proportion to its length, kept with its warm start);
+    the rest of the insertion is the first-order extrapolation of the module docstring.
 
     Args:
         catheter: The catheter as the controller knows it (its nominal length: zero insertion).
-        n_links: Links of the controller's chain.
+        n_links: Links of the controller's chain at the nominal length.
         layout: The inputs (:class:`ActuatorLayout`).
+        resolution: Grid of the free lengths that get their own chain [m], > 0.
     """
 
-    def __init__(self, catheter: Catheter, n_links: int, layout: ActuatorLayout) -> None:
+    def __init__(
+        self, catheter: Catheter, n_links: int, layout: ActuatorLayout, resolution: float = 1e-3
+    ) -> None:
         self.catheter = catheter
-        self.chain = catheter.discretize(n_links)
+        self.n_links = n_links
         self.layout = layout
-        self._solver = StaticsSolver(self.chain)
-        self._q: np.ndarray | None = None
+        self.resolution = resolution
+        self._models: dict[int, _FreeLengthModel] = {}
+        self.chain = self._model(0).chain
 
     def reset(self) -> None:
-        """Forget the previous shape (the next call solves from straight)."""
-        self._q = None
-        self._solver.reset()
+        """Forget the previous shapes (the next call solves from straight)."""
+        for model in self._models.values():
+            model.q = None
+            model.solver.reset()
+
+    def _model(self, key: int) -> _FreeLengthModel:
+        model = self._models.get(key)
+        if model is None:
+            catheter = free_length_catheter(self.catheter, key * self.resolution)
+            links = max(2, round(self.n_links * catheter.length / self.catheter.length))
+            chain = catheter.discretize(links)
+            model = self._models[key] = _FreeLengthModel(chain, StaticsSolver(chain))
+        return model
 
     def linearize(
         self,
@@ -131,6 +191,7 @@ class PRBPrediction:
         contact_force: np.ndarray | None = None,
         direction: np.ndarray | None = None,
         wall_compliance: float = 0.0,
+        stick: bool = True,
     ) -> Linearization:
         r"""Linearize at ``inputs`` (with the estimated contact force as a load, if any).
 
@@ -140,79 +201,101 @@ class PRBPrediction:
             contact_force: The estimated contact force on the catheter, base frame [N], (3,).
             direction: Unit direction the force is regulated along, base frame, (3,).
             wall_compliance: :math:`1/k` of the wall [m/N], >= 0.
+            stick: The contact sticks (the point held in all directions, the stiffer and
+                safer prediction); ``False``: it slides freely along the wall.
 
         Raises:
             models.ConvergenceError: If the statics do not converge at these inputs.
+            models.ParameterError: If the insertion leaves no catheter out of the introducer.
         """
-        layout, chain = self.layout, self.chain
+        layout = self.layout
         tensions, insertion, roll = layout.split(inputs, 0.0, 0.0)
+        key = round(insertion / self.resolution) if layout.use_insertion else 0
+        model = self._model(key)
+        chain = model.chain
+        rest = insertion - key * self.resolution  # extrapolated to first order
         rotation = rotation_z(roll)
-        length = self.catheter.length
+        length = chain.catheter.length
         loads = []
         if contact_arc_length is not None and contact_force is not None:
-            s = float(np.clip(contact_arc_length - insertion, 0.0, length))
+            s = float(np.clip(contact_arc_length - rest, 0.0, length))
             loads.append(PointLoad(s, force=rotation.T @ contact_force))
-        q, solve = self._equilibrium(tensions, loads)
-        configuration = Configuration(chain, q)
-        s_points = [length] if not loads else [length, loads[0].arc_length]
-        points = configuration.positions(s_points)  # model frame
-        jacobians = configuration.position_jacobians(s_points)  # (k, 3, nv)
-        dq_dt = -solve(tension_jacobian(chain, q))  # (nv, n_t)
-        # Base curvature in the base frame: the rigid turn of the shape per metre inserted.
-        omega = configuration.rotations([0.0])[0] @ configuration.curvatures([0.0])[0]
+        q, solve, dq_dt = self._equilibrium(model, tensions, loads)
+        # One kinematics pass serves the points, their Jacobians and the base's turn.
+        joint_jacobian, frames = chain_kinematics(chain, q)
+        s_points = np.array([length] if not loads else [length, loads[0].arc_length])
+        points, link = frames.points(chain, s_points)  # model frame
+        jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
+        # Base curvature in the base frame (the first joint's strain over its segment): the
+        # rigid turn of the shape per metre inserted.
+        strain = joint_strain(q[: chain.dof_per_joint].reshape(1, -1), order=0)[0][0]
+        omega = frames.rotations[0] @ (strain / chain.segment_lengths[0])
         e_z = np.array([0.0, 0.0, 1.0])
+        # Points after the extrapolation by the rest of the insertion (model frame).
+        moved = points + rest * (e_z + np.cross(omega, points))
 
         def response(index: int) -> np.ndarray:
             """(3, n_u) free response of point ``index`` in the base frame."""
-            p = points[index]
             columns = [rotation @ (jacobians[index] @ dq_dt)]
             if layout.use_insertion:
-                columns.append((rotation @ (e_z + np.cross(omega, p)))[:, None])
+                columns.append((rotation @ (e_z + np.cross(omega, points[index])))[:, None])
             if layout.use_roll:
-                columns.append(np.cross(e_z, rotation @ p)[:, None])
+                columns.append(np.cross(e_z, rotation @ moved[index])[:, None])
             return np.hstack(columns)
 
-        tip_model = points[0]
-        tip = rotation @ tip_model
+        tip = rotation @ moved[0]
         tip_jacobian = response(0)
         contact = None
         if loads:
             e = np.asarray(direction if direction is not None else contact_force, dtype=float)
             e = e / np.linalg.norm(e)
-            e_model = rotation.T @ e
-            compliance_rhs = jacobians[1].T @ e_model  # (nv,)
-            dq_df = solve(compliance_rhs)
-            c = float(e_model @ (jacobians[1] @ dq_df)) + wall_compliance
-            contact = ContactLinearization(
-                position=rotation @ points[1],
-                direction=e,
-                gradient=response(1).T @ e,
-                compliance=max(c, 1e-12),
-                tip_coupling=rotation @ (jacobians[0] @ dq_df),
+            contact = self._contact(
+                e, rotation, jacobians, solve, response(1), moved[1], wall_compliance, stick
             )
-        if layout.use_insertion:
-            # First-order extrapolation of the shape from the nominal length to ``insertion``.
-            tip = tip + insertion * tip_jacobian[:, layout.insertion]
-            if contact is not None:
-                p_c = rotation @ points[1]
-                contact.position = p_c + insertion * (rotation @ (e_z + np.cross(omega, points[1])))
         return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact)
 
+    @staticmethod
+    def _contact(e, rotation, jacobians, solve, free, position, wall_compliance, stick):  # noqa: ANN001, ANN205, PLR0913
+        """The contact's force response (:class:`ContactLinearization`)."""
+        J_c = rotation @ jacobians[1]  # (3, nv) base frame
+        J_t = rotation @ jacobians[0]
+        X = solve(J_c.T)  # dq/df, (nv, 3)
+        C_cc, C_tc = J_c @ X, J_t @ X
+        C = C_cc + wall_compliance * np.outer(e, e)
+        if stick:
+            K = np.linalg.inv(C)  # the contact point held: f = K (e dw - J_u du)
+        else:
+            K = np.outer(e, e) / max(float(e @ C @ e), 1e-12)  # along e only
+        return ContactLinearization(
+            position=rotation @ position,
+            direction=e,
+            force_jacobian=-K @ free,
+            force_per_wall=K @ e,
+            tip_coupling=C_tc,
+        )
+
     def _equilibrium(
-        self, tensions: np.ndarray, loads: list
-    ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
-        """Joint angles at the inputs and a solve with the tangent's factorization there."""
-        solver = self._solver
+        self, model: _FreeLengthModel, tensions: np.ndarray, loads: list
+    ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray], np.ndarray]:
+        """Joint angles at the inputs, a solve with the tangent there, and :math:`dq/dT`.
+
+        Real-time iteration: one Newton step from the previous angles, the tangent's
+        factorization serving the step and the sensitivities; a full warm-started solve when
+        the step is too large to trust.
+        """
+        solver, chain = model.solver, model.chain
         problem = solver.problem(tensions, loads)
-        if self._q is not None:
-            evaluation = solver.evaluate(self._q, problem, tangent=True)
+        if model.q is not None:
+            evaluation = solver.evaluate(model.q, problem, tangent=True)
             assert evaluation.tangent is not None  # asked for
             factor = evaluation.tangent.factor()
-            step = -factor.solve(evaluation.residual)
-            largest = float(np.max(np.abs(step)))
-            if largest <= _RTI_STEP:
-                self._q = self._q + step
-                return self._q, factor.solve
-        equilibrium = solver.solve(tensions, loads, q0=self._q)
-        self._q = np.array(equilibrium.q)
-        return self._q, equilibrium.solve_tangent
+            rhs = np.column_stack([evaluation.residual, tension_jacobian(chain, model.q)])
+            solved = factor.solve(rhs)
+            step = -solved[:, 0]
+            if float(np.max(np.abs(step))) <= _RTI_STEP:
+                model.q = model.q + step
+                return model.q, factor.solve, -solved[:, 1:]
+        equilibrium = solver.solve(tensions, loads, q0=model.q)
+        model.q = np.array(equilibrium.q)
+        dq_dt = -equilibrium.solve_tangent(tension_jacobian(chain, model.q))
+        return model.q, equilibrium.solve_tangent, dq_dt

@@ -25,24 +25,12 @@ from models import Catheter, ConvergenceError, ModelError
 from .._checks import integer, number
 from ..estimate import ContactEstimate
 from ..measurement import ShapeMeasurement
-from .actuators import ActuatorLayout
+from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
 from .mpc import SteeringMPC
 from .target import TipTarget
 
-__all__ = ["ResolvedRateController", "antagonistic_pairs"]
-
-
-def antagonistic_pairs(catheter: Catheter) -> list[tuple[int, int]]:
-    """Tendons at opposite angles with the same offset: their common tension bends nothing."""
-    pairs = []
-    tendons = catheter.tendons
-    for i in range(len(tendons)):
-        for j in range(i + 1, len(tendons)):
-            turn = np.angle(np.exp(1j * (tendons[i].angle - tendons[j].angle)))
-            if abs(abs(turn) - np.pi) < 1e-9 and np.isclose(tendons[i].offset, tendons[j].offset):
-                pairs.append((i, j))
-    return pairs
+__all__ = ["ResolvedRateController"]
 
 
 class ResolvedRateController:
@@ -122,7 +110,10 @@ class ResolvedRateController:
         u_meas, y = mpc._check(tensions, shape, insertion, roll, target, estimate)  # noqa: SLF001
         assert target is not None
         u_last = mpc._last if mpc._last is not None else layout.clip(u_meas)  # noqa: SLF001
-        contact, direction, measured = mpc._contact(estimate, target, y)  # noqa: SLF001
+        free_length = mpc.catheter.length + (
+            float(u_meas[layout.insertion]) if layout.insertion is not None else 0.0
+        )
+        contact, direction, measured = mpc._contact(estimate, target, y, free_length)  # noqa: SLF001
         try:
             lin = mpc.model.linearize(
                 u_last,
@@ -130,6 +121,7 @@ class ResolvedRateController:
                 None if contact is None else contact.force,
                 direction,
                 mpc.wall_compliance,
+                mpc.stick,
             )
         except (ConvergenceError, ModelError) as error:
             return mpc._hold(
@@ -141,10 +133,8 @@ class ResolvedRateController:
         if lin.contact is not None and forces is not None and measured is not None:
             c = lin.contact
             wanted = min(float(forces[0] @ c.direction), mpc.force_limit)
-            g = c.gradient
-            move = (
-                -g * c.compliance * self.force_gain * (wanted - measured) / max(float(g @ g), 1e-18)
-            )
+            g = c.normal_gradient
+            move = g * self.force_gain * (wanted - measured) / max(float(g @ g), 1e-18)
         else:
             J = lin.contact_tip_jacobian()
             positions = target.positions(self.horizon)

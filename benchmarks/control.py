@@ -1,0 +1,228 @@
+"""Steering in closed loop: tip tracking, force regulation, constraints, speed; MPC vs baselines.
+
+Every run is a closed loop against a plant that differs from the controller's model (4x the
+links, bending stiffness +20 %, tendon channel friction the controller does not know, 1 %
+tension noise on the actuators and the readings, 0.1 mm / 0.05 1/m sensor noise, one step of
+delay; :mod:`observer.control.setups`). Figures are counted after the settle time (1 s for
+tracking, 0.5 s for force regulation; the step from free space counts from the start). Each
+controller is checked at every step: tensions, insertion within their bounds and rates, the
+plant's true contact force below the limit. The speed table times one controller step
+(linearization + QP) with ``time.thread_time`` (CPU time of this thread, so a loaded machine
+does not inflate it), median and 99th percentile, per QP backend. Run on one core::
+
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/control.py
+
+``--quick`` runs shortened versions (a smoke test, not the figures).
+
+Baselines: the resolved-rate (Jacobian) controller with the same model and feedback is
+always run. Another baseline (e.g. the seed-003 Gaussian-mixture kinematics with a PI loop)
+is added as a row by registering a factory in :data:`BASELINES`: ``name -> callable(setup)
+returning a controller`` with ``step(tensions, shape, insertion, roll, target, estimate)``
+and ``horizon`` like :class:`observer.SteeringMPC`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# The package, not this folder's observer.py benchmark, when run as a script.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from observer.control import setups  # noqa: E402
+from observer.control.loop import LoopResult  # noqa: E402
+
+#: Extra baseline controllers: name -> factory(setup) -> controller (see the docstring).
+BASELINES: dict[str, Callable] = {}
+
+
+class Timed:
+    """A controller whose steps are timed in CPU time of this thread."""
+
+    def __init__(self, controller) -> None:  # noqa: ANN001
+        self.controller = controller
+        self.horizon = controller.horizon
+        self.times: list[float] = []
+
+    def step(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        """The controller's step, timed."""
+        start = time.thread_time()
+        command = self.controller.step(*args, **kwargs)
+        self.times.append(time.thread_time() - start)
+        return command
+
+
+def constraints_hold(setup: setups.ClosedLoopSetup, result: LoopResult) -> tuple[bool, str]:
+    """Bounds and rates of every command, and the plant's force below the limit."""
+    layout = setups_layout(setup)
+    n_t = layout.n_tendons
+    columns = [result.commands[:, :n_t]]
+    if layout.use_insertion:
+        columns.append(result.commands[:, n_t : n_t + 1])
+    u = np.hstack(columns)
+    lower, upper = layout.lower[: u.shape[1]], layout.upper[: u.shape[1]]
+    rate = layout.rate[: u.shape[1]] * setup.dt
+    problems = []
+    if np.any(u < lower - 1e-9) or np.any(u > upper + 1e-9):
+        problems.append("bounds")
+    if np.any(np.abs(np.diff(u, axis=0)) > rate * (1 + 1e-6) + 1e-12):
+        problems.append("rates")
+    limit = getattr(setup.controller, "force_limit", np.inf)
+    if np.any(result.max_contact_forces > limit):
+        problems.append(f"force {result.max_contact_forces.max():.3f} N")
+    return not problems, ", ".join(problems) or "all hold"
+
+
+def setups_layout(setup: setups.ClosedLoopSetup):  # noqa: ANN201
+    controller = setup.controller
+    return controller.layout
+
+
+def run(setup: setups.ClosedLoopSetup, rng_seed: int = 0) -> tuple[LoopResult, list[float]]:
+    """Run one setup with a timed controller."""
+    timed = Timed(setup.controller)
+    original = setup.controller
+    setup.controller = timed  # type: ignore[assignment]  # duck-typed controller
+    try:
+        result = setup.run(np.random.default_rng(rng_seed))
+    finally:
+        setup.controller = original
+    return result, timed.times
+
+
+def co_contraction(result: LoopResult, n_t: int) -> float:
+    """Largest tension of the slacker tendon of the antagonistic pairs (0/1, 2/3) [N]."""
+    T = result.commands[:, :n_t]
+    pairs = [(0, 1), (2, 3)][: n_t // 2]
+    return max(float(np.max(np.minimum(T[:, i], T[:, j]))) for i, j in pairs)
+
+
+def tracking_table(quick: bool) -> None:
+    print("\nFree-space tip tracking: Back et al.'s catheter, 10 mm path in 10 s at 100 Hz")
+    print("(seed 003, Yu et al.: 1.379 mm RMSE on hardware); figures after the first second")
+    header = (
+        f"{'path':>6} | {'controller':>10} | {'RMSE [mm]':>9} {'max [mm]':>8} | "
+        f"{'co-contr. [N]':>13} | {'step med/p99 [ms]':>17} | {'constraints':>12}"
+    )
+    print(header)
+    print("-" * len(header))
+    duration = 2.0 if quick else 10.0
+    for shape in ("square", "circle"):
+        for kind in (*setups.CONTROLLERS, *BASELINES):
+            setup = setups.tip_tracking(
+                shape, kind if kind in setups.CONTROLLERS else "mpc", duration=duration
+            )
+            if kind in BASELINES:
+                setup.controller = BASELINES[kind](setup)
+            result, times = run(setup)
+            errors = result.tip_errors()[result.times >= 1.0]
+            ok, why = constraints_hold(setup, result)
+            print(
+                f"{shape:>6} | {kind:>10} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} "
+                f"{1e3 * errors.max():8.3f} | {co_contraction(result, 4):13.2e} | "
+                f"{1e3 * np.median(times):7.2f} {1e3 * np.percentile(times, 99):9.2f} | "
+                f"{why:>12}"
+            )
+
+
+def force_cases(quick: bool) -> list[tuple[str, dict]]:
+    duration = 1.5 if quick else 3.0
+    return [
+        ("rigid wall", dict(duration=duration)),
+        (
+            "300 N/m, assumed 150",
+            dict(duration=duration, wall_stiffness=300.0, assumed_stiffness=150.0),
+        ),
+        (
+            "300 N/m, assumed 600",
+            dict(duration=duration, wall_stiffness=300.0, assumed_stiffness=600.0),
+        ),
+        ("step: 1 mm away", dict(duration=1.0 if quick else 1.5, amplitude=0.0, approach_gap=1e-3)),
+    ]
+
+
+def force_table(quick: bool) -> None:
+    print("\nForce regulation: Yaftian's catheter, hold 0.2 N on a wall moving 5 mm at 1 Hz")
+    print("(Kesner & Howe: 0.11 N RMS on hardware); force from the contact observer only,")
+    print("errors against the plant's true force along the wall normal; limit 0.4 N")
+    header = (
+        f"{'case':>21} | {'controller':>10} | {'RMSE [N]':>8} {'max [N]':>7} {'min [N]':>7} | "
+        f"{'est. err [N]':>12} | {'step med [ms]':>13} | {'constraints':>12}"
+    )
+    print(header)
+    print("-" * len(header))
+    for name, options in force_cases(quick):
+        for kind in (*setups.CONTROLLERS, *BASELINES):
+            setup = setups.force_regulation(
+                kind if kind in setups.CONTROLLERS else "mpc", **options
+            )
+            if kind in BASELINES:
+                setup.controller = BASELINES[kind](setup)
+            result, times = run(setup)
+            counted = result.times >= setup.settle_time
+            normal = setup.normal
+            true = result.true_forces @ normal
+            errors = (true - 0.2)[counted]
+            estimated = result.estimated_forces @ normal
+            estimate_error = np.nanmean(np.abs(estimated - true)[counted])
+            ok, why = constraints_hold(setup, result)
+            print(
+                f"{name:>21} | {kind:>10} | {np.sqrt(np.mean(errors**2)):8.4f} "
+                f"{true[counted].max():7.3f} {true[counted].min():7.3f} | {estimate_error:12.4f} | "
+                f"{1e3 * np.median(times):13.2f} | {why:>12}"
+            )
+
+
+def speed_table(quick: bool) -> None:
+    import qpsolvers
+
+    print("\nController step (linearization + QP), horizon 10, 50 links, square tracking;")
+    print("CPU time of the thread (the machine may be loaded), over the run's steps")
+    header = (
+        f"{'backend':>8} | {'step med [ms]':>13} {'p99 [ms]':>8} | "
+        f"{'QP med [ms]':>11} {'p99 [ms]':>8}"
+    )
+    print(header)
+    print("-" * len(header))
+    for backend in ("osqp", "daqp", "proxqp", "quadprog", "clarabel", "piqp"):
+        if backend not in qpsolvers.available_solvers:
+            continue
+        setup = setups.tip_tracking("square", duration=0.5 if quick else 2.0, qp_solver=backend)
+        result, times = run(setup)
+        qp = result.qp_times  # wall time of the backend call
+        step_ms = 1e3 * np.array([np.median(times), np.percentile(times, 99)])
+        qp_ms = 1e3 * np.array([np.median(qp), np.percentile(qp, 99)])
+        print(
+            f"{backend:>8} | {step_ms[0]:13.3f} {step_ms[1]:8.3f} | "
+            f"{qp_ms[0]:11.3f} {qp_ms[1]:8.3f}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
+    parser.add_argument(
+        "--only", choices=("tracking", "force", "speed"), help="one table of the three"
+    )
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    if args.only in (None, "speed"):
+        speed_table(args.quick)
+    if args.only in (None, "tracking"):
+        tracking_table(args.quick)
+    if args.only in (None, "force"):
+        force_table(args.quick)
+    print(f"\ntotal {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,293 @@
+"""Ready closed-loop set-ups of the steering benchmarks, examples and demo.
+
+Each function builds a :class:`ClosedLoopSetup`: a plant that differs from the controller's
+model (:class:`PlantDifferences`: 4x the links, stiffness +20 %, tendon channel friction the
+controller does not know, 1 % tension noise, sensor noise, one step of delay), the controller
+(the MPC or the resolved-rate baseline, with the same model and feedback), the observer when
+contact forces are fed back, and the reference.
+
+- :func:`tip_tracking`: Back et al.'s four-tendon catheter traces a 10 mm square or circle in
+  10 s at 100 Hz, in the plane 3 mm below the straight tip (tensions and insertion).
+- :func:`force_regulation`: Yaftian's catheter, its tip on a wall that moves 5 mm at 1 Hz
+  along its normal (:func:`models.scenarios.moving_wall`, the wall tilted 60 degrees so that
+  it faces the deflected tip), holds 0.2 N by advancing and retracting (insertion) with the
+  tendons, the force fed back from the contact observer only (no force sensor). The wall is
+  frictionless by default (a wet endocardium; with friction the axial part of the tip force,
+  hence the force along the normal, is much less observable from the shape: see
+  ``docs/control.md``), rigid or compliant with a stiffness the controller gets wrong.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import ContactSimulator, Environment, Plane, Tissue, presets, scenarios
+
+from ..contact_observer import ContactObserver
+from ..surface import Surface
+from .loop import (
+    FreeLengthObservers,
+    LoopResult,
+    PlantDifferences,
+    Reference,
+    calibrate_stiffness,
+    controller_catheter,
+    plant_catheter,
+    run_closed_loop,
+)
+from .mpc import SteeringMPC
+from .resolved_rate import ResolvedRateController
+
+__all__ = ["CONTROLLERS", "ClosedLoopSetup", "force_regulation", "tip_tracking"]
+
+#: Controllers the set-ups can build: ours and the baseline.
+CONTROLLERS = ("mpc", "jacobian")
+
+
+@dataclass
+class ClosedLoopSetup:
+    """A closed loop ready to run (see :func:`observer.control.loop.run_closed_loop`).
+
+    Attributes:
+        name: Short name.
+        description: One sentence.
+        simulator: The plant.
+        controller: The controller.
+        reference: The target over time.
+        steps: Steps to run.
+        dt: Step [s].
+        differences: The plant's differences and the loop's imperfections.
+        observer: The contact observer, or ``None`` (free space: the tip is fed back).
+        move_obstacles: Moves the walls at a time, or ``None``.
+        initial_tensions: Tensions before the first command [N].
+        settle_time: Time after which the figures are counted [s].
+        normal: Direction the force is regulated along (force set-ups), or ``None``.
+    """
+
+    name: str
+    description: str
+    simulator: ContactSimulator
+    controller: SteeringMPC | ResolvedRateController
+    reference: Reference
+    steps: int
+    dt: float
+    differences: PlantDifferences
+    observer: FreeLengthObservers | ContactObserver | None = None
+    move_obstacles: Callable[[float], None] | None = None
+    initial_tensions: np.ndarray | None = None
+    settle_time: float = 1.0
+    normal: np.ndarray | None = None
+
+    def run(self, rng: np.random.Generator | None = None, keep_states: bool = False) -> LoopResult:
+        """Run the loop (seeded noise) and return its record."""
+        return run_closed_loop(
+            self.simulator,
+            self.controller,
+            self.reference,
+            self.steps,
+            dt=self.dt,
+            differences=self.differences,
+            observer=self.observer,
+            rng=rng or np.random.default_rng(0),
+            move_obstacles=self.move_obstacles,
+            initial_tensions=self.initial_tensions,
+            keep_states=keep_states,
+        )
+
+
+def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
+    if kind == "mpc":
+        return SteeringMPC(catheter, **settings)
+    if kind == "jacobian":
+        dropped = ("qp_solver", "move_weight", "wall_window", "force_response_time")
+        return ResolvedRateController(
+            catheter, **{k: v for k, v in settings.items() if k not in dropped}
+        )
+    raise ValueError(f"controller: expected one of {CONTROLLERS}, got {kind!r}")
+
+
+def _path(shape: str, side: float, period: float, height: float) -> Callable[[float], np.ndarray]:
+    half = 0.5 * side
+    if shape == "circle":
+        return lambda t: np.array(
+            [half * np.cos(2 * np.pi * t / period), half * np.sin(2 * np.pi * t / period), height]
+        )
+    if shape != "square":
+        raise ValueError(f"shape: expected 'square' or 'circle', got {shape!r}")
+    corners = half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]], dtype=float)
+
+    def square(t: float) -> np.ndarray:
+        phase = (t % period) / period * 4.0
+        k = min(int(phase), 3)
+        xy = corners[k] + (phase - k) * (corners[k + 1] - corners[k])
+        return np.array([xy[0], xy[1], height])
+
+    return square
+
+
+def tip_tracking(
+    shape: str = "square",
+    controller: str = "mpc",
+    *,
+    duration: float = 10.0,
+    side: float = 10e-3,
+    differences: PlantDifferences | None = None,
+    n_links: int = 50,
+    qp_solver: str = "daqp",
+) -> ClosedLoopSetup:
+    """Free-space tracking of a square or a circle of ``side`` [m] in ``duration`` [s].
+
+    Back et al.'s catheter (four tendons, 56 mm); the path lies in the plane 3 mm below the
+    straight tip, centred on the axis, so that tensions bend the tip across it and insertion
+    keeps it in the plane; one lap per 10 s, from the corner (-5, -5) mm.
+    """
+    differences = differences or PlantDifferences()
+    nominal = presets.back2016()
+    bounds = (-5e-3, 5e-3)  # [m] insertion
+    simulator = ContactSimulator(
+        plant_catheter(nominal, differences),
+        Environment([]),
+        n_links * differences.links_factor,
+        insertion_range=bounds,
+    )
+    settings = dict(
+        n_links=n_links,
+        horizon=10,
+        dt=0.01,
+        tension_bounds=(0.0, 5.0),
+        tension_rate=20.0,
+        insertion_bounds=bounds,
+        insertion_rate=0.01,
+        delay=differences.delay,
+        qp_solver=qp_solver,
+    )
+    path = _path(shape, side, 10.0, nominal.length - 3e-3)
+    return ClosedLoopSetup(
+        name=f"{shape} tracking",
+        description=f"a {1e3 * side:g} mm {shape} in free space, 10 s per lap at 100 Hz",
+        simulator=simulator,
+        controller=_controller(controller, controller_catheter(nominal), settings),
+        reference=Reference(position=path),
+        steps=round(duration / 0.01),
+        dt=0.01,
+        differences=differences,
+    )
+
+
+def force_regulation(
+    controller: str = "mpc",
+    *,
+    duration: float = 3.0,
+    force: float = 0.2,
+    amplitude: float = 5e-3,
+    wall_stiffness: float | None = None,
+    assumed_stiffness: float | None = None,
+    friction_coefficient: float = 0.0,
+    approach_gap: float = 0.0,
+    calibrate: bool = True,
+    differences: PlantDifferences | None = None,
+    n_links: int = 50,
+    qp_solver: str = "daqp",
+    seed: int = 5,
+) -> ClosedLoopSetup:
+    """The tip holds ``force`` [N] on a wall moving ``amplitude`` [m] at 1 Hz along its normal.
+
+    Args:
+        controller: ``"mpc"`` or ``"jacobian"``.
+        duration: Duration [s].
+        force: Target normal force [N].
+        amplitude: Amplitude of the wall's motion [m] (its stroke is twice that, see
+            :class:`models.scenarios.ObstacleMotion`); 0 for a still wall.
+        wall_stiffness: Stiffness of the plant's wall [N/m] (a linear tissue), ``None``: rigid.
+        assumed_stiffness: The stiffness the controller assumes [N/m] (``None``: the true one).
+        friction_coefficient: Friction of the wall [-].
+        approach_gap: Distance of the wall from the tip at the start [m] (0: touching): the
+            step from free space to contact.
+        calibrate: Give the controller and the observer the stiffness fitted on bench trials
+            of the plant (:func:`calibrate_stiffness`); ``False``: the nominal one.
+        differences: The plant's differences.
+        n_links: Links of the controller's and the observer's chains.
+        qp_solver: The MPC's backend.
+        seed: Seed of the calibration trials' noise.
+    """
+    differences = differences or PlantDifferences()
+    nominal = presets.yaftian()
+    plant = plant_catheter(nominal, differences)
+    scenario = scenarios.moving_wall(
+        plant,
+        tilt=np.deg2rad(60.0),
+        amplitude=amplitude,
+        friction_coefficient=friction_coefficient,
+        preload=0.3e-3,
+        tension=1.0,
+    )
+    rigid = scenario.environment.obstacles[0]
+    assert isinstance(rigid, Plane)  # the scenario's wall
+    normal = np.array(rigid.normal)
+    origin = rigid.point - approach_gap * normal
+    tissue = None if wall_stiffness is None else Tissue.linear(wall_stiffness)
+    wall = Plane(origin, normal, friction_coefficient=friction_coefficient, tissue=tissue)
+    motion = scenario.motions[0]
+
+    def move(t: float) -> None:
+        wall.set_pose(origin + motion.displacement(t))
+
+    insertion = (-0.02, 0.01)  # [m]
+    simulator = ContactSimulator(
+        plant, Environment([wall]), n_links * differences.links_factor, insertion_range=insertion
+    )
+    told = controller_catheter(nominal)
+    if calibrate:
+        told = calibrate_stiffness(plant, told, np.random.default_rng(seed))
+    assumed = assumed_stiffness if assumed_stiffness is not None else wall_stiffness
+    settings = dict(
+        n_links=n_links,
+        horizon=10,
+        dt=0.01,
+        tension_bounds=(0.0, 1.5),  # [N] Yaftian's motor range
+        tension_rate=20.0,
+        insertion_bounds=insertion,
+        insertion_rate=0.08,  # [m/s]: the wall moves at up to 31 mm/s
+        delay=differences.delay,
+        force_limit=0.4,
+        qp_solver=qp_solver,
+        wall_window=16,
+        wall_stiffness=np.inf if assumed is None else assumed,
+    )
+    surface = Surface(
+        origin, normal, friction_coefficient=friction_coefficient, capture_distance=0.05
+    )
+    observers = FreeLengthObservers(
+        lambda c: ContactObserver(
+            c,
+            n_links=n_links,
+            max_contacts=1,
+            friction_coefficient=friction_coefficient,
+            surfaces=[surface],
+        ),
+        told,
+    )
+    stiff = "rigid" if wall_stiffness is None else f"{wall_stiffness:g} N/m"
+    if assumed is not None and wall_stiffness is not None and assumed != wall_stiffness:
+        stiff += f" (assumed {assumed:g})"
+    return ClosedLoopSetup(
+        name="force step" if approach_gap > 0 else "force regulation",
+        description=(
+            f"hold {force:g} N on a {stiff} wall moving {1e3 * amplitude:g} mm at 1 Hz"
+            + (f", from {1e3 * approach_gap:g} mm away" if approach_gap > 0 else "")
+        ),
+        simulator=simulator,
+        controller=_controller(controller, told, settings),
+        reference=Reference(force=lambda t: force * normal),
+        steps=round(duration / 0.01),
+        dt=0.01,
+        differences=differences,
+        observer=observers,
+        move_obstacles=move,
+        initial_tensions=np.array([1.0, 0.0]),
+        settle_time=0.5 if approach_gap == 0 else 0.0,
+        normal=normal,
+    )
