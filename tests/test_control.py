@@ -230,3 +230,98 @@ def test_out_of_reach_target_gives_status_and_safe_command(catheter):
     assert result.statuses[-1] == ControlStatus.OUT_OF_REACH, result.statuses[-5:]
     _check_constraints(mpc, result)
     assert result.commands[-1, 0] == pytest.approx(0.2)  # the closest it can get
+
+
+# ------------------------------------------------------------------------------ force
+def _contact_estimate(position, force, arc_length):
+    from observer import Contact, ContactEstimate, EstimateStatus
+
+    contact = Contact(arc_length, np.asarray(position), np.asarray(force), 1e-6 * np.eye(3), 1e-4)
+    return ContactEstimate(EstimateStatus.OK, [contact], np.zeros(3), np.zeros(2), 0.0, 10, 1, 0.0)
+
+
+def test_force_beyond_the_limit_gives_status_and_safe_prediction():
+    from models import presets as p
+
+    catheter = controller_catheter(p.yaftian())
+    mpc = SteeringMPC(
+        catheter,
+        n_links=20,
+        horizon=10,
+        tension_bounds=(0.0, 1.5),
+        insertion_bounds=(-0.01, 0.01),
+        insertion_rate=0.08,
+        force_limit=0.4,
+        qp_solver="daqp",
+    )
+    normal = np.array([-0.5, 0.0, -np.sqrt(3) / 2])
+    eq = StaticsSolver(catheter.discretize(20)).solve([1.0, 0.0])
+    tip = eq.tip_position
+    shape = ShapeMeasurement(
+        arc_lengths=[0.02, 0.04], positions=[eq.positions([0.02])[0], tip], position_std=1e-4
+    )
+    estimate = _contact_estimate(tip, 0.1 * normal, catheter.length)
+    for _ in range(5):
+        command = mpc.step(
+            [1.0, 0.0], shape, target=TipTarget(force=0.8 * normal), estimate=estimate
+        )
+        assert command.status == ControlStatus.FORCE_LIMITED, command.message
+        predicted = command.predicted_contact_forces @ normal
+        assert np.all(predicted <= 0.4 + 1e-6), predicted  # never planned above the limit
+        assert predicted[-1] > 0.3  # but as close to the target as it may go
+
+
+def test_a_force_target_without_contact_approaches():
+    from models import presets as p
+
+    catheter = controller_catheter(p.yaftian())
+    mpc = SteeringMPC(catheter, n_links=20, insertion_bounds=(-0.01, 0.01), qp_solver="daqp")
+    tip = [0.0, 0.0, 0.04]
+    normal = np.array([0.0, 0.0, -1.0])  # a wall ahead of the straight tip
+    command = mpc.step([0.0, 0.0], _shape_at(tip), target=TipTarget(force=0.2 * normal))
+    assert command.status == ControlStatus.APPROACHING
+    assert command.insertion > 0.0  # advances toward the wall, at most the approach speed
+    assert command.insertion <= mpc.approach_speed * mpc.dt * (mpc.horizon + 1)
+
+
+def _shape_at(tip):
+    return ShapeMeasurement(
+        arc_lengths=[0.02, 0.04], positions=[[0, 0, 0.02], tip], position_std=1e-4
+    )
+
+
+def test_force_regulation_short_run_keeps_every_constraint():
+    """A short closed loop on the moving wall (coarser plant for speed): limits hold."""
+    from observer.control import setups
+
+    setup = setups.force_regulation(
+        duration=0.6, differences=PlantDifferences(links_factor=1), n_links=20
+    )
+    result = setup.run()
+    assert np.all(result.max_contact_forces <= 0.4), result.max_contact_forces.max()
+    _check_constraints(setup.controller, result)
+    true = result.true_forces @ setup.normal
+    assert np.all(true[10:] > 0.05), "the tip stays on the wall"
+
+
+@pytest.mark.slow
+def test_square_tracking_meets_the_issue():
+    """10 mm square in 10 s at 100 Hz, plant 4x links, +20 % stiffness: RMSE <= 0.3 mm."""
+    from observer.control import setups
+
+    result = setups.tip_tracking("square").run()
+    errors = result.tip_errors()[result.times >= 1.0]
+    assert np.sqrt(np.mean(errors**2)) <= 0.3e-3 and errors.max() <= 1e-3
+
+
+@pytest.mark.slow
+def test_force_regulation_meets_the_issue():
+    """0.2 N on the wall moving 5 mm at 1 Hz: RMSE <= 0.02 N, never above 0.4 N."""
+    from observer.control import setups
+
+    setup = setups.force_regulation(duration=3.0)
+    result = setup.run()
+    true = result.true_forces @ setup.normal
+    counted = result.times >= setup.settle_time
+    assert np.sqrt(np.mean((true[counted] - 0.2) ** 2)) <= 0.02
+    assert result.max_contact_forces.max() <= 0.4

@@ -233,7 +233,7 @@ def force_regulation(
     motion = scenario.motions[0]
 
     def move(t: float) -> None:
-        wall.set_pose(origin + motion.displacement(t))
+        wall.set_pose(motion.displacement(t))  # from where it was built
 
     insertion = (-0.02, 0.01)  # [m]
     simulator = ContactSimulator(
