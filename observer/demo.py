@@ -7,7 +7,9 @@ tensions (1 %), and the contact observer estimates where the contact is and its 
 location unknown. Then the contact simulation presses the tip on a rigid wall by a tension
 ramp (``models.ContactSimulator``: the wall's force is found, not given), simulated sensors read
 the simulated shape, and the observer estimates the wall's force from them, against the
-simulated truth. Writes the chain's URDF. ``--meshcat`` opens the live viewer (needs the
+simulated truth. Finally the steering MPC holds 0.2 N on a wall that moves 5 mm at 1 Hz, fed
+back by the observer's estimate only (no force sensor), against a plant that differs from its
+model. Writes the chain's URDF. ``--meshcat`` opens the live viewer (needs the
 ``viz`` extra).
 
 Run ``catheter-demo --help`` for the options.
@@ -28,7 +30,7 @@ from .contact_observer import ContactObserver
 from .exceptions import MissingDependencyError
 from .measurement import ShapeMeasurement
 
-__all__ = ["main", "statics_sweep", "wall_sweep"]
+__all__ = ["force_regulation_run", "main", "statics_sweep", "wall_sweep"]
 
 
 def statics_sweep(
@@ -141,6 +143,52 @@ def wall_sweep(n_links: int = 50, wall_distance: float = 3e-3) -> list[dict[str,
     return rows
 
 
+def force_regulation_run(n_links: int = 50, duration: float = 1.0) -> list[dict[str, float]]:
+    """The steering MPC holding 0.2 N on the moving wall (:mod:`observer.control.setups`).
+
+    Args:
+        n_links: Links of the controller's and the observer's chains (the plant has 4x).
+        duration: Simulated time [s].
+
+    Returns:
+        One row per 0.1 s: the true and estimated force along the wall normal [N], the
+        insertion [mm], the status and the controller's step time [ms].
+    """
+    from .control import setups
+
+    setup = setups.force_regulation(duration=duration, n_links=n_links)
+    result = setup.run()
+    normal = setup.normal
+    true, estimated = result.true_forces @ normal, result.estimated_forces @ normal
+    return [
+        {
+            "time": float(result.times[k]),
+            "true": float(true[k]),
+            "estimated": float(estimated[k]),
+            "insertion": 1e3 * float(result.insertions[k]),
+            "status": result.statuses[k].value,
+            "step_ms": 1e3 * float(result.step_times[k]),
+        }
+        for k in range(0, len(result.times), 10)
+    ]
+
+
+def _print_force_table(rows: list[dict[str, float]]) -> None:
+    print("\nSteering MPC: hold 0.2 N on a wall moving 5 mm at 1 Hz (limit 0.4 N), force from")
+    print("the observer's estimate only; the plant has 4x links, +20 % stiffness, tendon friction")
+    header = (
+        f"{'t [s]':>5} | {'true [N]':>8} {'est. [N]':>8} | {'insertion [mm]':>14} | "
+        f"{'status':>11} | {'step [ms]':>9}"
+    )
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        print(
+            f"{row['time']:5.2f} | {row['true']:8.4f} {row['estimated']:8.4f} | "
+            f"{row['insertion']:14.3f} | {row['status']:>11} | {row['step_ms']:9.2f}"
+        )
+
+
 def _print_wall_table(rows: list[dict[str, float]]) -> None:
     print("\nContact simulation: the tip pressed on a rigid wall 3 mm away by the tension ramp;")
     print("the observer estimates the wall's force from simulated positions + FBG + tensions")
@@ -201,6 +249,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     rows = statics_sweep(args.links, tip_load=args.tip_load)
     _print_table(rows, args.tip_load)
     _print_wall_table(wall_sweep(args.links))
+    _print_force_table(force_regulation_run(args.links))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     urdf = presets.yaftian().discretize(args.links).to_urdf(args.output_dir / "yaftian.urdf")
     print(f"\nURDF written to {urdf}; total {time.perf_counter() - start:.2f} s")
