@@ -23,6 +23,9 @@ import numpy as np
 
 __all__ = ["OutputDisturbance", "WallMotion"]
 
+#: Samples before the wall's motion is extrapolated [-].
+_MIN_SAMPLES = 5
+
 
 class OutputDisturbance:
     r"""First-order filter of the tip's output disturbance.
@@ -56,7 +59,7 @@ class WallMotion:
     """Position of the wall along the regulated direction, and its extrapolation.
 
     Args:
-        window: Samples of the quadratic fit [-], >= 3.
+        window: Samples of the quadratic fit [-], >= 5.
         dt: Sample period [s].
     """
 
@@ -65,16 +68,25 @@ class WallMotion:
         self.dt = dt
         self._samples: list[float] = []
         self._direction: np.ndarray | None = None
+        self._source: str | None = None
 
     def reset(self) -> None:
         """Forget the samples (the contact was lost or the direction changed)."""
         self._samples = []
         self._direction = None
+        self._source = None
 
-    def update(self, position: float, direction: np.ndarray) -> None:
-        """Add the wall's position along ``direction`` [m] at this step."""
+    def update(self, position: float, direction: np.ndarray, source: str = "") -> None:
+        """Add the wall's position along ``direction`` [m] at this step.
+
+        ``source`` names the point it was read from (the measured tip, a fitted contact): the
+        samples of another point or direction do not compare, and are dropped.
+        """
         if self._direction is not None and float(self._direction @ direction) < 0.999:
             self._samples = []  # another direction: the old positions do not compare
+        if source != self._source:
+            self._samples = []
+        self._source = source
         self._direction = np.array(direction, dtype=float)
         self._samples.append(float(position))
         del self._samples[: -self.window]
@@ -82,10 +94,11 @@ class WallMotion:
     def displacement(self, times: np.ndarray) -> np.ndarray:
         """Predicted motion of the wall from its last sample to ``times`` ahead [s] [m].
 
-        Zero with fewer than three samples; linear with fewer than the window.
+        Zero with fewer than five samples (the first ones after a touch carry its
+        transient); linear with fewer than the window.
         """
         samples = np.asarray(self._samples)
-        if samples.size < 3:
+        if samples.size < _MIN_SAMPLES:
             return np.zeros_like(times)
         t = (np.arange(samples.size) - (samples.size - 1)) * self.dt
         degree = 2 if samples.size >= self.window else 1

@@ -104,7 +104,7 @@ class SteeringMPC:
             contact [m/s], > 0.
         wall_stiffness: Stiffness of the wall the controller assumes [N/m], > 0 (``np.inf``:
             rigid).
-        wall_window: Samples of the wall-motion fit [-], >= 3.
+        wall_window: Samples of the wall-motion fit [-], >= 5.
         stick: Predict a contact as sticking (held in every direction); ``False`` (default):
             sliding freely along the wall. A tip pressed on a wall by insertion slides: the
             sticking prediction makes the catheter axially rigid (orders of magnitude too stiff).
@@ -194,7 +194,7 @@ class SteeringMPC:
         self.model = PRBPrediction(catheter, integer(n_links, "n_links", 1), self.layout)
         self.qp = HorizonQP(self.horizon, self.layout.size, qp_solver)
         self._disturbance = OutputDisturbance(gain)
-        self._wall = WallMotion(integer(wall_window, "wall_window", 3), self.dt)
+        self._wall = WallMotion(integer(wall_window, "wall_window", 5), self.dt)
         self.accepted_estimates = {EstimateStatus.OK}
         if flag(accept_poor_fit, "accept_poor_fit"):
             self.accepted_estimates.add(EstimateStatus.POOR_FIT)
@@ -353,7 +353,10 @@ class SteeringMPC:
         # model's errors; a constant offset, the radius, does not matter for the motion).
         at_tip = contact.arc_length >= free_length - _TIP_ZONE * self.catheter.length
         point = tip if at_tip else contact.position
-        self._wall.update(float(point @ direction) + along * self.wall_compliance, direction)
+        indentation = along * self.wall_compliance
+        self._wall.update(
+            float(point @ direction) + indentation, direction, "tip" if at_tip else "fit"
+        )
         return contact, direction, along
 
     def _qp_data(
