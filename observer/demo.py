@@ -143,7 +143,7 @@ def wall_sweep(n_links: int = 50, wall_distance: float = 3e-3) -> list[dict[str,
     return rows
 
 
-def force_regulation_run(n_links: int = 50, duration: float = 1.0) -> list[dict[str, float]]:
+def force_regulation_run(n_links: int = 50, duration: float = 1.0) -> list[dict[str, object]]:
     """The steering MPC holding 0.2 N on the moving wall (:mod:`observer.control.setups`).
 
     Args:
@@ -173,7 +173,7 @@ def force_regulation_run(n_links: int = 50, duration: float = 1.0) -> list[dict[
     ]
 
 
-def _print_force_table(rows: list[dict[str, float]]) -> None:
+def _print_force_table(rows: list[dict[str, object]]) -> None:
     print("\nSteering MPC: hold 0.2 N on a wall moving 5 mm at 1 Hz (limit 0.4 N), force from")
     print("the observer's estimate only; the plant has 4x links, +20 % stiffness, tendon friction")
     header = (
