@@ -325,3 +325,25 @@ def test_force_regulation_meets_the_issue():
     counted = result.times >= setup.settle_time
     assert np.sqrt(np.mean((true[counted] - 0.2) ** 2)) <= 0.02
     assert result.max_contact_forces.max() <= 0.4
+
+
+def _installed_solvers():
+    import qpsolvers
+
+    return [s for s in ("osqp", "daqp", "proxqp") if s in qpsolvers.available_solvers]
+
+
+@pytest.mark.parametrize("solver", _installed_solvers())
+def test_backends_agree_on_the_command(catheter, solver):
+    """The horizon QP is convex: every backend gives the same command (OSQP to its tolerance)."""
+    goal = TipTarget(position=[4e-3, 1e-3, 0.0553])
+    shape = _shape(STRAIGHT_TIP)
+    settings = dict(n_links=20, horizon=10, insertion_bounds=(-5e-3, 5e-3))
+    reference = SteeringMPC(catheter, qp_solver="daqp", **settings)
+    other = SteeringMPC(catheter, qp_solver=solver, **settings)
+    for _ in range(3):
+        a = reference.step(np.zeros(4), shape, target=goal)
+        b = other.step(np.zeros(4), shape, target=goal)
+        assert b.status == ControlStatus.OK, (solver, b.message)
+        assert np.allclose(a.tensions, b.tensions, atol=1e-4), (solver, a.tensions, b.tensions)
+        assert a.insertion == pytest.approx(b.insertion, abs=1e-6), solver

@@ -307,11 +307,9 @@ class _PersistentOSQP:
             self._solver.update(q=q, l=lower, u=upper, Px=Px, Ax=Ax)
         if initial is not None:
             self._solver.warm_start(x=initial, y=self._dual)
-        result = self._solver.solve()
-        solved = result.info.status_val in (
-            self._osqp.constant("OSQP_SOLVED"),
-            self._osqp.constant("OSQP_SOLVED_INACCURATE"),
-        )
+        result = self._solver.solve(raise_error=False)  # a failure is a status, not an error
+        status = self._osqp.SolverStatus
+        solved = result.info.status_val in (status.OSQP_SOLVED, status.OSQP_SOLVED_INACCURATE)
         if not solved:
             self._dual = None
             return None
