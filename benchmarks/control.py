@@ -181,27 +181,61 @@ def force_table(quick: bool) -> None:
             )
 
 
+def observability_table(quick: bool) -> None:
+    """The observer's force along the wall normal while the catheter presses and releases."""
+    from observer.control.loop import read_sensors
+
+    print("\nWhy the force wall is frictionless: the observer's error of the force along the")
+    print("normal, the force set-up's still wall, insertion 0 -> 2 mm -> 0 (quasi-static)")
+    header = (
+        f"{'friction':>8} | {'largest error [N]':>17} {'mean error [N]':>14} | {'forces [N]':>12}"
+    )
+    print(header)
+    print("-" * len(header))
+    sweep = np.concatenate(
+        [np.linspace(0, 2e-3, 5 if quick else 9), np.linspace(2e-3, 0, 5 if quick else 9)]
+    )
+    for mu in (0.0, 0.05, 0.2):
+        setup = setups.force_regulation(amplitude=0.0, friction_coefficient=mu)
+        rng = np.random.default_rng(1)
+        errors, forces = [], []
+        for insertion in sweep:
+            state = setup.simulator.solve([1.0, 0.0], insertion=insertion)
+            shape, readings = read_sensors(state, 16, setup.differences, rng)
+            estimate = setup.observer.estimate(readings.tensions, shape, insertion)
+            found = estimate.contacts[-1].force if estimate.contacts else np.zeros(3)
+            true = state.total_contact_force
+            errors.append(abs(float((found - true) @ setup.normal)))
+            forces.append(float(true @ setup.normal))
+        print(
+            f"{mu:8.2f} | {max(errors):17.4f} {np.mean(errors):14.4f} | "
+            f"{min(forces):5.3f}-{max(forces):5.3f}"
+        )
+
+
 def speed_table(quick: bool) -> None:
     import qpsolvers
 
-    print("\nController step (linearization + QP), horizon 10, 50 links, square tracking;")
+    print("\nController step (linearization + QP), horizon 10, square tracking;")
     print("CPU time of the thread (the machine may be loaded), over the run's steps")
     header = (
-        f"{'backend':>8} | {'step med [ms]':>13} {'p99 [ms]':>8} | "
+        f"{'backend':>8} | {'links':>5} | {'step med [ms]':>13} {'p99 [ms]':>8} | "
         f"{'QP med [ms]':>11} {'p99 [ms]':>8}"
     )
     print(header)
     print("-" * len(header))
-    for backend in ("osqp", "daqp", "proxqp", "quadprog", "clarabel", "piqp"):
-        if backend not in qpsolvers.available_solvers:
-            continue
-        setup = setups.tip_tracking("square", duration=0.5 if quick else 2.0, qp_solver=backend)
+    backends = [b for b in ("osqp", "daqp", "proxqp", "quadprog", "clarabel", "piqp")]
+    cases = [(b, 50) for b in backends if b in qpsolvers.available_solvers] + [("daqp", 30)]
+    for backend, links in cases:
+        setup = setups.tip_tracking(
+            "square", duration=0.5 if quick else 2.0, qp_solver=backend, n_links=links
+        )
         result, times = run(setup)
         qp = result.qp_times  # wall time of the backend call
         step_ms = 1e3 * np.array([np.median(times), np.percentile(times, 99)])
         qp_ms = 1e3 * np.array([np.median(qp), np.percentile(qp, 99)])
         print(
-            f"{backend:>8} | {step_ms[0]:13.3f} {step_ms[1]:8.3f} | "
+            f"{backend:>8} | {links:5d} | {step_ms[0]:13.3f} {step_ms[1]:8.3f} | "
             f"{qp_ms[0]:11.3f} {qp_ms[1]:8.3f}"
         )
 
@@ -210,7 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     parser.add_argument(
-        "--only", choices=("tracking", "force", "speed"), help="one table of the three"
+        "--only",
+        choices=("tracking", "force", "speed", "observability"),
+        help="one of the tables",
     )
     args = parser.parse_args(argv)
     start = time.perf_counter()
@@ -220,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
         tracking_table(args.quick)
     if args.only in (None, "force"):
         force_table(args.quick)
+    if args.only in (None, "observability"):
+        observability_table(args.quick)
     print(f"\ntotal {time.perf_counter() - start:.0f} s")
     return 0
 

@@ -40,6 +40,7 @@ __all__ = [
     "calibrate_stiffness",
     "controller_catheter",
     "plant_catheter",
+    "read_sensors",
     "run_closed_loop",
 ]
 
@@ -300,7 +301,7 @@ def run_closed_loop(  # noqa: PLR0913
         noisy = tensions * (1.0 + differences.tension_noise * rng.standard_normal(n_t))
         applied = np.maximum(noisy, 0.0)
         state = simulator.solve(applied, insertion=insertion)
-        shape, readings = _read(state, sensor_points, differences, rng)
+        shape, readings = read_sensors(state, sensor_points, differences, rng)
         estimate = None
         if isinstance(observer, FreeLengthObservers):
             estimate = observer.estimate(readings.tensions, shape, insertion)
@@ -325,7 +326,12 @@ def run_closed_loop(  # noqa: PLR0913
     return LoopResult(**arrays)  # type: ignore[arg-type]  # the fields, each recorded above
 
 
-def _read(state, count: int, differences: PlantDifferences, rng: np.random.Generator):  # noqa: ANN001, ANN202
+def read_sensors(state, count: int, differences: PlantDifferences, rng: np.random.Generator):  # noqa: ANN001, ANN201
+    """Simulated readings of a plant state: the shape measurement (and the raw readings).
+
+    ``count`` tracked points (the last at the tip) and FBG gratings along the free length,
+    with the noise of ``differences``.
+    """
     free = state.equilibrium.free_length
     s = np.linspace(free / count, free, count)
     s_fbg = np.linspace(free / (2 * count), free * (1 - 1 / (2 * count)), count)
