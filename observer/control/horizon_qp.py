@@ -135,6 +135,8 @@ class HorizonQP:
         N, n = horizon, n_inputs
         # delta_i - delta_{i-1} for every step (the first against the fixed last command).
         self._difference = np.eye(N * n) - np.eye(N * n, k=-n)
+        self._moves_key: bytes | None = None
+        self._moves_matrix = np.zeros((N * n, N * n))
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -177,6 +179,15 @@ class HorizonQP:
         slack = float(np.max(x[N * n :])) if n_slack else 0.0
         return QPSolution(inputs, tips, forces, max(slack, 0.0), elapsed)
 
+    def _moves(self, weight: np.ndarray) -> np.ndarray:
+        """Hessian of the move cost, :math:`2 D^T R D` (cached: the weights rarely change)."""
+        key = weight.tobytes()
+        if self._moves_key != key:
+            D = self._difference
+            self._moves_matrix = 2.0 * (D.T * np.tile(weight, self.horizon)) @ D
+            self._moves_key = key
+        return self._moves_matrix
+
     def _assemble(self, data: QPData, n_slack: int):  # noqa: ANN202
         """Dense P, q, G, h, lb, ub of the step (tens of variables: dense is cheapest)."""
         N, n = self.horizon, self.n_inputs
@@ -197,9 +208,10 @@ class HorizonQP:
             error = data.force0 + data.force_offsets - data.force_targets  # (N,)
             q[: N * n] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
         D = self._difference
-        R = np.tile(data.move_weight, N)
         P = np.zeros((size, size))
-        P[: N * n, : N * n] = np.kron(np.eye(N), block) + 2.0 * (D.T * R) @ D
+        P[: N * n, : N * n] = self._moves(data.move_weight)
+        for i in range(N):  # the step blocks on the diagonal
+            P[i * n : (i + 1) * n, i * n : (i + 1) * n] += block
         q[:n] += -2.0 * data.move_weight * delta0
         q[: N * n] += np.tile(data.tension_cost * sigma, N)
         rows = [np.hstack([D, np.zeros((N * n, n_slack))])]
