@@ -347,3 +347,31 @@ def test_backends_agree_on_the_command(catheter, solver):
         assert b.status == ControlStatus.OK, (solver, b.message)
         assert np.allclose(a.tensions, b.tensions, atol=1e-4), (solver, a.tensions, b.tensions)
         assert a.insertion == pytest.approx(b.insertion, abs=1e-6), solver
+
+
+def test_roll_sensitivity_turns_the_tip_about_the_base_axis(catheter):
+    """Roll column: the tip of the rolled shape, by central differences of the roll."""
+    layout = ActuatorLayout.build(4, (0.0, 5.0), 20.0, None, 0.01, 1.0, None)
+    prediction = PRBPrediction(catheter, 20, layout)
+    u = np.array([0.1, 0.0, 0.04, 0.0, 0.3])
+    lin = prediction.linearize(u)
+    h = 1e-6  # [rad]
+    plus = prediction.linearize(u + [0, 0, 0, 0, h]).tip
+    minus = prediction.linearize(u - [0, 0, 0, 0, h]).tip
+    assert np.allclose(lin.tip_jacobian[:, 4], (plus - minus) / (2 * h), atol=1e-8)
+
+
+def test_a_failed_model_holds_the_last_command(catheter, monkeypatch):
+    from models import ConvergenceError
+
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5, qp_solver="daqp")
+    target = TipTarget(position=[2e-3, 0.0, 0.0555])
+    first = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target)
+
+    def fail(*args, **kwargs):
+        raise ConvergenceError("no equilibrium", residual=1.0, iterations=50)
+
+    monkeypatch.setattr(mpc.model, "linearize", fail)
+    held = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target)
+    assert held.status == ControlStatus.MODEL_FAILED and "no equilibrium" in held.message
+    assert np.array_equal(held.tensions, first.tensions)
