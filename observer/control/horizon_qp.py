@@ -30,7 +30,11 @@ import scipy.sparse as sp
 
 from ..exceptions import InputError, MissingDependencyError
 
-__all__ = ["HorizonQP", "QPData", "QPSolution"]
+__all__ = ["DEFAULT_SOLVERS", "HorizonQP", "QPData", "QPSolution"]
+
+#: Backends in the order of their measured step time on the horizon QP (fastest first;
+#: ``benchmarks/control.py`` prints the comparison).
+DEFAULT_SOLVERS = ("daqp", "osqp", "proxqp")
 
 #: Stand-in for an infinite bound in the scaled variables (a QP backend may refuse inf).
 _BIG = 1e9
@@ -109,14 +113,22 @@ class HorizonQP:
     Args:
         horizon: Steps :math:`N`.
         n_inputs: Inputs :math:`n_u`.
-        solver: qpsolvers backend name (``"osqp"``, ``"daqp"``, ``"proxqp"``, ...).
+        solver: qpsolvers backend name (``"osqp"``, ``"daqp"``, ``"proxqp"``, ...); ``None``
+            for the first installed of :data:`DEFAULT_SOLVERS`.
 
     Raises:
         InputError: On an unknown backend; MissingDependencyError if it is not installed.
     """
 
-    def __init__(self, horizon: int, n_inputs: int, solver: str = "osqp") -> None:
+    def __init__(self, horizon: int, n_inputs: int, solver: str | None = None) -> None:
         import qpsolvers
+
+        if solver is None:
+            solver = next((s for s in DEFAULT_SOLVERS if s in qpsolvers.available_solvers), None)
+            if solver is None:
+                raise MissingDependencyError(
+                    'no QP backend installed: pip install "qpsolvers[osqp]"'
+                )
 
         if solver not in qpsolvers.available_solvers:
             if solver in ("osqp", "daqp", "proxqp", "quadprog", "clarabel", "piqp", "highs"):

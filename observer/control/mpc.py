@@ -87,7 +87,9 @@ class SteeringMPC:
         force_limit: Largest contact force [N], > 0 (``np.inf``: none). Hard in the QP while
             feasible; softened with an exact penalty otherwise (status ``force_limited``).
         delay: Extra steps of latency between a command and the measurement that shows it.
-        qp_solver: qpsolvers backend (``benchmarks/control.py`` compares them).
+        qp_solver: qpsolvers backend; ``None`` picks the first installed of
+            :data:`observer.control.horizon_qp.DEFAULT_SOLVERS` (fastest first, as
+            ``benchmarks/control.py`` measures them: DAQP, then OSQP held warm).
         position_scale: Tip error that costs as much as a full-rate move of every input
             times ``1 / move_weight`` [m].
         force_scale: Force error weighted like a ``position_scale`` tip error [N].
@@ -131,7 +133,7 @@ class SteeringMPC:
         force_limit: float = 0.4,
         *,
         delay: int = 0,
-        qp_solver: str = "osqp",
+        qp_solver: str | None = None,
         position_scale: float = 1e-4,
         force_scale: float = 2e-3,
         move_weight: float | np.ndarray = 1e-3,
