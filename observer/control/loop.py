@@ -172,7 +172,8 @@ class LoopResult:
         qp_times: QP solve wall times [s], (K,).
         predicted_tips: The controller's predicted tip paths, (K, horizon, 3) [m].
         insertions: Applied insertions [m], (K,).
-        max_contact_forces: Largest true contact force norm anywhere on the body, (K,) [N].
+        max_contact_forces: Largest true contact force norm, (K,) [N]: any single contact,
+            or the sum of those near the tip (a compliant wall spreads the tip's force).
     """
 
     times: np.ndarray
@@ -378,4 +379,7 @@ def _record(records, t, state, reference, estimate, command, applied, insertion,
     records["qp_times"].append(command.qp_time)
     records["predicted_tips"].append(np.array(command.predicted_tip_positions)[:horizon])
     records["insertions"].append(insertion)
-    records["max_contact_forces"].append(max(forces) if forces else 0.0)
+    # The safety limit is on what the tissue feels: a compliant wall spreads the tip's force
+    # over neighbouring points of the cap, so their sum counts, as does any single contact.
+    tip_total = float(np.linalg.norm(np.sum(near, axis=0))) if near else 0.0
+    records["max_contact_forces"].append(max([tip_total, *forces]))

@@ -142,7 +142,7 @@ class SteeringMPC:
         disturbance_gain: float = 0.3,
         approach_speed: float = 2e-3,
         wall_stiffness: float = np.inf,
-        wall_window: int = 12,
+        wall_window: int = 14,
         accept_poor_fit: bool = True,
         stick: bool = False,
     ) -> None:

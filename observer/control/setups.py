@@ -254,7 +254,7 @@ def force_regulation(
         delay=differences.delay,
         force_limit=0.4,
         qp_solver=qp_solver,
-        wall_window=16,
+        wall_window=14,
         wall_stiffness=np.inf if assumed is None else assumed,
     )
     surface = Surface(
