@@ -2,8 +2,11 @@ r"""The contact laws of one Newton step of the contact simulation, as a small co
 
 :class:`ContactStep` holds what the step needs of the simulator's set-up (environment, chain,
 sample points, scales) and turns the linearized statics of an iterate into the next contact
-forces and joint step (:meth:`ContactStep.contact_step`), measures how well the contact laws
-hold (:meth:`ContactStep.metrics`) and tests a converged state's stability
+forces and joint step (:meth:`ContactStep.contact_step`): first with the known contact states
+as equations on the candidates they involve (:meth:`ContactStep.known_set_step`, a condensed
+system of three rows per contact), else with the QP over every candidate
+(:meth:`ContactStep.qp_step`). It measures how well the contact laws hold
+(:meth:`ContactStep.metrics`) and tests a converged state's stability
 (:meth:`ContactStep.unstable`). The formulation is in :mod:`models.simulator`.
 """
 
@@ -12,12 +15,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg.lapack
 
+from ._vectors import cross3 as _cross3
+from ._vectors import norm3 as _norm
 from .chain import PRBChain
+from .contact_stability import instability
 from .environment import Environment
-from .obstacles import Plane
-from .tangent import DENSE_LIMIT
+from .normal_gradients import NormalGradients
 
 __all__ = ["ContactStep"]
 
@@ -30,18 +34,6 @@ _POLYGON_ROWS = np.array(
 )
 #: Compliance added to the contact QP, relative to its largest diagonal entry [-].
 _REGULARIZATION = 1e-7
-
-
-def _norm(v: np.ndarray) -> float:
-    """Length of a 3-vector (math.hypot: a tenth of np.linalg.norm's call overhead)."""
-    return math.hypot(v[0], v[1], v[2])
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors without np.cross's per-call axis handling."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 def _indefinite(matrix: np.ndarray) -> bool:
@@ -135,9 +127,24 @@ class ContactStep:
         return direction, _cross3(normal, direction)
 
     def contact_step(
-        self, configuration, keys, geometry, forces, anchors, directions, residual, factor, setup
+        self,
+        configuration,
+        keys,
+        geometry,
+        forces,
+        anchors,
+        directions,
+        residual,
+        factor,
+        setup,
+        gradients=None,
     ):  # noqa: ANN001, ANN202, PLR0913
-        """One Newton step with the contact QP: joint step (free coordinates) and new forces."""
+        """One Newton step with the contact QP: joint step (free coordinates) and new forces.
+
+        The contact states of the last iteration (or call) are tried first, as equations on
+        the candidates they involve (:meth:`known_set_step`); the QP over every candidate
+        decides when they do not hold.
+        """
         free = setup.first_coordinate
         m = len(keys)
         if m == 0:
@@ -145,14 +152,38 @@ class ContactStep:
         s = np.array([self.samples[k[0]] for k in keys])
         jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
         jac = np.einsum("ij,mjk->mik", setup.rotation, jac)  # world
+        states = directions.setdefault("states", {})
+        # A candidate without a state yet (new near an obstacle) is tried as off: the answer
+        # is checked against closing on the obstacle like any other off contact.
+        known = {key: states.get(key, "off") for key in keys}
+        if gradients is None:
+            gradients = self.normal_gradients()
+        step = self.known_set_step(
+            keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+        )
+        if step is not None:
+            return step
+        return self.qp_step(
+            keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
+        )
+
+    def local_frames(self, keys, geometry, forces, anchors, directions):  # noqa: ANN001, ANN202, PLR0913
+        """Contact frames (rows: normal, t1, t2), current forces, gaps and slips, bounds.
+
+        Returns:
+            frames (m, 3, 3); the current forces in them and the gaps and slips since the
+            stick points (3m,) [N], [m]; the normal forces of the last iterate, >= 0 (m,) [N].
+        """
+        m = len(keys)
         frames = np.empty((m, 3, 3))  # rows: normal, t1, t2 (world)
         current = np.zeros(3 * m)
         slack = np.zeros(3 * m)  # w0: gap and slip since the stick point
         lam_hat = np.zeros(m)
         sliding = directions.setdefault("sliding", {})
+        zero = np.zeros(3)
         for j, key in enumerate(keys):
             point, gap, normal = geometry[key]
-            force = forces.get(key, np.zeros(3))
+            force = forces.get(key, zero)
             if key in sliding:  # the friction direction found at the last iteration
                 t1 = sliding[key] - (sliding[key] @ normal) * normal
                 t1 /= _norm(t1)
@@ -162,10 +193,160 @@ class ContactStep:
             frames[j] = (normal, t1, t2)
             current[3 * j : 3 * j + 3] = frames[j] @ force
             lam_hat[j] = max(current[3 * j], 0.0)
-            slip = point - anchors[key] if key in anchors else np.zeros(3)
+            slip = point - anchors[key] if key in anchors else zero
             slack[3 * j : 3 * j + 3] = (gap, t1 @ slip, t2 @ slip)
+        return frames, current, slack, lam_hat
+
+    def law_terms(self, keys, geometry, slack, lam_hat, sliding):  # noqa: ANN001, ANN202, PLR0913
+        r"""The contact laws' own terms: compliance and offset, (3m,) each [m/N], [m].
+
+        A tissue's linearized law on the normal (compliance 1/k, offset depth - F/k); on t2 of
+        a sliding contact, the rotation of its friction direction with the slip s,
+        :math:`f_{t2} = -\mu \lambda w_{t2} / |s|` (a compliance :math:`|s| / (\mu \lambda)`).
+        """
+        m = len(keys)
+        compliance = np.zeros(3 * m)
+        offset = np.zeros(3 * m)
+        for j, key in enumerate(keys):
+            obstacle = self.environment.obstacles[key[1]]
+            if obstacle.tissue is not None:
+                depth = max(-geometry[key][1], 0.0)
+                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
+                law = float(obstacle.tissue.force(np.array([depth]))[0])
+                compliance[3 * j] = 1.0 / stiffness
+                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
+            mu = obstacle.friction_coefficient
+            if mu == 0.0 or lam_hat[j] <= 0.0 or key not in sliding:
+                continue
+            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
+            if slip_norm > 0.0:
+                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
+        return compliance, offset
+
+    def known_set_step(  # noqa: PLR0913
+        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+    ):  # noqa: ANN001, ANN202
+        r"""The Newton step with the contact laws as equations in known states, or None.
+
+        Only the candidates the states involve (not off, or carrying a force) enter the
+        condensed system: :math:`A = G H_c^{-1} G^T` of three rows each, from one
+        factorization. The others must stay open after the step, checked with their normal
+        rows: :math:`g + n^T J \Delta q \ge 0`. When the answer only has contacts that would
+        pull or candidates that would close, those switch (off; on, in the state of a
+        neighbour on the same obstacle: a contact moving from one sample point to the next)
+        and the system is solved again, twice at most, a state never tried twice. None when
+        the states do not hold (the QP decides).
+
+        Returns:
+            The joint step (free coordinates) [rad] and the new forces, or None.
+        """
+        known = dict(known)
+        sliding = directions.setdefault("sliding", {})
+        added = []  # sliding directions lent to candidates that closed
+        tried = set(known.items())
+        for _ in range(3):
+            result = self._known_pass(
+                keys, known, jac, geometry, forces, anchors, directions, residual, factor,
+                gradients,
+            )  # fmt: skip
+            if not isinstance(result, dict):
+                break
+            changes = {key: state for key, state in result.items() if (key, state) not in tried}
+            if len(changes) < len(result):
+                result = None  # back to a state already tried: a cycle
+                break
+            for key, state in changes.items():
+                if state == "slide":
+                    sliding[key] = sliding[self._neighbour(key, known)].copy()
+                    added.append(key)
+            known.update(changes)
+            tried.update(changes.items())
+        else:
+            result = None
+        if result is None or isinstance(result, dict):
+            for key in added:
+                sliding.pop(key, None)
+            return None
+        return result
+
+    @staticmethod
+    def _neighbour(key, known):  # noqa: ANN001, ANN205
+        """The nearest sample (index) on the same obstacle that slides, or None."""
+        slides = [k for k, state in known.items() if state == "slide" and k[1] == key[1]]
+        return min(slides, key=lambda k: abs(k[0] - key[0]), default=None)
+
+    def _known_pass(  # noqa: PLR0913
+        self, keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+    ):  # noqa: ANN001, ANN202
+        """One solve of :meth:`known_set_step`: the step, a dict of state changes, or None."""
+        m = len(keys)
+        involved = [j for j, key in enumerate(keys) if known[key] != "off" or key in forces]
+        others = [j for j in range(m) if known[keys[j]] == "off" and keys[j] not in forces]
+        sub = [keys[j] for j in involved]
+        frames, current, slack, lam_hat = self.local_frames(
+            sub, geometry, forces, anchors, directions
+        )
+        sliding = directions["sliding"]
+        changes = {}
+        if sub:
+            G = np.einsum("mrc,mck->mrk", frames, jac[involved]).reshape(3 * len(sub), -1)
+            X, y = self.solves(
+                sub,
+                geometry,
+                lam_hat,
+                jac[involved],
+                frames,
+                factor,
+                residual,
+                False,
+                gradients,
+                current,
+            )
+            A = G @ X
+            if _indefinite(0.5 * (A + A.T)):
+                return None
+            compliance, offset = self.law_terms(sub, geometry, slack, lam_hat, sliding)
+            linear = slack - A @ current - G @ y
+            pulling = []
+            solution = self.state_solution(sub, known, A, linear, compliance, offset, pulling)
+            if solution is None and not pulling:
+                return None
+            if solution is None:
+                return {key: "off" for key in pulling}
+            dq = X @ (solution - current) - y
+        else:
+            dq = -factor.solve(residual)
+        if others:
+            normals = np.array([geometry[keys[j]][2] for j in others])
+            gaps = np.array([geometry[keys[j]][1] for j in others])
+            closing = gaps + np.einsum("mi,mik,k->m", normals, jac[others], dq)
+            for c in np.flatnonzero(closing < -1e-12 * self.catheter.length):
+                key = keys[others[c]]  # it would close on its obstacle
+                friction = self.environment.obstacles[key[1]].friction_coefficient
+                near = self._neighbour(key, known)
+                changes[key] = "slide" if friction > 0.0 and near in sliding else "stick"
+            if changes:
+                return changes
+        states = directions["states"]
+        for j in others:
+            states[keys[j]] = "off"
+            sliding.pop(keys[j], None)
+        if not sub:
+            return dq, {}
+        slips = (slack + A @ (solution - current) - G @ y).reshape(len(sub), 3)
+        return dq, self.classify(sub, frames, solution, slips, lam_hat, True, directions)
+
+    def qp_step(  # noqa: PLR0913
+        self, keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
+    ):  # noqa: ANN001, ANN202
+        """The Newton step with the contact QP over every candidate, or None if it fails."""
+        m = len(keys)
+        frames, current, slack, lam_hat = self.local_frames(
+            keys, geometry, forces, anchors, directions
+        )
+        sliding = directions["sliding"]
         G = np.einsum("mrc,mck->mrk", frames, jac).reshape(3 * m, -1)
-        X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual)
+        X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual, False, gradients)
         A = G @ X
         A_sym = 0.5 * (A + A.T)
         if _indefinite(A_sym):
@@ -174,7 +355,9 @@ class ContactStep:
             # both sides of the linearized equilibrium (zero once those contacts stay on
             # their walls, so the converged state is unchanged), until the force-space QP is
             # convex again.
-            X, y = self.solves(keys, geometry, lam_hat, jac, frames, factor, residual, True)
+            X, y = self.solves(
+                keys, geometry, lam_hat, jac, frames, factor, residual, True, gradients
+            )
             A = G @ X
             A_sym = 0.5 * (A + A.T)
             if _indefinite(A_sym):
@@ -184,41 +367,25 @@ class ContactStep:
         # one rigid link make A singular, and active-set solvers turn inexact on singular
         # problems) without biasing the converged forces (f = f_current there).
         eps = _REGULARIZATION * float(np.max(np.abs(np.diag(A_sym)), initial=1e-300))
-        P = A_sym + eps * np.eye(3 * m)
-        b = b - eps * current
+        compliance, offset = self.law_terms(keys, geometry, slack, lam_hat, sliding)
+        P = A_sym + eps * np.eye(3 * m) + np.diag(compliance)
+        b = b - eps * current + offset
         lower = np.full(3 * m, -np.inf)
         upper = np.full(3 * m, np.inf)
         rows, bounds = [], []
-        # The contact laws' own terms, kept for the active-set solve: tissue compliance and
-        # offset on the normal, the sliding direction's rotation compliance on t2.
-        compliance = np.zeros(3 * m)
-        offset = np.zeros(3 * m)
         for j, key in enumerate(keys):
-            obstacle = self.environment.obstacles[key[1]]
+            mu = self.environment.obstacles[key[1]].friction_coefficient
             lower[3 * j] = 0.0
-            if obstacle.tissue is not None:
-                gap = geometry[key][1]
-                depth = max(-gap, 0.0)
-                stiffness = float(obstacle.tissue.stiffness(np.array([max(depth, 1e-12)]))[0])
-                law = float(obstacle.tissue.force(np.array([depth]))[0])
-                compliance[3 * j] = 1.0 / stiffness
-                offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
-                P[3 * j, 3 * j] += compliance[3 * j]
-                b[3 * j] += offset[3 * j]
-            mu = obstacle.friction_coefficient
             if mu == 0.0 or lam_hat[j] <= 0.0:
                 # No friction without a normal force (Tresca bound of the last iterate).
                 lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
                 continue
-            slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
-            if key in sliding and slip_norm > 0.0:
+            if compliance[3 * j + 2] > 0.0:
                 # Sliding: friction -mu lambda s/|s| against the slip s, linearized: up to
                 # mu lambda along the last direction, and across it the rotation of that
-                # direction, f_t2 = -mu lambda w_t2 / |s| (a compliance |s| / (mu lambda)).
-                # A polygon edge would instead let it lean sideways by up to tan(pi/16).
+                # direction (law_terms). A polygon edge would instead let it lean sideways by
+                # up to tan(pi/16).
                 lower[3 * j + 1], upper[3 * j + 1] = -mu * lam_hat[j], mu * lam_hat[j]
-                compliance[3 * j + 2] = slip_norm / (mu * lam_hat[j])
-                P[3 * j + 2, 3 * j + 2] += compliance[3 * j + 2]
                 continue
             block = np.zeros((len(_POLYGON_ROWS), 3 * m))
             block[:, 3 * j + 1 : 3 * j + 3] = _POLYGON_ROWS
@@ -226,20 +393,10 @@ class ContactStep:
             bounds.append(np.full(len(_POLYGON_ROWS), mu * lam_hat[j]))
         import qpsolvers
 
-        states = directions.setdefault("states", {})
-        # Once every contact's state (off, sticking, sliding) held over an iteration, solve the
-        # contact laws as equations in that state: exact Coulomb friction without the Tresca
-        # bound's lag, so Newton converges quadratically; if the answer leaves the state
-        # (a contact pulls, a sticking force leaves the cone, a gap closes), the QP decides.
-        linear = slack - A @ current - G @ y
-        solution = None
-        if keys and all(key in states for key in keys):
-            solution = self.state_solution(keys, states, A, linear, compliance, offset)
         G_qp = np.vstack(rows) if rows else None
         h_qp = np.concatenate(bounds) if rows else None
+        solution = None
         for solver in dict.fromkeys([self.qp_solver, "proxqp", "osqp"]):
-            if solution is not None:
-                break
             if solver not in qpsolvers.available_solvers:
                 continue
             try:
@@ -252,6 +409,17 @@ class ContactStep:
             return None
         dq = X @ (solution - current) - y
         slips = (slack + A @ (solution - current) - G @ y).reshape(m, 3)  # w after the step
+        return dq, self.classify(keys, frames, solution, slips, lam_hat, False, directions)
+
+    def classify(self, keys, frames, solution, slips, lam_hat, exact, directions):  # noqa: ANN001, ANN202, PLR0913
+        """New forces (base frame) of a step's solution, and each contact's next state.
+
+        A friction force on the bound with a slip slides, along the slip's opposite;
+        anything else sticks. The bound is the QP's (mu times the last normal force), or,
+        from the state equations (``exact``), mu times the new one: a sliding contact stays
+        so while its slip goes against its friction.
+        """
+        sliding, states = directions["sliding"], directions["states"]
         new = {}
         floor = 1e-12 * max(float(np.max(solution[0::3], initial=0.0)), self.force_scale)
         for j, key in enumerate(keys):
@@ -259,12 +427,10 @@ class ContactStep:
             # A normal force at rounding level (of the QP) is no contact.
             if local[0] > floor:
                 new[key] = frames[j].T @ local
-            # Stick or slide at the next iteration: a friction force on the bound with a slip
-            # slides, along the slip's opposite; anything else sticks.
             mu = self.environment.obstacles[key[1]].friction_coefficient
             slip = frames[j, 1:].T @ slips[j, 1:]
             tangential = float(np.hypot(local[1], local[2]))
-            bound = mu * max(lam_hat[j], local[0])
+            bound = mu * (local[0] if exact else lam_hat[j])
             on_bound = mu > 0 and tangential >= bound * (1 - 1e-9) and local[0] > floor
             if on_bound and _norm(slip) > 1e-12 * self.chain.catheter.length:
                 sliding[key] = -slip / _norm(slip)
@@ -274,16 +440,17 @@ class ContactStep:
                 states[key] = "off"
             else:
                 states[key] = "slide" if key in sliding else "stick"
-        return dq, new
+        return new
 
-    def state_solution(self, keys, states, A, linear, compliance, offset):  # noqa: ANN001, ANN202, PLR0913
+    def state_solution(self, keys, states, A, linear, compliance, offset, pulling=None):  # noqa: ANN001, ANN202, PLR0913
         """Contact forces from the contact laws as equations in the given states, or None.
 
         Rows per contact (its frame: normal, t1, t2, t1 along a sliding friction force):
         off, f = 0; sticking, w = 0 (no gap, no slip; a tissue's law on the normal); sliding,
         w_n = 0, f_t1 = mu lambda and w_t2 + c f_t2 = 0. ``w = A f + linear`` is the
         linearized gap and slip after the step. None when the system is singular or its
-        answer leaves the states.
+        answer leaves the states; ``pulling``, a list, then collects the contacts that would
+        pull (if that is all that fails, they are all there).
         """
         m = len(keys)
         E = np.zeros((3 * m, 3 * m))
@@ -327,87 +494,40 @@ class ContactStep:
                     return None  # it would close on the wall
                 continue
             if normal < -1e-12 * scale:
-                return None  # it would pull
+                if pulling is None:
+                    return None
+                pulling.append(key)  # it would pull
+                continue
             if states[key] == "stick" and math.hypot(t1, t2) > mu * normal:
                 return None  # it would leave the cone
             if states[key] == "slide" and w[3 * j + 1] > 1e-12 * self.catheter.length:
                 return None  # it would slip along its friction, not against it
-        return f
+        return None if pulling else f
 
-    def unstable(self, configuration, evaluation, keys, geometry, forces, setup) -> str:  # noqa: ANN001, PLR0913
+    def unstable(  # noqa: PLR0913
+        self, configuration, evaluation, keys, geometry, forces, setup, newton=None, gradients=None
+    ) -> str:  # noqa: ANN001
         """Why a converged state is not a stable equilibrium, or "" if it is.
 
-        Stable: the stiffness, with the contact forces turning with the obstacles' normals and
-        the tissues' springs, is positive definite on the motions that keep every pushing
-        rigid contact on its wall (the null space of their normal rows). Dense up to
-        :data:`models.tangent.DENSE_LIMIT` coordinates; beyond, the sufficient test that the
-        whole stiffness is positive definite.
+        See :func:`models.contact_stability.instability`.
         """
-        chain = self.chain
-        free = setup.first_coordinate
-        assert evaluation.tangent is not None
-        tangent = evaluation.tangent.trailing(free // chain.dof_per_joint)
-        pushing = [k for k in keys if k in forces and geometry[k][2] @ forces[k] > 0.0]
-        if tangent.size > DENSE_LIMIT or not pushing:
-            try:
-                _, stable = tangent.factor_checked()
-            except np.linalg.LinAlgError:
-                stable = False
-            return "" if stable else "the catheter is unstable under these loads (buckling)"
-        H = tangent.dense()
-        H = 0.5 * (H + H.T)
-        # Quick accept: with walls whose normals do not turn toward instability (planes, or
-        # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
-        # stays so with the contacts (tissue springs and held points only add stiffness).
-        lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
-        M = self.curvature_stiffness(pushing, geometry, lam)
-        if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
-            scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-            _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
-            if info == 0:
-                return ""
-        rigid_rows = []
-        if pushing:
-            s = np.array([self.samples[k[0]] for k in pushing])
-            jac = configuration.position_jacobians(s)[:, :, free:]
-            jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
-            J = jac.reshape(3 * len(pushing), -1)
-            if M is not None:
-                H = H - J.T @ M @ J
-            for j, key in enumerate(pushing):
-                normal = geometry[key][2]
-                obstacle = self.environment.obstacles[key[1]]
-                force = forces[key]
-                normal_force = float(normal @ force)
-                tangential = _norm(force - normal_force * normal)
-                sticking = tangential < obstacle.friction_coefficient * normal_force * (1 - 1e-6)
-                if obstacle.tissue is None:
-                    rigid_rows.append(normal @ jac[j])
-                if sticking:
-                    # A sticking contact holds the point in its tangent plane too.
-                    basis = np.linalg.svd(normal[None])[2][1:]  # two tangents
-                    rigid_rows.extend(basis @ jac[j])
-                if obstacle.tissue is not None:
-                    depth = np.array([max(-geometry[key][1], 1e-12)])
-                    spring = float(obstacle.tissue.stiffness(depth)[0])
-                    row = normal @ jac[j]
-                    H = H + spring * np.outer(row, row)
-        if rigid_rows:
-            N = np.array(rigid_rows)
-            _, values, vt = np.linalg.svd(N)
-            rank = int(np.sum(values > 1e-10 * max(values[0], 1e-300)))
-            Z = vt[rank:].T  # the motions that keep the held points where they are
-            H = Z.T @ H @ Z
-        if H.size == 0:
-            return ""
-        # Positive definite within rounding: Cholesky of H plus 1e-12 of its scale.
-        scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-        _, info = scipy.linalg.lapack.dpotrf(H + 1e-12 * scale * np.eye(len(H)), lower=1)
-        if info != 0:
-            return "the catheter is unstable under these loads (buckling against its contacts)"
-        return ""
+        return instability(
+            self, configuration, evaluation, keys, geometry, forces, setup, newton, gradients
+        )
 
-    def solves(self, keys, geometry, lam_hat, jac, frames, factor, residual, augment=False):  # noqa: ANN001, ANN202, PLR0913, FBT002
+    def solves(  # noqa: PLR0913
+        self,
+        keys,
+        geometry,
+        lam_hat,
+        jac,
+        frames,
+        factor,
+        residual,
+        augment=False,
+        gradients=None,
+        current=None,
+    ):  # noqa: ANN001, ANN202, FBT002
         r""":math:`H_c^{-1} G^T` and :math:`H_c^{-1} r` with the contacts' curvature stiffness.
 
         A normal force :math:`\lambda n(x)` turns with the obstacle's normal as its point
@@ -420,9 +540,14 @@ class ContactStep:
         """
         m = len(keys)
         J = jac.reshape(3 * m, -1)
-        XJ = factor.solve(J.T)
-        y = factor.solve(residual)
-        M = self.curvature_stiffness(keys, geometry, lam_hat)
+        right = residual
+        # The friction forces of the iterate in the base frame (``current``: local components),
+        # for the exact state equations; the QP keeps the symmetric normal part only.
+        tangential = None
+        if current is not None:
+            local = current.reshape(m, 3)
+            tangential = np.einsum("mi,mik->mk", local[:, 1:], frames[:, 1:])
+        M = self.curvature_stiffness(keys, geometry, lam_hat, gradients, tangential)
         if augment:
             # H + rho N^T N on the pushing rigid contacts; the right side gains rho N^T g.
             M = np.zeros((3 * m, 3 * m)) if M is None else M
@@ -433,36 +558,49 @@ class ContactStep:
                     normal = geometry[key][2]
                     M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] -= rho * np.outer(normal, normal)
                     spring[3 * j : 3 * j + 3] = rho * geometry[key][1] * normal
-            y = factor.solve(residual + J.T @ spring)
-        F = np.zeros((3 * m, 3 * m))
-        for j in range(m):
-            F[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = frames[j]
-        if M is None:
-            return XJ @ F.T, y
-        S = J @ XJ
-        W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
-        X = XJ @ W @ F.T
-        y = y + XJ @ (W @ (M @ (J @ y)))
+            right = residual + J.T @ spring
+        solved = factor.solve(np.column_stack([J.T, right]))  # one solve for both
+        XJ, y = solved[:, :-1], solved[:, -1]
+        if M is not None:
+            S = J @ XJ
+            W = np.linalg.solve(np.eye(3 * m) - M @ S, np.eye(3 * m))  # (I - M S)^{-1}
+            y = y + XJ @ (W @ (M @ (J @ y)))
+            XJ = XJ @ W
+        # Times the block-diagonal transpose of the contact frames: X = XJ F^T.
+        X = np.einsum("nmk,mik->nmi", XJ.reshape(-1, m, 3), frames).reshape(-1, 3 * m)
         return X, y
 
-    def curvature_stiffness(self, keys, geometry, lam_hat):  # noqa: ANN001, ANN202
-        """Block-diagonal lambda * dn/dx of the pushing contacts (central differences), or None."""
+    def curvature_stiffness(self, keys, geometry, lam_hat, gradients=None, tangential=None):  # noqa: ANN001, ANN202, PLR0913
+        r"""Block-diagonal stiffness of the contact forces turning with the normals, or None.
+
+        :math:`\lambda\, \partial n / \partial x` (symmetrized) of each pushing contact, by
+        central differences. With ``tangential`` (m, 3) [N], the friction forces, whose
+        tangent plane turns with the normal too (:math:`dt = -(t \cdot dn)\, n`), add
+        :math:`-n f_t^T \partial n / \partial x` (unsymmetric: for the Newton step, not the
+        stability test). ``gradients``: the call's
+        :class:`models.normal_gradients.NormalGradients` (points already probed are not
+        probed again); a fresh one if None.
+        """
         m = len(keys)
         pushing = [j for j in range(m) if lam_hat[j] > 0.0]
         if not pushing:
             return None
-        step = 1e-6 * self.chain.catheter.length  # [m]: dn/dx to ~1e-6 relative, smooth walls
+        if gradients is None:
+            gradients = self.normal_gradients()
         M = np.zeros((3 * m, 3 * m))
-        for o in {keys[j][1] for j in pushing}:
-            if isinstance(self.environment.obstacles[o], Plane):
-                continue  # a plane's normal does not turn
-            rows = [j for j in pushing if keys[j][1] == o]
-            points = np.array([geometry[keys[j]][0] for j in rows])
-            offsets = np.concatenate([step * np.eye(3), -step * np.eye(3)])
-            probes = (points[:, None, :] + offsets[None]).reshape(-1, 3)
-            normals = self.environment.obstacles[o].query(probes).normal.reshape(len(rows), 6, 3)
-            gradient = (normals[:, :3] - normals[:, 3:]) / (2 * step)  # [c, k, i] = dn_i/dx_k
-            for c, j in enumerate(rows):
-                D = gradient[c].T
-                M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = lam_hat[j] * 0.5 * (D + D.T)
+        blocks = gradients.at([keys[j] for j in pushing], [geometry[keys[j]][0] for j in pushing])
+        if all(D is None for D in blocks):
+            return None  # planes only: no normal turns
+        for j, D in zip(pushing, blocks):
+            if D is None:
+                continue
+            block = lam_hat[j] * 0.5 * (D + D.T)
+            if tangential is not None:
+                block = block - np.outer(geometry[keys[j]][2], tangential[j] @ D)
+            M[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = block
         return M
+
+    def normal_gradients(self) -> NormalGradients:
+        """A store of normal derivatives for one call (step 1e-6 of the length)."""
+        # [m]: dn/dx to ~1e-6 relative on walls smooth on the scale of millimetres.
+        return NormalGradients(self.environment, 1e-6 * self.chain.catheter.length)

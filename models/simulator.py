@@ -25,9 +25,10 @@ friction polygon; slip against the force on its boundary). The friction bound
 :math:`\hat\lambda` is the normal force of the previous iteration, so that at convergence the
 law is Coulomb's. A sticking contact's polygon has 16 sides (within 2 % of the circle); a
 sliding one is bounded exactly along its friction direction, whose rotation with the slip is
-linearized. Once every contact's state (off, sticking, sliding) holds over an iteration, the
-contact laws are solved as equations in that state, which removes the bound's lag (Newton then
-converges quadratically); the QP decides again when the answer leaves the state. Slip is
+linearized. The contact states (off, sticking, sliding) of the last iteration, or of the last
+call, are tried first: the contact laws as equations in those states, on the candidates they
+involve only (the others must stay open), which removes the bound's lag (Newton then converges
+quadratically); the QP decides again when the answer leaves the states. Slip is
 counted from where each contact point was at the previous call (moved with its obstacle), which
 makes the result path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
 :math:`\lambda = F(\delta)` enters the same QP linearized, as :math:`\tfrac12 \lambda^2 / k +
@@ -35,13 +36,25 @@ e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stif
 contact laws of one iteration are in :mod:`models.contact_step`.
 
 Robustness. A normal force turns with a curved wall's normal; its stiffness
-:math:`\lambda\, \partial n / \partial x` enters Newton's matrix. A catheter pressed hard by
+:math:`\lambda\, \partial n / \partial x` enters Newton's matrix (and the friction force's
+turn with the tangent plane, in the state equations). A catheter pressed hard by
 its walls may have an indefinite free stiffness though the contacts hold it: springs along the
 pushing contacts' normals (zero at convergence), a shift or the symmetric part of the tangent
 keep the QP convex for the step only. Steps that would land deep inside a rigid wall are
 shortened; a call that does not converge is retried in 2, 4 and 8 sub-steps of its inputs. A
 converged state must be stable with its contacts: the stiffness positive definite on the
-motions that keep the pushing rigid contacts on their walls (and sticking ones in place).
+motions that keep the pushing rigid contacts on their walls (sticking ones in place, sliding
+ones on their slip lines).
+
+Speed. A call whose drive (inputs, loads, obstacle poses) moves along the line of the last
+changes starts from the states extrapolated along it (:mod:`models.predictor`), so a warm step
+of a ramp or a moving wall usually takes one or two Newton iterations. An iterate whose residual
+and contact laws hold and whose Newton step is below the tolerance is the state (its step is
+not taken and tested again). The tangent is assembled densely and factorized once per iterate
+(Cholesky when symmetric, :mod:`models.newton_matrix`), and that factorization also answers the
+stability test. Sample points of 1-Lipschitz obstacles are queried only while their last gap,
+less how far they moved, is within the candidate margin; curved obstacles' normal derivatives
+are probed in the same query (:mod:`models.normal_gradients`).
 
 Insertion and roll. The chain is built once for the longest free length the insertion range
 allows; the part still inside the introducer is clamped straight (its joints are removed from
@@ -68,7 +81,9 @@ from .contact_step import ContactStep, _norm
 from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .obstacles import Plane, Sphere
+from .newton_matrix import NewtonMatrix
+from .obstacles import Plane, Sphere, Vessel
+from .predictor import extrapolation_weights
 from .statics import JOINT_RANGE, StaticsSolver
 
 __all__ = ["ContactSimulator", "SimulatedContact", "SimulatedShape", "SimulationState"]
@@ -87,6 +102,10 @@ _GAP_TOLERANCE = 1e-9
 _CONE_TOLERANCE = 1e-9
 #: A candidate whose normal force is below this share of the largest is not reported [-].
 _FORCE_FLOOR = 1e-9
+#: Obstacles whose signed distance changes no faster than the point moves (1-Lipschitz: the
+#: distance to a plane or a sphere, a vessel's largest r(sigma) - |p - c(sigma)|). Exact
+#: types: a subclass may redefine the distance.
+_LIPSCHITZ = (Plane, Sphere, Vessel)
 
 
 def extended_catheter(catheter: Catheter, extra: float) -> Catheter:
@@ -254,6 +273,16 @@ class _Memory:
     forces: dict = field(default_factory=dict)  # (sample, obstacle) -> force in the chain frame
     anchors: dict = field(default_factory=dict)  # (sample, obstacle) -> (world point, pose)
     poses: list = field(default_factory=list)  # (reference point, rotation) of each obstacle
+    #: Contact state ("off", "stick", "slide") and sliding direction of each candidate at the
+    #: converged state: the first iteration of the next call tries them before the QP.
+    states: dict = field(default_factory=dict)
+    sliding: dict = field(default_factory=dict)
+    #: What drove the state (inputs, loads, obstacle poses) as one vector, and the drives,
+    #: shapes and forces of up to two states before it, latest first (models.predictor).
+    drive: np.ndarray | None = None
+    history: tuple = ()
+    configuration: Configuration | None = None  # at q, with its kinematics
+    seen: dict = field(default_factory=dict)  # the candidates' query bounds (_candidates)
 
 
 class ContactSimulator:
@@ -405,14 +434,91 @@ class ContactSimulator:
         q = np.zeros(self.chain.nv) if memory is None else memory.q.copy()
         q[: setup.first_coordinate] = 0.0
         forces = {} if memory is None else dict(memory.forces)
-        # One forward kinematics serves the clearance check, the anchors and the first iterate.
-        configuration = Configuration(self.chain, q)
+        # One forward kinematics serves the clearance check, the anchors and the first iterate
+        # (the last state's own, when the introducer's exit did not move).
+        configuration = None if memory is None else memory.configuration
+        if configuration is None or not np.array_equal(configuration.q, q):
+            configuration = Configuration(self.chain, q)
         self._check_clear(configuration, setup)
         anchors = self._anchors(configuration, memory, setup)
-        state, q, forces, geometry = self._iterate(configuration, forces, anchors, setup)
-        if state.converged:
-            self._commit(q, forces, geometry)
+        drive = self._drive(setup)
+        predicted = self._predicted(memory, drive, setup)
+        # Per obstacle, where each sample was last queried and its gap (_candidates), kept
+        # from the previous calls while the obstacle stays where it was.
+        seen = {} if memory is None else self._unmoved(memory.seen, memory.poses)
+        for start in ([predicted] if predicted else []) + [(configuration, forces)]:
+            directions: dict = {}  # friction directions, contact states (models.contact_step)
+            if memory is not None:
+                directions = {"states": dict(memory.states), "sliding": dict(memory.sliding)}
+            state, q, new_forces, geometry = self._iterate(
+                start[0], dict(start[1]), anchors, directions, setup, seen
+            )
+            if state.converged:
+                self._commit(q, new_forces, geometry, directions, drive)
+                assert self._memory is not None
+                self._memory.configuration = state.equilibrium.configuration
+                # With the obstacles they were queried on (the list may be edited).
+                self._memory.seen = {
+                    o: (self.environment.obstacles[o], *v) for o, v in seen.items()
+                }
+                break
+            # A prediction that did not converge: again from the previous state itself.
         return state
+
+    def _unmoved(self, seen: dict, poses: list) -> dict:
+        """The query bounds of the obstacles that did not move since ``poses``, copied."""
+        out = {}
+        obstacles = self.environment.obstacles
+        for o, (queried, points, gaps) in seen.items():
+            if o >= len(obstacles) or obstacles[o] is not queried:
+                continue  # another obstacle now
+            obstacle = obstacles[o]
+            reference, rotation = poses[o]
+            if np.array_equal(obstacle.reference_point, reference) and np.array_equal(
+                obstacle.rotation, rotation
+            ):
+                out[o] = (points.copy(), gaps.copy())
+        return out
+
+    def _drive(self, setup: _Setup) -> np.ndarray:
+        """Inputs, user loads and obstacle poses of a call as one vector (for the predictor)."""
+        parts = [setup.tensions, [setup.insertion, setup.roll], *setup.user_arrays[:3]]
+        for obstacle in self.environment.obstacles:
+            parts += [obstacle.reference_point, obstacle.rotation.ravel()]
+        return np.concatenate([np.ravel(part) for part in parts])
+
+    def _predicted(self, memory: _Memory | None, drive: np.ndarray, setup: _Setup):  # noqa: ANN202
+        """Start extrapolated from the last states when the drive keeps its direction.
+
+        See :mod:`models.predictor`. Returns the start configuration and forces, or None
+        (start from the previous state).
+        """
+        if memory is None or memory.drive is None:
+            return None
+        states = [(memory.drive, memory.q, memory.forces), *memory.history]
+        weights = extrapolation_weights([d for d, _, _ in states], drive)
+        if weights is None:
+            return None
+        q = sum(w * state[1] for w, state in zip(weights, states))
+        assert isinstance(q, np.ndarray)
+        q[: setup.first_coordinate] = 0.0
+        if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+            return None
+        # Each force from the states that carry it (as many as the weights use).
+        by_count: dict[int, np.ndarray | None] = {len(weights): weights}
+        if len(weights) == 3:
+            by_count[2] = extrapolation_weights([d for d, _, _ in states[:2]], drive)
+        forces = {}
+        for key, force in memory.forces.items():
+            count = 1
+            while count < len(weights) and key in states[count][2]:
+                count += 1
+            used = by_count.get(count)
+            if used is None:
+                forces[key] = force
+            else:
+                forces[key] = sum(w * state[2][key] for w, state in zip(used, states))
+        return Configuration(self.chain, q), forces
 
     # --------------------------------------------------------------------------- internals
     def _setup(self, tensions, insertion, roll, loads) -> _Setup:  # noqa: ANN001
@@ -474,7 +580,9 @@ class ContactSimulator:
         shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
         return shifted @ setup.rotation.T
 
-    def _anchors(self, configuration: Configuration, memory: _Memory | None, setup: _Setup) -> dict:
+    def _anchors(
+        self, configuration: Configuration, memory: _Memory | None, setup: _Setup
+    ) -> _Anchors:
         """Where each sample point's slip counts from in this call (per obstacle).
 
         A contact that held at the previous call slips from where it stuck; any other point
@@ -482,21 +590,20 @@ class ContactSimulator:
         motion since the previous call, so that slip is relative to the obstacle.
         """
         points = self._to_world(configuration.positions(self._samples), setup)
-        anchors: dict = {}
-        active = setup.active.tolist()
+        moved, held = [], {}
         for o, obstacle in enumerate(self.environment.obstacles):
             if memory is None:
-                moved = points
-            else:
-                reference0, rotation0 = memory.poses[o]
-                turn = obstacle.rotation @ rotation0.T
-                moved = (points - reference0) @ turn.T + obstacle.reference_point
-            anchors.update(zip([(i, o) for i in active], moved[setup.active]))
-            if memory is not None:
-                for key, point in memory.anchors.items():
-                    if key[1] == o:
-                        anchors[key] = turn @ (point - reference0) + obstacle.reference_point
-        return anchors
+                moved.append(points)
+                continue
+            reference0, rotation0 = memory.poses[o]
+            turn = obstacle.rotation @ rotation0.T
+            moved.append((points - reference0) @ turn.T + obstacle.reference_point)
+            for key, point in memory.anchors.items():
+                if key[1] == o:
+                    held[key] = turn @ (point - reference0) + obstacle.reference_point
+        active = np.zeros(len(self._samples), dtype=bool)
+        active[setup.active] = True
+        return _Anchors(moved, active, held)
 
     def _check_clear(self, configuration: Configuration, setup: _Setup) -> None:
         if self._memory is not None:
@@ -505,7 +612,9 @@ class ContactSimulator:
         points = self._to_world(configuration.positions(s), setup)
         self.environment.check_clear(points, self.radius, where=s - setup.exit_arc_length)
 
-    def _iterate(self, configuration, forces: dict, anchors: dict, setup: _Setup):  # noqa: ANN001, ANN202
+    def _iterate(  # noqa: PLR0913
+        self, configuration, forces: dict, anchors: _Anchors, directions: dict, setup, seen: dict
+    ):  # noqa: ANN001, ANN202
         chain = self.chain
         q = configuration.q
         free = setup.first_coordinate
@@ -516,8 +625,8 @@ class ContactSimulator:
         margin = max(0.25 * self.radius, 2e-4)  # [m]
         last_step = np.inf
         points = previous_points = None
-        directions: dict = {}  # friction direction of each contact, relaxed (_tangent_basis)
         normals: dict = {}  # the obstacle normal each contact force was found with
+        gradients = self._contact.normal_gradients()  # normal derivatives at contact points
         message = "iteration limit reached"
         for iteration in range(self.max_iterations + 1):
             if configuration is None:
@@ -530,7 +639,7 @@ class ContactSimulator:
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
-            keys, geometry = self._candidates(points, forces, setup, reach)
+            keys, geometry = self._candidates(points, forces, setup, reach, seen, gradients)
             forces = self._reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE
@@ -543,16 +652,15 @@ class ContactSimulator:
             r_norm = float(np.max(np.abs(residual), initial=0.0))
             feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
             if maybe_done and r_norm <= limit and feasible:
-                unstable = self._contact.unstable(
-                    configuration, evaluation, keys, geometry, forces, setup
+                accepted = self._accept(
+                    configuration, evaluation, keys, geometry, forces, setup, None, gradients
                 )
-                if unstable:
-                    message = unstable
+                if isinstance(accepted, str):
+                    message = accepted
                     break
-                state = self._state(configuration, keys, geometry, forces, setup, iteration)
-                state.residual, state.complementarity, state.cone = r_norm, *metrics[:2]
-                state.converged = True
-                return state, q, forces, geometry
+                accepted.iterations = iteration
+                accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
+                return accepted, q, forces, geometry
             if iteration == self.max_iterations:
                 break
             assert evaluation.tangent is not None
@@ -565,12 +673,13 @@ class ContactSimulator:
             # changes, not the state it converges to.
             # Tendon friction makes the tangent unsymmetric; its symmetric part (an exact
             # residual with an approximate Newton matrix) is tried when that spoils convexity.
-            candidates = [(tangent, s) for s in _SHIFTS]
+            newton = NewtonMatrix(tangent)
+            candidates = [(False, s) for s in _SHIFTS]
             if not tangent.symmetric:
-                candidates += [(tangent.symmetric_part(), s) for s in _SHIFTS]
-            for matrix, shift in candidates:
+                candidates += [(True, s) for s in _SHIFTS]
+            for symmetric_part, shift in candidates:
                 try:
-                    factor = matrix.shifted(shift).factor() if shift else matrix.factor()
+                    factor = newton.factor(shift, symmetric_part)
                 except np.linalg.LinAlgError:
                     continue
                 step = self._contact.contact_step(
@@ -583,6 +692,7 @@ class ContactSimulator:
                     residual,
                     factor,
                     setup,
+                    gradients,
                 )
                 if step is not None:
                     break
@@ -590,6 +700,20 @@ class ContactSimulator:
                 message = "the contact QP failed (the linearized problem is not convex)"
                 break
             dq, new_forces = step
+            settled = _step_size(1.0, dq, forces, new_forces)[0] <= _STEP_TOLERANCE
+            if r_norm <= limit and feasible and settled:
+                # The equilibrium and the contact laws hold here and Newton would move neither
+                # the shape nor the forces any more: this iterate is the state (one evaluation
+                # fewer than taking the step and testing the next iterate).
+                accepted = self._accept(
+                    configuration, evaluation, keys, geometry, forces, setup, newton, gradients
+                )
+                if isinstance(accepted, str):
+                    message = accepted
+                    break
+                accepted.iterations = iteration + 1
+                accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
+                return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
             alpha, configuration, points = self._penetration_search(
@@ -597,20 +721,7 @@ class ContactSimulator:
             )
             q = q.copy()
             q[free:] += alpha * dq
-            change = 0.0
-            for key in set(forces) | set(new_forces):
-                old = forces.get(key, np.zeros(3))
-                new = old + alpha * (new_forces.get(key, np.zeros(3)) - old)
-                change = max(change, float(np.max(np.abs(new - old))))
-                if np.any(new):
-                    forces[key] = new
-                else:
-                    forces.pop(key, None)
-            scale = max(((_norm(f)) for f in forces.values()), default=0.0)
-            # Converged when neither the shape [rad] nor the forces (relative) still move.
-            last_step = max(
-                alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12)
-            )
+            last_step, forces = _step_size(alpha, dq, forces, new_forces)
             if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
                 message = "a joint left its range"
                 break
@@ -620,6 +731,17 @@ class ContactSimulator:
         state.residual = float(np.max(np.abs(residual), initial=0.0))
         state.complementarity, state.cone = metrics
         return state, q, forces, geometry
+
+    def _accept(self, configuration, evaluation, keys, geometry, forces, setup, newton, gradients):  # noqa: ANN001, ANN202, PLR0913
+        """The converged state at this iterate, or why it is not stable (a message)."""
+        unstable = self._contact.unstable(
+            configuration, evaluation, keys, geometry, forces, setup, newton, gradients
+        )
+        if unstable:
+            return unstable
+        state = self._state(configuration, keys, geometry, forces, setup, 0)
+        state.converged = True
+        return state
 
     def _penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
         """Shorten a step that would push the catheter deep into a rigid wall.
@@ -642,8 +764,7 @@ class ContactSimulator:
         s = self._samples[setup.active]
         free = setup.first_coordinate
         rigid = [o for o in self.environment.obstacles if o.tissue is None]
-        # Exact types: a subclass may redefine the distance.
-        lipschitz = all(type(o) in (Plane, Sphere) for o in rigid)
+        lipschitz = all(type(o) in _LIPSCHITZ for o in rigid)
         for _ in range(6):
             trial = q.copy()
             trial[free:] += alpha * dq
@@ -712,32 +833,66 @@ class ContactSimulator:
         problem.joint_stiffness = setup.stiffness
         return problem
 
-    def _candidates(self, positions, forces: dict, setup: _Setup, margin: float):  # noqa: ANN001, ANN202
+    def _candidates(self, positions, forces, setup, margin, seen, gradients):  # noqa: ANN001, ANN202, PLR0913
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
 
-        ``positions`` are the active sample points in the chain frame [m].
+        ``positions`` are the active sample points in the chain frame [m]. ``seen`` holds,
+        per 1-Lipschitz obstacle (:data:`_LIPSCHITZ`), every sample's point (base frame) and
+        gap when it was last queried (-inf if never), from this call or, if the obstacle has
+        not moved since, the previous ones: a point whose last gap, less how far it moved
+        since, is still beyond the margin cannot be near, and is not queried again. The normal
+        derivatives at the points carrying a force (the contact QP's curvature stiffness) are
+        probed in the same query of a curved obstacle and kept in ``gradients``.
         """
         active = setup.active
         points = self._to_world(positions, setup)
         keys, geometry = [], {}
-        for o, proximity in enumerate(self.environment.query(points)):
-            gap = proximity.distance - self.radius
-            near = gap < margin
+        for o, obstacle in enumerate(self.environment.obstacles):
             loaded = np.array([k[0] for k in forces if k[1] == o], dtype=int)
+            wanted = np.zeros(len(active), dtype=bool)
             if len(loaded):
                 # np.isin(active, loaded) for the sorted active indices, without its sort.
                 where = np.minimum(np.searchsorted(active, loaded), len(active) - 1)
-                near[where[active[where] == loaded]] = True
-            for i in np.flatnonzero(near):
+                wanted[where[active[where] == loaded]] = True
+            lipschitz = type(obstacle) in _LIPSCHITZ
+            if lipschitz:
+                if o not in seen:  # never queried: no bound (-inf)
+                    seen[o] = (
+                        np.zeros((len(self._samples), 3)),
+                        np.full(len(self._samples), -np.inf),
+                    )
+                last_points, last_gaps = seen[o]
+                moved = points - last_points[active]
+                reach = last_gaps[active] - np.sqrt(np.einsum("ij,ij->i", moved, moved))
+                asked = np.flatnonzero(wanted | (reach < margin))
+            else:
+                asked = np.arange(len(active))
+            if not asked.size:
+                continue
+            curved = np.flatnonzero(wanted[asked]) if type(obstacle) is not Plane else []
+            probes = gradients.probes(points[asked[curved]]) if len(curved) else np.empty((0, 3))
+            proximity = obstacle.query(np.vstack([points[asked], probes]))
+            if len(curved):
+                gradients.keep(
+                    [(int(active[asked[c]]), o) for c in curved],
+                    points[asked[curved]],
+                    proximity.normal[len(asked) :],
+                )
+            gap = proximity.distance[: len(asked)] - self.radius
+            if lipschitz:
+                last_points[active[asked]], last_gaps[active[asked]] = points[asked], gap
+            for c in np.flatnonzero((gap < margin) | wanted[asked]):
+                i = asked[c]
                 key = (int(active[i]), o)
                 keys.append(key)
-                geometry[key] = (points[i], float(gap[i]), proximity.normal[i])
+                geometry[key] = (points[i], float(gap[c]), proximity.normal[c])
         return keys, geometry
 
     def _state(self, configuration, keys, geometry, forces, setup, iterations) -> SimulationState:  # noqa: ANN001
         shape = SimulatedShape(
             self.chain, configuration.q.copy(), setup.exit_arc_length, setup.roll
         )
+        shape.configuration = configuration  # the same q, its kinematics already computed
         largest = max(((_norm(f)) for f in forces.values()), default=0.0)
         contacts = []
         for key in keys:
@@ -776,12 +931,44 @@ class ContactSimulator:
             setup.roll,
         )
 
-    def _commit(self, q: np.ndarray, forces: dict, geometry: dict) -> None:
-        """Keep the state for the next call: shape, forces, and where each contact sticks."""
+    def _commit(  # noqa: PLR0913
+        self, q: np.ndarray, forces: dict, geometry: dict, directions: dict, drive: np.ndarray
+    ) -> None:
+        """Keep the state for the next call: shape, forces, stick points, contact states."""
         kept = {key: force for key, force in forces.items() if geometry[key][2] @ force > 0.0}
         anchors = {key: geometry[key][0].copy() for key in kept}
         poses = [(o.reference_point, o.rotation) for o in self.environment.obstacles]
-        self._memory = _Memory(q.copy(), kept, anchors, poses)
+        states = {key: directions.get("states", {}).get(key, "off") for key in geometry}
+        sliding = {key: v for key, v in directions.get("sliding", {}).items() if key in kept}
+        memory = self._memory
+        history: tuple = ()
+        if memory is not None and memory.drive is not None:
+            history = ((memory.drive, memory.q, memory.forces), *memory.history[:1])
+        self._memory = _Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history)
+
+
+def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> tuple:
+    """How far a step of length ``alpha`` moves, and the forces after it.
+
+    Returns:
+        The larger of the largest joint change [rad] and the largest force change relative to
+        the largest force after the step [-], and the forces after the step (a new dict).
+    """
+    after = dict(forces)
+    change = 0.0
+    zero = np.zeros(3)
+    for key in set(forces) | set(new_forces):
+        old = forces.get(key, zero)
+        new = old + alpha * (new_forces.get(key, zero) - old)
+        change = max(change, float(np.max(np.abs(new - old))))
+        if np.any(new):
+            after[key] = new
+        else:
+            after.pop(key, None)
+    scale = max((_norm(f) for f in after.values()), default=0.0)
+    # Converged when neither the shape [rad] nor the forces (relative) still move.
+    size = max(alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12))
+    return size, after
 
 
 @dataclass(frozen=True)
@@ -799,6 +986,38 @@ class _Setup:
     loads: tuple  # user loads, chain frame and arc lengths
     active: np.ndarray  # indices of the sample points out of the introducer
     user_arrays: tuple  # the user loads as arrays: arc lengths, forces, moments, follower
+
+
+class _Anchors:
+    """Stick points by (sample, obstacle) key, looked up only for the candidates that ask.
+
+    Args:
+        moved: Per obstacle, every sample point at the start of the call moved with the
+            obstacle since the previous call, (n_samples, 3) [m].
+        active: Which samples are out of the introducer, (n_samples,) bool.
+        held: Stick points of the contacts that held at the previous call [m].
+    """
+
+    def __init__(self, moved: list[np.ndarray], active: np.ndarray, held: dict) -> None:
+        self._moved = moved
+        self._active = active
+        self._held = held
+
+    def __contains__(self, key: object) -> bool:
+        if key in self._held:
+            return True
+        if not isinstance(key, tuple) or len(key) != 2:
+            return False
+        sample, obstacle = int(key[0]), int(key[1])
+        return bool(self._active[sample]) and 0 <= obstacle < len(self._moved)
+
+    def __getitem__(self, key: tuple[int, int]) -> np.ndarray:
+        point = self._held.get(key)
+        if point is not None:
+            return point
+        if key not in self:
+            raise KeyError(key)
+        return self._moved[key[1]][key[0]]
 
 
 class _FreeLength:

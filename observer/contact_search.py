@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from models import PRBChain
+from models import Configuration, PRBChain
+from models.kinematics import hat
 
+from .budget import FrameBudget
 from .chi_square import ChiSquareTests
 from .fit import Fit, FrameData
 from .gauss_newton import GaussNewton
@@ -53,24 +55,37 @@ class ContactSearch:
         self.friction_coefficient = friction_coefficient
         self.max_contacts = max_contacts
 
-    def select(self, frame: FrameData, fit: Fit) -> tuple[Fit, int]:
-        """The fit with contacts added, merged and dropped, and the iterations it took."""
+    def select(
+        self, frame: FrameData, fit: Fit, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int]:
+        """The fit with contacts added, merged and dropped, and the iterations it took.
+
+        With a ``budget``, the search stops where the frame's linearizations run out: the fit
+        returned is then ``stopped`` (the next frame goes on from it). A proposal whose fit
+        was cut short is kept in it, to be confirmed or dropped by the next frame's tests.
+        """
+        budget = FrameBudget(None) if budget is None else budget
         extra = 0
         if fit.converged:  # the tests that drop contacts need a converged fit
-            fit, merged_iterations = self.merge_and_drop(frame, fit)
+            fit, merged_iterations = self.merge_and_drop(frame, fit, budget)
             extra += merged_iterations
         # Each round proposes one contact; a round that ends with no more contacts than it
         # started with (the new one was merged or dropped) ends the search.
         for _ in range(self.max_contacts):
-            if len(fit.arc_lengths) >= self.max_contacts:
+            if fit.stopped or len(fit.arc_lengths) >= self.max_contacts:
                 break
             before = len(fit.arc_lengths)
             if fit.chi_square <= self.tests.threshold(self.tests.dof(frame, before)):
                 break
-            proposal = self.propose(fit)
+            proposal = self.propose(fit, frame.lowest_arc_length)
             if proposal is None:
                 break
             s_new, f_new = proposal
+            if not budget.allows(2):
+                # chi^2 asks for another contact: the next frame starts with the proposal.
+                fit.stopped = budget.cut = True
+                fit.next_contacts = ([*fit.arc_lengths, s_new], [*fit.forces, f_new])
+                break
             trial = self.solver.fit(
                 frame,
                 fit.q,
@@ -78,8 +93,11 @@ class ContactSearch:
                 [*fit.arc_lengths, s_new],
                 [*fit.forces, f_new],
                 travel=True,
+                budget=budget,
             )
             extra += trial.iterations
+            if trial.stopped and not trial.failed:
+                return trial, extra  # the proposal is confirmed (or dropped) next frame
             gain = fit.chi_square - trial.chi_square
             if trial.failed or not trial.converged:
                 # chi^2 asks for another contact but its fit did not converge: the search is
@@ -88,14 +106,19 @@ class ContactSearch:
                 break
             if gain < self.tests.threshold(self.tests.per_contact):
                 break
-            fit, merged_iterations = self.merge_and_drop(frame, trial)
+            fit, merged_iterations = self.merge_and_drop(frame, trial, budget)
             extra += merged_iterations
             if len(fit.arc_lengths) <= before:
                 break
         return fit, extra
 
-    def merge_and_drop(self, frame: FrameData, fit: Fit) -> tuple[Fit, int]:
-        """Merge contacts that are too close, drop insignificant ones, refit if changed."""
+    def merge_and_drop(
+        self, frame: FrameData, fit: Fit, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int]:
+        """Merge contacts that are too close, drop insignificant ones, refit if changed.
+
+        A refit that the ``budget`` cuts short ends the round (the fit is ``stopped``).
+        """
         extra = 0
         for _ in range(2 * self.max_contacts + 1):
             merged = self._merged(fit.arc_lengths, fit.forces)
@@ -103,12 +126,19 @@ class ContactSearch:
                 merged = self._without_weakest(fit)
             if merged is None:
                 return fit, extra
+            if budget is not None and not budget.allows(2):
+                # The set must change, but not in this frame: the next frame starts with it.
+                fit.stopped = budget.cut = True
+                fit.next_contacts = merged
+                return fit, extra
             s, f = merged
-            refit = self.solver.fit(frame, fit.q, fit.tensions, s, f)
+            refit = self.solver.fit(frame, fit.q, fit.tensions, s, f, budget=budget)
             extra += refit.iterations
             if refit.failed:
                 return fit, extra
             fit = refit
+            if fit.stopped:
+                return fit, extra
         return fit, extra
 
     def _merged(
@@ -183,8 +213,13 @@ class ContactSearch:
             return min(self.force_significance(fit)) >= self.tests.threshold(3)
         return True
 
-    def propose(self, fit: Fit) -> tuple[float, np.ndarray] | None:
+    def propose(self, fit: Fit, lowest: float = 0.0) -> tuple[float, np.ndarray] | None:
         """Best new contact by orthogonal matching pursuit on the linearized model.
+
+        Args:
+            fit: A full fit (with its linearization).
+            lowest: Smallest chain arc length a contact may take in this frame [m] (the
+                introducer's exit); candidates proximal to it are not proposed.
 
         Returns:
             Its arc length [m] and force [N] (put in the wall's cone), or ``None`` if a
@@ -203,9 +238,12 @@ class ContactSearch:
         except np.linalg.LinAlgError:
             return None
         candidates = self.sites.candidates
-        jac = configuration.position_jacobians(candidates)  # (K, 3, nv)
+        if lowest > 0.0:
+            candidates = candidates[candidates >= lowest]
+            if candidates.size == 0:
+                return None
         K = len(candidates)
-        S_candidates = -(jac.reshape(3 * K, self.chain.nv) @ X).T  # (m, 3K)
+        S_candidates = -_point_sensitivities(self.chain, configuration, candidates, X)  # (m, 3K)
         S_candidates = np.vstack([S_candidates, np.zeros((fit.sensitivity.shape[0] - m, 3 * K))])
         residual = np.concatenate([fit.residual, fit.augmented_residual[m:]])
         active = fit.sensitivity
@@ -230,3 +268,29 @@ class ContactSearch:
         bound = self.friction_coefficient * np.linalg.norm(lateral)
         force = lateral + np.clip(axial, -bound, bound) * tangent
         return s, force
+
+
+def _point_sensitivities(
+    chain: PRBChain, configuration: Configuration, arc_lengths: np.ndarray, X: np.ndarray
+) -> np.ndarray:
+    r"""The products :math:`(J(s_k) X)^T` for every candidate point at once, (m, 3K).
+
+    A point :math:`p` on link :math:`j` has Jacobian columns :math:`m_i - \hat p\, a_i` for
+    the coordinates :math:`i` proximal to it (:func:`models.kinematics.point_jacobians`),
+    so :math:`J(s) X = M_j - \hat p\, A_j` with the prefix sums
+    :math:`M_j = \sum_{i \le j} m_i X_i^T` and :math:`A_j = \sum_{i \le j} a_i X_i^T` over
+    the rows :math:`X_i` of ``X`` (nv, m). One pass over the coordinates serves every
+    candidate: O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows as
+    the square of the links (K is about the number of links).
+    """
+    J = configuration.joint_jacobian  # (6, nv): axis moments, then axes
+    m = X.shape[1]
+    moments = np.cumsum(J[:3, :, None] * X[None], axis=1)  # (3, nv, m)
+    axes = np.cumsum(J[3:, :, None] * X[None], axis=1)
+    points, link = configuration.frames.points(chain, chain.check_arc_lengths(arc_lengths))
+    last = (link + 1) * chain.dof_per_joint - 1  # the last coordinate moving each point
+    inside = last >= 0  # a point on the base stub does not move
+    M = np.where(inside[None, :, None], moments[:, np.maximum(last, 0)], 0.0)  # (3, K, m)
+    A = np.where(inside[None, :, None], axes[:, np.maximum(last, 0)], 0.0)
+    product = M - np.einsum("kij,jkm->ikm", hat(points), A)  # (3, K, m)
+    return product.transpose(2, 1, 0).reshape(m, 3 * len(arc_lengths))

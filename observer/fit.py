@@ -13,6 +13,7 @@ from .layout import ParameterLayout
 from .measurement import MeasurementModel
 
 if TYPE_CHECKING:
+    from .introducer import Introducer
     from .linearization import Linearization
 
 __all__ = ["Fit", "FrameData", "WarmStart"]
@@ -26,11 +27,29 @@ class FrameData:
         model: The frame's measurement model (predictions, weights, targets).
         tensions: Measured proximal tensions (n_t,) [N].
         tension_std: Their standard deviations (n_t,) [N].
+        introducer: The introducer's clamp at this frame's insertion, or ``None`` (the
+            chain's base is the base frame, nothing clamped).
     """
 
     model: MeasurementModel
     tensions: np.ndarray
     tension_std: np.ndarray
+    introducer: Introducer | None = None
+
+    @property
+    def exit_arc_length(self) -> float:
+        """Chain arc length of the introducer's exit [m] (0 without one)."""
+        return 0.0 if self.introducer is None else self.introducer.exit_arc_length
+
+    @property
+    def lowest_arc_length(self) -> float:
+        """Smallest chain arc length a contact may take in this frame [m] (0 without one)."""
+        return 0.0 if self.introducer is None else self.introducer.lowest_arc_length
+
+    @property
+    def clamped(self) -> bool:
+        """Whether part of the chain is inside the introducer in this frame."""
+        return self.introducer is not None and self.introducer.clamps
 
 
 @dataclass
@@ -73,6 +92,16 @@ class Fit:
         search_incomplete: The contact search stopped before it was done (or, in
             streaming, a location reached a joint).
         refinement_failure: Why the exact-cone NLP failed, if it did.
+        stopped: The frame's budget of linearizations ended the fit (or the search) before
+            it was done: the next frame goes on from it (status ``searching``).
+        restart: The contacts of a ``stopped`` fit are released (their forces vanished):
+            the next frame starts from no contact.
+        next_contacts: The contact set (arc lengths [m], forces [N]) a ``stopped`` search
+            chose for the next frame to start from (a proposal added, a contact merged or
+            dropped), or ``None``: this fit's.
+        stepped: The fit is the affine optimum one small step beyond its linearization
+            (:func:`observer.gauss_newton.fit`, with a frame budget): not an anchor for
+            reuse.
         factor: Factorization of the tangent at ``q`` (for contact proposals).
         jacobian: Weighted measurement Jacobian C (m, nv).
         residual: Weighted measurement residual (m,).
@@ -87,6 +116,8 @@ class Fit:
         tangents: Backbone tangents at the contacts (n_c, 3).
         covariance: Inverse of ``normal_matrix``, once computed.
         axial_ratios: Per contact (axial/lateral, its variance), once computed.
+        exit_arc_length: Chain arc length of the introducer's exit [m]: ``positions`` are in
+            the base frame at the exit, the chain's frame shifted by it along z.
     """
 
     q: np.ndarray
@@ -100,6 +131,10 @@ class Fit:
     failed: bool = False
     search_incomplete: bool = False
     refinement_failure: str = ""
+    stopped: bool = False
+    stepped: bool = False
+    restart: bool = False
+    next_contacts: tuple[list[float], list[np.ndarray]] | None = None
     factor: TangentFactor | None = None
     jacobian: np.ndarray | None = None
     residual: np.ndarray | None = None
@@ -112,6 +147,7 @@ class Fit:
     tangents: np.ndarray | None = None
     covariance: np.ndarray | None = None
     axial_ratios: list | None = None
+    exit_arc_length: float = 0.0
 
     @classmethod
     def failure(
@@ -150,7 +186,8 @@ class Fit:
         return self.covariance
 
     def contact_positions(self) -> np.ndarray | None:
-        """The contact positions (n_c, 3) [m], if the fit has them; cached."""
+        """The contact positions in the base frame (n_c, 3) [m], if the fit has them; cached."""
         if self.positions is None and self.configuration is not None and self.arc_lengths:
             self.positions = self.configuration.positions(np.array(self.arc_lengths))
+            self.positions[:, 2] -= self.exit_arc_length
         return self.positions
