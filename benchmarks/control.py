@@ -202,7 +202,7 @@ def observability_table(quick: bool) -> None:
         for insertion in sweep:
             state = setup.simulator.solve([1.0, 0.0], insertion=insertion)
             shape, readings = read_sensors(state, 16, setup.differences, rng)
-            estimate = setup.observer.estimate(readings.tensions, shape, insertion)
+            estimate = setup.observer.estimate(readings.tensions, shape, insertion=insertion)
             found = estimate.contacts[-1].force if estimate.contacts else np.zeros(3)
             true = state.total_contact_force
             errors.append(abs(float((found - true) @ setup.normal)))

@@ -29,11 +29,9 @@ from models import (
 from ..contact_observer import ContactObserver
 from ..measurement import ShapeMeasurement
 from .command import ControlStatus, SteeringCommand
-from .prediction import free_length_catheter
 from .target import TipTarget
 
 __all__ = [
-    "FreeLengthObservers",
     "LoopResult",
     "PlantDifferences",
     "Reference",
@@ -203,54 +201,6 @@ class LoopResult:
         return np.sum(self.true_forces * direction, axis=1) - norm
 
 
-class FreeLengthObservers:
-    """Contact observers of the catheter at the free lengths that insertion gives.
-
-    A bridge for the loop while :meth:`observer.ContactObserver.estimate` takes no insertion:
-    one observer per free length on a grid of ``resolution`` (built on first use, each with its
-    own streaming state), fed with the measurement's arc lengths scaled to its length (at most
-    ``resolution / 2`` of the length apart).
-
-    Args:
-        factory: Builds the observer of a catheter (``lambda c: ContactObserver(c, ...)``).
-        catheter: The catheter at zero insertion.
-        resolution: Grid of the free lengths [m], > 0.
-    """
-
-    def __init__(
-        self,
-        factory: Callable[[Catheter], ContactObserver],
-        catheter: Catheter,
-        resolution: float = 5e-4,
-    ) -> None:
-        self.factory = factory
-        self.catheter = catheter
-        self.resolution = resolution
-        self._observers: dict[int, ContactObserver] = {}
-
-    def estimate(self, tensions: np.ndarray, shape: ShapeMeasurement, insertion: float):  # noqa: ANN201
-        """The estimate of the observer nearest to the free length ``L + insertion``."""
-        key = round(insertion / self.resolution)
-        observer = self._observers.get(key)
-        if observer is None:
-            catheter = free_length_catheter(self.catheter, key * self.resolution)
-            observer = self._observers[key] = self.factory(catheter)
-        ratio = (self.catheter.length + key * self.resolution) / (self.catheter.length + insertion)
-        fields = {
-            "arc_lengths": None if shape.arc_lengths is None else shape.arc_lengths * ratio,
-            "positions": shape.positions,
-            "position_std": shape.position_std,
-            "curvature_arc_lengths": None
-            if shape.curvature_arc_lengths is None
-            else shape.curvature_arc_lengths * ratio,
-            "curvatures": shape.curvatures,
-            "curvature_std": shape.curvature_std,
-        }
-        given = {k: v for k, v in fields.items() if v is not None}
-        scaled = ShapeMeasurement(**given)  # type: ignore[arg-type]  # its own fields
-        return observer.estimate(tensions, scaled)
-
-
 def run_closed_loop(  # noqa: PLR0913
     simulator: ContactSimulator,
     controller,  # noqa: ANN001 - SteeringMPC or a baseline with the same step()
@@ -259,7 +209,7 @@ def run_closed_loop(  # noqa: PLR0913
     *,
     dt: float = 0.01,
     differences: PlantDifferences | None = None,
-    observer: ContactObserver | FreeLengthObservers | None = None,
+    observer: ContactObserver | None = None,
     rng: np.random.Generator | None = None,
     move_obstacles: Callable[[float], None] | None = None,
     initial_tensions: np.ndarray | None = None,
@@ -304,10 +254,8 @@ def run_closed_loop(  # noqa: PLR0913
         state = simulator.solve(applied, insertion=insertion)
         shape, readings = read_sensors(state, sensor_points, differences, rng)
         estimate = None
-        if isinstance(observer, FreeLengthObservers):
-            estimate = observer.estimate(readings.tensions, shape, insertion)
-        elif observer is not None:
-            estimate = observer.estimate(readings.tensions, shape)
+        if observer is not None:
+            estimate = observer.estimate(readings.tensions, shape, insertion=insertion)
         times = t + dt * (np.arange(horizon) + 1 + differences.delay)
         command: SteeringCommand = controller.step(
             readings.tensions,

@@ -29,7 +29,6 @@ from models import ContactSimulator, Environment, Plane, Tissue, presets, scenar
 from ..contact_observer import ContactObserver
 from ..surface import Surface
 from .loop import (
-    FreeLengthObservers,
     LoopResult,
     PlantDifferences,
     Reference,
@@ -75,7 +74,7 @@ class ClosedLoopSetup:
     steps: int
     dt: float
     differences: PlantDifferences
-    observer: FreeLengthObservers | ContactObserver | None = None
+    observer: ContactObserver | None = None
     move_obstacles: Callable[[float], None] | None = None
     initial_tensions: np.ndarray | None = None
     settle_time: float = 1.0
@@ -260,15 +259,13 @@ def force_regulation(
     surface = Surface(
         origin, normal, friction_coefficient=friction_coefficient, capture_distance=0.05
     )
-    observers = FreeLengthObservers(
-        lambda c: ContactObserver(
-            c,
-            n_links=n_links,
-            max_contacts=1,
-            friction_coefficient=friction_coefficient,
-            surfaces=[surface],
-        ),
+    observer = ContactObserver(
         told,
+        n_links=n_links,
+        max_contacts=1,
+        friction_coefficient=friction_coefficient,
+        surfaces=[surface],
+        insertion_range=insertion,
     )
     stiff = "rigid" if wall_stiffness is None else f"{wall_stiffness:g} N/m"
     if assumed is not None and wall_stiffness is not None and assumed != wall_stiffness:
@@ -285,7 +282,7 @@ def force_regulation(
         steps=round(duration / 0.01),
         dt=0.01,
         differences=differences,
-        observer=observers,
+        observer=observer,
         move_obstacles=move,
         initial_tensions=np.array([1.0, 0.0]),
         settle_time=0.5 if approach_gap == 0 else 0.0,
