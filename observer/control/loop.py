@@ -241,17 +241,17 @@ def run_closed_loop(  # noqa: PLR0913
     rng = rng or np.random.default_rng(0)
     n_t = simulator.catheter.n_tendons
     tensions0 = np.zeros(n_t) if initial_tensions is None else np.asarray(initial_tensions, float)
-    queue = [(tensions0, initial_insertion)] * (differences.delay + 1)
+    queue = [(tensions0, initial_insertion, 0.0)] * (differences.delay + 1)
     horizon = controller.horizon
     records: dict[str, list] = {key: [] for key in LoopResult.__dataclass_fields__}
     for k in range(steps):
         t = k * dt
         if move_obstacles is not None:
             move_obstacles(t)
-        tensions, insertion = queue[0]
+        tensions, insertion, roll = queue[0]
         noisy = tensions * (1.0 + differences.tension_noise * rng.standard_normal(n_t))
         applied = np.maximum(noisy, 0.0)
-        state = simulator.solve(applied, insertion=insertion)
+        state = simulator.solve(applied, insertion=insertion, roll=roll)
         shape, readings = read_sensors(state, sensor_points, differences, rng)
         estimate = None
         if observer is not None:
@@ -261,10 +261,11 @@ def run_closed_loop(  # noqa: PLR0913
             readings.tensions,
             shape,
             insertion=insertion,
+            roll=roll,
             target=reference.target(times),
             estimate=estimate,
         )
-        queue = queue[1:] + [(command.tensions, command.insertion)]
+        queue = queue[1:] + [(command.tensions, command.insertion, command.roll)]
         _record(records, t, state, reference, estimate, command, applied, insertion, horizon)
         if keep_states:
             records["states"].append(state)
