@@ -40,7 +40,13 @@ from .loop import (
 from .mpc import SteeringMPC
 from .resolved_rate import ResolvedRateController
 
-__all__ = ["CONTROLLERS", "ClosedLoopSetup", "force_regulation", "tip_tracking"]
+__all__ = [
+    "CONTROLLERS",
+    "ClosedLoopSetup",
+    "force_regulation",
+    "pull_wire_tracking",
+    "tip_tracking",
+]
 
 #: Controllers the set-ups can build: ours and the baseline.
 CONTROLLERS = ("mpc", "jacobian")
@@ -173,6 +179,59 @@ def tip_tracking(
         steps=round(duration / 0.01),
         dt=0.01,
         differences=differences,
+    )
+
+
+def pull_wire_tracking(
+    shape: str = "square",
+    controller: str = "mpc",
+    *,
+    duration: float = 10.0,
+    side: float = 10e-3,
+    differences: PlantDifferences | None = None,
+    n_links: int = 50,
+    qp_solver: str = "daqp",
+) -> ClosedLoopSetup:
+    """Yu et al.'s set-up: one pull wire, insertion and roll, a square 20 mm off the axis.
+
+    The single-pull-wire ablation catheter (:func:`models.presets.yu_ablation`) traces a
+    ``side`` [m] square (or circle) centred 20 mm off the axis, 4 mm below the straight tip,
+    one lap in 10 s at 100 Hz: the pull wire sets the distance from the axis, the roll the
+    azimuth, the insertion the height. The loop starts with 3 N on the wire.
+    """
+    differences = differences or PlantDifferences()
+    nominal = presets.yu_ablation()
+    bounds = (-0.02, 0.03)  # [m] insertion
+    simulator = ContactSimulator(
+        plant_catheter(nominal, differences),
+        Environment([]),
+        n_links * differences.links_factor,
+        insertion_range=bounds,
+    )
+    settings = dict(
+        n_links=n_links,
+        horizon=10,
+        dt=0.01,
+        tension_bounds=(0.0, 10.0),
+        tension_rate=20.0,
+        insertion_bounds=bounds,
+        insertion_rate=0.01,
+        roll_rate=1.0,  # [rad/s]
+        delay=differences.delay,
+        qp_solver=qp_solver,
+    )
+    centred = _path(shape, side, 10.0, nominal.length - 4e-3)
+    offset = np.array([0.02, 0.0, 0.0])  # [m] off the axis, toward the wire's side
+    return ClosedLoopSetup(
+        name=f"pull-wire {shape}",
+        description=f"a {1e3 * side:g} mm {shape} 20 mm off the axis, one pull wire, roll",
+        simulator=simulator,
+        controller=_controller(controller, controller_catheter(nominal), settings),
+        reference=Reference(position=lambda t: centred(t) + offset),
+        steps=round(duration / 0.01),
+        dt=0.01,
+        differences=differences,
+        initial_tensions=np.array([3.0]),
     )
 
 
