@@ -1,0 +1,377 @@
+"""Steering MPC: input checks, sensitivities against finite differences, constraints in loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import ContactSimulator, Environment, PointLoad, StaticsSolver, presets
+from observer import ControlStatus, InputError, ShapeMeasurement, SteeringMPC, TipTarget
+from observer.control.actuators import ActuatorLayout
+from observer.control.loop import (
+    PlantDifferences,
+    Reference,
+    controller_catheter,
+    plant_catheter,
+    run_closed_loop,
+)
+from observer.control.prediction import PRBPrediction
+
+
+@pytest.fixture
+def catheter():
+    return controller_catheter(presets.back2016())
+
+
+def _shape(tip):
+    return ShapeMeasurement(
+        arc_lengths=[0.02, 0.05625],
+        positions=[[0.0, 0.0, 0.02], tip],
+        position_std=1e-4,
+    )
+
+
+STRAIGHT_TIP = [0.0, 0.0, 0.05625]
+
+
+# ------------------------------------------------------------------------------ bad inputs
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"horizon": 0}, "horizon"),
+        ({"horizon": 2.5}, "horizon"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": -0.01}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"tension_bounds": (2.0, 1.0)}, "lower bound"),
+        ({"tension_bounds": (-1.0, 1.0)}, "tendons only pull"),
+        ({"tension_bounds": 3.0}, "pair"),
+        ({"insertion_bounds": (0.01, -0.01)}, "lower bound"),
+        ({"tension_rate": 0.0}, "tension_rate"),
+        ({"insertion_bounds": (-0.01, 0.01), "insertion_rate": -1.0}, "insertion_rate"),
+        ({"roll_rate": 0.0}, "roll_rate"),
+        ({"force_limit": 0.0}, "force_limit"),
+        ({"qp_solver": "no_such_solver"}, "unknown backend"),
+        ({"delay": -1}, "delay"),
+    ],
+)
+def test_bad_settings_are_refused(catheter, options, match):
+    with pytest.raises(InputError, match=match):
+        SteeringMPC(catheter, n_links=10, **options)
+
+
+def test_catheter_must_be_a_catheter():
+    with pytest.raises(InputError, match="Catheter"):
+        SteeringMPC("back2016")
+
+
+@pytest.mark.parametrize(
+    ("target", "match"),
+    [
+        ({"position": [np.nan, 0.0, 0.05]}, "finite"),
+        ({"position": [0.0, 0.05]}, r"\(3,\)"),
+        ({"position": np.zeros((4, 3))}, "one per step"),
+        ({"force": [0.0, 0.0, 0.0]}, "direction"),
+        ({"force": [np.inf, 0.0, 0.0]}, "finite"),
+        ({}, "give a position"),
+        ({"position": [0, 0, 0.05], "position_weight": [1, -1, 1]}, "position_weight"),
+    ],
+)
+def test_bad_targets_are_refused(catheter, target, match):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    with pytest.raises(InputError, match=match):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=TipTarget(**target))
+
+
+@pytest.mark.parametrize(
+    ("tensions", "match"),
+    [
+        (np.zeros(3), "4 values"),
+        ([0.1, 0.0, -0.1, 0.0], ">= 0"),
+        ([0.1, np.nan, 0.0, 0.0], "finite"),
+    ],
+)
+def test_bad_tensions_are_refused(catheter, tensions, match):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    with pytest.raises(InputError, match=match):
+        mpc.step(tensions, _shape(STRAIGHT_TIP), target=TipTarget(position=STRAIGHT_TIP))
+
+
+def test_bad_step_arguments_are_refused(catheter):
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5)
+    target = TipTarget(position=STRAIGHT_TIP)
+    with pytest.raises(InputError, match="ShapeMeasurement"):
+        mpc.step(np.zeros(4), np.zeros((2, 3)), target=target)
+    with pytest.raises(InputError, match="TipTarget"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=STRAIGHT_TIP)
+    with pytest.raises(InputError, match="ContactEstimate"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate="contact")
+    with pytest.raises(InputError, match="insertion"):
+        mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), insertion=np.nan, target=target)
+
+
+# --------------------------------------------------------------------------- sensitivities
+def _layout(n_tendons, insertion=False):
+    return ActuatorLayout.build(
+        n_tendons, (0.0, 5.0), 20.0, (-0.01, 0.01) if insertion else None, 0.01, None, None
+    )
+
+
+def test_tip_sensitivity_to_tensions_matches_finite_differences(catheter, rng):
+    """Tension columns of the tip Jacobian against central differences of the statics."""
+    prediction = PRBPrediction(catheter, 20, _layout(4))
+    solver = StaticsSolver(catheter.discretize(20))
+    for _ in range(3):
+        u = rng.uniform(0.0, 0.15, 4)
+        lin = prediction.linearize(u)
+        h = 1e-5  # [N]: central differences, truncation ~h^2 far below the tolerance
+        for j in range(4):
+            du = np.zeros(4)
+            du[j] = h
+            plus = solver.solve(u + du).tip_position
+            minus = solver.solve(u - du).tip_position
+            numeric = (plus - minus) / (2 * h)
+            assert np.allclose(lin.tip_jacobian[:, j], numeric, rtol=1e-4, atol=1e-7), j
+
+
+def test_contact_compliance_matches_finite_differences(catheter):
+    """Contact stiffness: the inverse of the tip's compliance under tip forces (statics)."""
+    prediction = PRBPrediction(catheter, 20, _layout(4))
+    u = np.array([0.1, 0.0, 0.03, 0.0])
+    e = np.array([-0.8, 0.0, -0.6])
+    force = 0.05 * e
+    length = catheter.length
+    solver = StaticsSolver(catheter.discretize(20))
+    h = 1e-5  # [N]
+    columns = []
+    for axis in np.eye(3):
+        plus = solver.solve(u, [PointLoad(length, force=force + h * axis)]).tip_position
+        minus = solver.solve(u, [PointLoad(length, force=force - h * axis)]).tip_position
+        columns.append((plus - minus) / (2 * h))
+    compliance = np.column_stack(columns)
+    stick = prediction.linearize(u, length, force, e, stick=True).contact
+    assert np.allclose(stick.force_per_wall, np.linalg.solve(compliance, e), rtol=1e-4)
+    slide = prediction.linearize(u, length, force, e, stick=False).contact
+    assert slide.normal_per_wall == pytest.approx(1.0 / (e @ compliance @ e), rel=1e-4)
+    # The tip held on the wall does not move with the inputs (stick).
+    assert np.allclose(
+        prediction.linearize(u, length, force, e).contact_tip_jacobian(), 0.0, atol=1e-9
+    )
+
+
+def test_insertion_sensitivity_matches_a_longer_catheter(catheter):
+    """Constant curvature: inserting 1 mm moves the tip like a 1 mm longer free arc.
+
+    The simulator, an independent implementation of insertion, gives the reference.
+    """
+    prediction = PRBPrediction(catheter, 50, _layout(4, insertion=True))
+    u = np.array([0.1, 0.0, 0.0, 0.0, 0.0])
+    lin = prediction.linearize(u)
+    simulator = ContactSimulator(catheter, Environment([]), 50, insertion_range=(-1e-3, 1e-3))
+    plus = simulator.solve(u[:4], insertion=1e-3).equilibrium.tip_position
+    minus = simulator.solve(u[:4], insertion=-1e-3).equilibrium.tip_position
+    numeric = (plus - minus) / 2e-3
+    # The simulator's chain has other joints (the exit cuts a link): 1 % of the column.
+    assert np.allclose(lin.tip_jacobian[:, 4], numeric, atol=1e-2 * np.linalg.norm(numeric))
+
+
+# ------------------------------------------------------------------------------ closed loop
+def _free_space_loop(catheter, reference, steps, **options):
+    nominal = presets.back2016()
+    differences = PlantDifferences(links_factor=2, stiffness_factor=0.8)
+    simulator = ContactSimulator(
+        plant_catheter(nominal, differences), Environment([]), 40, insertion_range=(-5e-3, 5e-3)
+    )
+    settings = dict(
+        n_links=20,
+        horizon=10,
+        dt=0.01,
+        insertion_bounds=(-5e-3, 5e-3),
+        delay=differences.delay,
+        qp_solver="daqp",
+    )
+    settings.update(options)
+    mpc = SteeringMPC(catheter, **settings)
+    result = run_closed_loop(simulator, mpc, reference, steps, differences=differences)
+    return mpc, result
+
+
+def _check_constraints(mpc, result):
+    layout = mpc.layout
+    inputs = np.column_stack([result.commands[:, : layout.n_tendons], result.commands[:, -2]])
+    assert np.all(inputs >= layout.lower - 1e-9) and np.all(inputs <= layout.upper + 1e-9)
+    moves = np.abs(np.diff(inputs, axis=0))
+    assert np.all(moves <= layout.rate * mpc.dt * (1 + 1e-6) + 1e-12), np.max(
+        moves / (layout.rate * mpc.dt)
+    )
+
+
+def test_free_space_step_converges_without_co_contraction(catheter):
+    goal = np.array([3e-3, -2e-3, 0.0555])
+    mpc, result = _free_space_loop(catheter, Reference(position=lambda t: goal), 60)
+    errors = result.tip_errors()
+    # Plant 20 % softer, channel friction, noise 0.1 mm: the offset is removed by feedback.
+    assert np.sqrt(np.mean(errors[-20:] ** 2)) < 0.15e-3, errors[-20:]
+    _check_constraints(mpc, result)
+    tensions = result.commands[:, :4]
+    assert np.max(np.minimum(tensions[:, 0], tensions[:, 1])) < 1e-6  # antagonists: one slack
+    assert np.max(np.minimum(tensions[:, 2], tensions[:, 3])) < 1e-6
+
+
+def test_out_of_reach_target_gives_status_and_safe_command(catheter):
+    far = np.array([0.04, 0.0, 0.03])  # beyond 0.2 N of tension and 1 mm of insertion
+    mpc, result = _free_space_loop(
+        catheter,
+        Reference(position=lambda t: far),
+        40,
+        tension_bounds=(0.0, 0.2),
+        insertion_bounds=(-1e-3, 1e-3),
+    )
+    assert result.statuses[-1] == ControlStatus.OUT_OF_REACH, result.statuses[-5:]
+    _check_constraints(mpc, result)
+    assert result.commands[-1, 0] == pytest.approx(0.2)  # the closest it can get
+
+
+# ------------------------------------------------------------------------------ force
+def _contact_estimate(position, force, arc_length):
+    from observer import Contact, ContactEstimate, EstimateStatus
+
+    contact = Contact(arc_length, np.asarray(position), np.asarray(force), 1e-6 * np.eye(3), 1e-4)
+    return ContactEstimate(EstimateStatus.OK, [contact], np.zeros(3), np.zeros(2), 0.0, 10, 1, 0.0)
+
+
+def test_force_beyond_the_limit_gives_status_and_safe_prediction():
+    from models import presets as p
+
+    catheter = controller_catheter(p.yaftian())
+    mpc = SteeringMPC(
+        catheter,
+        n_links=20,
+        horizon=10,
+        tension_bounds=(0.0, 1.5),
+        insertion_bounds=(-0.01, 0.01),
+        insertion_rate=0.08,
+        force_limit=0.4,
+        qp_solver="daqp",
+    )
+    normal = np.array([-0.5, 0.0, -np.sqrt(3) / 2])
+    eq = StaticsSolver(catheter.discretize(20)).solve([1.0, 0.0])
+    tip = eq.tip_position
+    shape = ShapeMeasurement(
+        arc_lengths=[0.02, 0.04], positions=[eq.positions([0.02])[0], tip], position_std=1e-4
+    )
+    estimate = _contact_estimate(tip, 0.1 * normal, catheter.length)
+    for _ in range(5):
+        command = mpc.step(
+            [1.0, 0.0], shape, target=TipTarget(force=0.8 * normal), estimate=estimate
+        )
+        assert command.status == ControlStatus.FORCE_LIMITED, command.message
+        predicted = command.predicted_contact_forces @ normal
+        assert np.all(predicted <= 0.4 + 1e-6), predicted  # never planned above the limit
+        assert predicted[-1] > 0.3  # but as close to the target as it may go
+
+
+def test_a_force_target_without_contact_approaches():
+    from models import presets as p
+
+    catheter = controller_catheter(p.yaftian())
+    mpc = SteeringMPC(catheter, n_links=20, insertion_bounds=(-0.01, 0.01), qp_solver="daqp")
+    tip = [0.0, 0.0, 0.04]
+    normal = np.array([0.0, 0.0, -1.0])  # a wall ahead of the straight tip
+    command = mpc.step([0.0, 0.0], _shape_at(tip), target=TipTarget(force=0.2 * normal))
+    assert command.status == ControlStatus.APPROACHING
+    assert command.insertion > 0.0  # advances toward the wall, at most the approach speed
+    assert command.insertion <= mpc.approach_speed * mpc.dt * (mpc.horizon + 1)
+
+
+def _shape_at(tip):
+    return ShapeMeasurement(
+        arc_lengths=[0.02, 0.04], positions=[[0, 0, 0.02], tip], position_std=1e-4
+    )
+
+
+def test_force_regulation_short_run_keeps_every_constraint():
+    """A short closed loop on the moving wall (coarser plant for speed): limits hold."""
+    from observer.control import setups
+
+    setup = setups.force_regulation(
+        duration=0.6, differences=PlantDifferences(links_factor=1), n_links=20
+    )
+    result = setup.run()
+    assert np.all(result.max_contact_forces <= 0.4), result.max_contact_forces.max()
+    _check_constraints(setup.controller, result)
+    true = result.true_forces @ setup.normal
+    assert np.all(true[10:] > 0.05), "the tip stays on the wall"
+
+
+@pytest.mark.slow
+def test_square_tracking_meets_the_issue():
+    """10 mm square in 10 s at 100 Hz, plant 4x links, +20 % stiffness: RMSE <= 0.3 mm."""
+    from observer.control import setups
+
+    result = setups.tip_tracking("square").run()
+    errors = result.tip_errors()[result.times >= 1.0]
+    assert np.sqrt(np.mean(errors**2)) <= 0.3e-3 and errors.max() <= 1e-3
+
+
+@pytest.mark.slow
+def test_force_regulation_meets_the_issue():
+    """0.2 N on the wall moving 5 mm at 1 Hz: RMSE <= 0.02 N, never above 0.4 N."""
+    from observer.control import setups
+
+    setup = setups.force_regulation(duration=3.0)
+    result = setup.run()
+    true = result.true_forces @ setup.normal
+    counted = result.times >= setup.settle_time
+    assert np.sqrt(np.mean((true[counted] - 0.2) ** 2)) <= 0.02
+    assert result.max_contact_forces.max() <= 0.4
+
+
+def _installed_solvers():
+    import qpsolvers
+
+    return [s for s in ("osqp", "daqp", "proxqp") if s in qpsolvers.available_solvers]
+
+
+@pytest.mark.parametrize("solver", _installed_solvers())
+def test_backends_agree_on_the_command(catheter, solver):
+    """The horizon QP is convex: every backend gives the same command (OSQP to its tolerance)."""
+    goal = TipTarget(position=[4e-3, 1e-3, 0.0553])
+    shape = _shape(STRAIGHT_TIP)
+    settings = dict(n_links=20, horizon=10, insertion_bounds=(-5e-3, 5e-3))
+    reference = SteeringMPC(catheter, qp_solver="daqp", **settings)
+    other = SteeringMPC(catheter, qp_solver=solver, **settings)
+    for _ in range(3):
+        a = reference.step(np.zeros(4), shape, target=goal)
+        b = other.step(np.zeros(4), shape, target=goal)
+        assert b.status == ControlStatus.OK, (solver, b.message)
+        assert np.allclose(a.tensions, b.tensions, atol=1e-4), (solver, a.tensions, b.tensions)
+        assert a.insertion == pytest.approx(b.insertion, abs=1e-6), solver
+
+
+def test_roll_sensitivity_turns_the_tip_about_the_base_axis(catheter):
+    """Roll column: the tip of the rolled shape, by central differences of the roll."""
+    layout = ActuatorLayout.build(4, (0.0, 5.0), 20.0, None, 0.01, 1.0, None)
+    prediction = PRBPrediction(catheter, 20, layout)
+    u = np.array([0.1, 0.0, 0.04, 0.0, 0.3])
+    lin = prediction.linearize(u)
+    h = 1e-6  # [rad]
+    plus = prediction.linearize(u + [0, 0, 0, 0, h]).tip
+    minus = prediction.linearize(u - [0, 0, 0, 0, h]).tip
+    assert np.allclose(lin.tip_jacobian[:, 4], (plus - minus) / (2 * h), atol=1e-8)
+
+
+def test_a_failed_model_holds_the_last_command(catheter, monkeypatch):
+    from models import ConvergenceError
+
+    mpc = SteeringMPC(catheter, n_links=10, horizon=5, qp_solver="daqp")
+    target = TipTarget(position=[2e-3, 0.0, 0.0555])
+    first = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target)
+
+    def fail(*args, **kwargs):
+        raise ConvergenceError("no equilibrium", residual=1.0, iterations=50)
+
+    monkeypatch.setattr(mpc.model, "linearize", fail)
+    held = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target)
+    assert held.status == ControlStatus.MODEL_FAILED and "no equilibrium" in held.message
+    assert np.array_equal(held.tensions, first.tensions)
