@@ -18,8 +18,12 @@ Scenarios:
 - known places: Khan et al.'s 340 mm catheter, 1-3 contacts at fixed, known places, FBG.
 - unknown places: the observer benchmark's 1-3 contacts on the 120 mm catheter, FBG + positions.
 - square: a 10 mm square 20 mm off the axis of Yu et al.'s catheter, in open space: traced in
-  10 s at 100 Hz (RMSE after the first second, as the steering benchmark asks), and the
-  paper's protocol (40 points 1 mm apart, each steered until within 2.5 mm).
+  10 s at 100 Hz (RMSE after the first second, as the steering benchmark asks), by our MPC and
+  by Yu et al.'s controller on the steering benchmark's plant that differs from the model (4x
+  the links, stiffness +20 %, unknown tendon friction, noise, one step of delay;
+  ``observer.control.setups.pull_wire_tracking``); Yu's also on a plant equal to the one it
+  learned on, and with the paper's protocol (40 points 1 mm apart, each steered until within
+  2.5 mm).
 
 Errors: "lat" = RMS of the force error across the true backbone tangent, "tot" = RMS of the
 vector error, "|f|" = RMS of the magnitude error (all the learned regressors estimate), in mN;
@@ -390,7 +394,7 @@ def control(rng: np.random.Generator) -> list[Row]:
     row.ms = 1e3 * float(np.median(times))
     row.paper = "1.379 mm (hardware)"
     row.note = f"max {1e3 * max(errors):.2f} mm; {len(data.pitch)} pitch obs., {training:.0f} s"
-    ours = Row(name, "ours (MPC)", "-", note="n/a: the MPC controller is not in this tree yet")
+    row.note += " (plant = its own model)"
     controller.reset()
     simulator.reset()
     tip = simulator.solve([0.0]).equilibrium.tip_position
@@ -407,7 +411,34 @@ def control(rng: np.random.Generator) -> list[Row]:
     paper.errors = {"mm": 1e3 * rms(settled)}
     paper.paper = "1.379 +- 0.637 mm"
     paper.note = "each point steered until within 2.5 mm"
-    return [ours, row, paper]
+    return [*differing_plant_square(), row, paper]
+
+
+def differing_plant_square() -> list[Row]:
+    """Ours and Yu's controller on the steering benchmark's differing plant, same square."""
+    from benchmarks.control import run
+    from observer.baselines import YuSteering
+    from observer.control import setups
+
+    name = "square, differing plant"
+    rows = []
+    for method in ("ours (MPC)", "Yu et al. (DGMM + PI)"):
+        setup = setups.pull_wire_tracking("square", "mpc", duration=10.0)
+        inputs = "tensions + tip position"
+        if method.startswith("Yu"):
+            simulator = setup.simulator
+            setup.controller = YuSteering(  # type: ignore[assignment]  # duck-typed
+                simulator.catheter, setup.dt, simulator.insertion_range
+            )
+            inputs = "tip position"
+        result, times = run(setup)
+        errors = result.tip_errors()[result.times >= 1.0]
+        row = Row(name, method, inputs, {"mm": 1e3 * rms(errors)})
+        row.ms = 1e3 * float(np.median(times))
+        row.paper = "" if method.startswith("ours") else "1.379 mm (hardware)"
+        row.note = f"max {1e3 * errors.max():.2f} mm; 4x links, +20 % EI, friction, delay"
+        rows.append(row)
+    return rows
 
 
 def yaftian_own_setting(rng: np.random.Generator, n_frames: int = 12) -> None:

@@ -12,7 +12,8 @@ One module per paper, each citing the equations it implements:
   on the motor signals, trained on simulated palpation data (scikit-learn, ``baselines`` extra).
 - :mod:`observer.baselines.yu`: Yu et al., dynamic Gaussian mixture kinematics with online
   update and closed-loop insertion / pitch / roll control:
-  ``YuController(...).step(tip_measured, target) -> (tensions, insertion, roll)``.
+  ``YuController(...).step(tip_measured, target) -> (tensions, insertion, roll)``;
+  :mod:`observer.baselines.yu_steering`: the same behind the steering controllers' interface.
 
 ``benchmarks/compare.py`` runs them beside :class:`observer.ContactObserver` on the same data.
 """
@@ -23,6 +24,7 @@ from .khan import KhanEstimate, KhanEstimator
 from .yaftian import MotorCurrentModel, YaftianEstimate, YaftianEstimator
 from .yaftian_learned import LearnedTipForce, PalpationData, palpation_data, palpation_features
 from .yu import DynamicGMM, YuCommand, YuController, YuTrainingData, yu_training_data
+from .yu_steering import YuSteering
 
 __all__ = [
     "BackEstimate",
@@ -40,6 +42,7 @@ __all__ = [
     "YaftianEstimator",
     "YuCommand",
     "YuController",
+    "YuSteering",
     "YuTrainingData",
     "palpation_data",
     "palpation_features",
