@@ -16,6 +16,7 @@ as one self-contained HTML file that opens with no server and no network.
 Examples:
     python examples/inspect_sweep.py
     python examples/inspect_sweep.py --preset back2016 --html sweep.html
+    python examples/inspect_sweep.py --preset back2016 --noise-free --tip-known
     python examples/inspect_sweep.py --meshcat --hold 60
 """
 
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from models import PointLoad, StaticsSolver, presets, sensors
-from observer import ContactObserver, MissingDependencyError, ShapeMeasurement
+from observer import ContactEstimate, ContactObserver, MissingDependencyError, ShapeMeasurement
 
 #: Per preset: the tendon pulled, its largest tension [N] and the tip load [N] (base frame).
 SWEEPS = {
@@ -42,34 +43,57 @@ SWEEPS = {
 }
 
 
-def estimate_contacts(observer: ContactObserver, eq, rng: np.random.Generator) -> list:  # noqa: ANN001
-    """Contacts the observer estimates from noisy sensor readings of ``eq``."""
+def estimate_contacts(
+    observer: ContactObserver, eq, rng: np.random.Generator, noise: bool = True
+) -> ContactEstimate:  # noqa: ANN001
+    """The observer's estimate from sensor readings of ``eq`` (noisy unless ``noise=False``)."""
     length = eq.chain.catheter.length
     s = np.linspace(length / 32, length, 32)
     s_fbg = np.linspace(length / 64, length - length / 64, 32)
+    scale = 1.0 if noise else 0.0
     shape = ShapeMeasurement(
         arc_lengths=s,
-        positions=sensors.read_positions(eq, s, 1e-4, rng),
+        positions=sensors.read_positions(eq, s, scale * 1e-4, rng),
         position_std=1e-4,
         curvature_arc_lengths=s_fbg,
-        curvatures=sensors.read_curvatures(eq, s_fbg, 0.05, rng),
+        curvatures=sensors.read_curvatures(eq, s_fbg, scale * 0.05, rng),
         curvature_std=0.05,
     )
-    estimate = observer.estimate(sensors.read_tensions(eq.tensions, 0.01, rng), shape)
+    return observer.estimate(sensors.read_tensions(eq.tensions, scale * 0.01, rng), shape)
+
+
+def trusted(estimate: ContactEstimate) -> list:
+    """The estimate's contacts if its status says they can be used, else none."""
     return estimate.contacts if estimate.status in ("ok", "no_contact") else []
 
 
 def sweep(
-    preset: str, n_links: int, steps: int, max_tension: float | None, tip_force: np.ndarray | None
+    preset: str,
+    n_links: int,
+    steps: int,
+    max_tension: float | None,
+    tip_force: np.ndarray | None,
+    *,
+    noise: bool = True,
+    tip_known: bool = False,
 ) -> tuple:
-    """Solve the statics along the sweep: the chain and ``(tension, equilibrium, estimates)``."""
+    """Solve the statics along the sweep: the chain and ``(tension, equilibrium, estimate)``.
+
+    ``noise=False`` reads the sensors without noise; ``tip_known`` tells the observer that the
+    contact is at the tip (``contact_locations=[L]``), where it touches with the tip's cap.
+    """
     catheter = presets.PRESETS[preset]()
     tendon, default_max, default_force = SWEEPS[preset]
     top = default_max if max_tension is None else max_tension
     force = np.asarray(default_force if tip_force is None else tip_force, dtype=float)
     chain = catheter.discretize(n_links)
     solver = StaticsSolver(chain)  # warm-starts each step from the previous one
-    observer = ContactObserver(catheter, n_links=n_links, max_contacts=2)
+    if tip_known:
+        observer = ContactObserver(
+            catheter, n_links=n_links, max_contacts=1, contact_locations=[catheter.length]
+        )
+    else:
+        observer = ContactObserver(catheter, n_links=n_links, max_contacts=2)
     rng = np.random.default_rng(0)
     load = PointLoad(catheter.length, force=force)
     results = []
@@ -77,26 +101,28 @@ def sweep(
         tensions = np.zeros(catheter.n_tendons)
         tensions[tendon] = tension
         eq = solver.solve(tensions, loads=[load])
-        results.append((float(tension), eq, estimate_contacts(observer, eq, rng)))
+        results.append((float(tension), eq, estimate_contacts(observer, eq, rng, noise)))
     return chain, results
 
 
 def print_table(preset: str, results: list) -> None:
-    """One row per step: tension, tip position, applied and estimated tip force."""
+    """One row per step: tension, tip position, applied and estimated tip force, status."""
     print(f"{preset}: tension sweep under a prescribed tip load (PRB statics)")
     header = (
         f"{'step':>4} | {'T [N]':>6} | {'tip x, y, z [mm]':>23} | {'applied [N]':>11} | "
-        f"{'estimated [N]':>13} | {'solve [ms]':>10}"
+        f"{'estimated [N]':>13} | {'status':>11} | {'solve [ms]':>10}"
     )
     print(header)
     print("-" * len(header))
-    for step, (tension, eq, estimates) in enumerate(results):
+    for step, (tension, eq, estimate) in enumerate(results):
+        estimates = trusted(estimate)
         tip = 1e3 * eq.tip_position
         applied = np.linalg.norm(eq.loads[0].force)
         estimated = f"{np.linalg.norm(estimates[0].force):13.3f}" if estimates else f"{'n/a':>13}"
         print(
             f"{step:4d} | {tension:6.2f} | {tip[0]:7.2f} {tip[1]:7.2f} {tip[2]:7.2f} | "
-            f"{applied:11.3f} | {estimated} | {1e3 * eq.solve_time:10.1f}"
+            f"{applied:11.3f} | {estimated} | {estimate.status.value:>11} | "
+            f"{1e3 * eq.solve_time:10.1f}"
         )
 
 
@@ -126,8 +152,8 @@ def show(chain, results: list, args: argparse.Namespace) -> None:
         if args.meshcat:
             print(f"\nMeshcat viewer at {viewer.url}")
         recording = viewer.recording(fps=args.fps)
-        for _, eq, estimates in results:
-            recording.add(eq, estimated_contacts=estimates)
+        for _, eq, estimate in results:
+            recording.add(eq, estimated_contacts=trusted(estimate))
             if args.meshcat:
                 time.sleep(1.0 / args.fps)
         if args.html is not None:
@@ -152,6 +178,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tip-load", type=float, nargs=3, metavar=("FX", "FY", "FZ"), help="tip force [N]"
     )
+    parser.add_argument("--noise-free", action="store_true", help="read the sensors without noise")
+    parser.add_argument(
+        "--tip-known", action="store_true", help="tell the observer the contact is at the tip"
+    )
     parser.add_argument("--meshcat", action="store_true", help="show the sweep live in Meshcat")
     parser.add_argument("--open", action="store_true", help="with --meshcat, open a browser tab")
     parser.add_argument("--hold", type=float, default=30.0, help="seconds the live viewer stays")
@@ -172,7 +202,15 @@ def main(argv: list[str] | None = None) -> int:
             return 2
 
     start = time.perf_counter()
-    chain, results = sweep(args.preset, args.links, args.steps, args.max_tension, args.tip_load)
+    chain, results = sweep(
+        args.preset,
+        args.links,
+        args.steps,
+        args.max_tension,
+        args.tip_load,
+        noise=not args.noise_free,
+        tip_known=args.tip_known,
+    )
     print_table(args.preset, results)
     print(f"{len(results)} steps in {time.perf_counter() - start:.2f} s")
     if args.meshcat or args.html is not None:

@@ -4,6 +4,7 @@ The Meshcat viewer lives in :mod:`observer.viz` and is imported on first use, so
 ``import observer`` works without the ``viz`` extra.
 """
 
+from .bounds import cramer_rao_bound
 from .camera import CameraShape, ImageFrame, extract_centerline, render_catheter_image
 from .contact_observer import Contact, ContactEstimate, ContactObserver, EstimateStatus, Surface
 from .exceptions import InputError, MissingDependencyError, ObserverError
@@ -27,4 +28,5 @@ __all__ = [
     "QPSolver",
     "ShapeMeasurement",
     "Surface",
+    "cramer_rao_bound",
 ]

@@ -124,8 +124,12 @@ class AffineSystems:
             low, high = self._link_span(anchor.arc_lengths)
             lb[k] = low - np.array(warm.arc_lengths)
             ub[k] = high - np.array(warm.arc_lengths)
+            held = [self.cones.holds_at_cap(s) for s in warm.arc_lengths]  # see GaussNewton
+            lb[k[held]] = ub[k[held]] = 0.0
         lb[layout.tensions] = -warm.tensions
-        G, g = self.cones.linearized(layout, warm.forces, anchor.tangents, anchor.points)
+        G, g = self.cones.linearized(
+            layout, warm.forces, anchor.tangents, anchor.points, warm.arc_lengths
+        )
         return System(theta, h, S, e0, N, G, g, lb, ub, low, high)
 
     def consistent_fit(

@@ -17,6 +17,7 @@ from .axial_prior import AXIAL_PRIOR_FLOOR
 from .cones import Cones
 
 if TYPE_CHECKING:
+    from .axial_prior import AxialPrior
     from .fit import Fit
 
 __all__ = ["AxialMemory", "RememberedContact", "axial_ratios"]
@@ -136,13 +137,13 @@ class AxialMemory:
             self.entries.append(RememberedContact(s, keep * min(max(ratio[0], -mu), mu), sd))
 
 
-def axial_ratios(fit: Fit, cones: Cones) -> Ratios:
+def axial_ratios(fit: Fit, cones: Cones, prior: AxialPrior | None = None) -> Ratios:
     """Per contact, the axial-to-lateral force ratio and its variance [-], [-].
 
     The ratio r = f . t / |f_perp|; its variance by the delta method with the force
     covariance (dr/df = (t - r n) / |f_perp|, n the lateral direction). ``None`` for a
-    contact on a known surface (no axial prior) or with a vanishing lateral force.
-    Computed once per fit.
+    contact on a known surface (no axial prior), at a cap whose prior ``prior`` released,
+    or with a vanishing lateral force. Computed once per fit.
     """
     if fit.axial_ratios is not None:
         return fit.axial_ratios
@@ -154,6 +155,8 @@ def axial_ratios(fit: Fit, cones: Cones) -> Ratios:
         for c, (force, tangent) in enumerate(zip(fit.forces, fit.tangents, strict=True)):
             if cones.surface_of(points[c]) is not None:
                 continue  # a known surface has its own cone, and no axial prior
+            if prior is not None and not prior.applies(points[c], fit.arc_lengths[c]):
+                continue  # no prior there: nothing to remember
             axial = float(force @ tangent)
             across = force - axial * tangent
             lateral = math.sqrt(float(across @ across))

@@ -194,12 +194,12 @@ class ContactObserver:
     def _build_pipeline(self, settings: ObserverSettings, sites: ContactSites) -> None:
         """The stages of the estimate, each given the pieces it needs."""
         chain, n_t = self.chain, self.catheter.n_tendons
-        cones = Cones(settings.friction_coefficient, tuple(settings.surfaces))
+        cones = Cones(settings.friction_coefficient, tuple(settings.surfaces), self.catheter.length)
         self._memory = AxialMemory(
             settings.friction_coefficient, sites.merge_distance, settings.axial_memory
         )
         prior = AxialPrior(settings.axial_prior, cones, self._memory)
-        self._cones = cones
+        self._cones, self._prior = cones, prior
         self._linearizer = Linearizer(chain, settings.gravity, sites.fixed, prior)
         self._tests = ChiSquareTests(settings.confidence, sites.per_contact)
         self._solver = GaussNewton(
@@ -313,6 +313,7 @@ class ContactObserver:
         self._state = None
         self._linearizer.forget()
         self._memory.clear()
+        self._prior.close_cap()
         self._reuse.reset()
 
     def estimate(
@@ -346,12 +347,23 @@ class ContactObserver:
             self._memory.forget(stale)
             fit, more, linearized = self._fit_frame(frame, state)
             iterations += more
+        if self._released_cap(frame, fit):
+            # The tip may be pushed along its tangent beyond what the body's cone allows (a
+            # head-on push), or the data see its axial part: fit the same contacts again
+            # with the cap's cone open and no prior there, and keep that if it holds.
+            refit, more = self._refit(frame, fit)
+            iterations += more
+            if self._prior.open_supported(refit, self._tests.threshold(1)):
+                fit, linearized = refit, False
+            else:
+                self._prior.close_cap()
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
         if estimate.status == EstimateStatus.OK and self._memory.enabled:
-            self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones))
+            self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones, self._prior))
         else:
             self._memory.clear()
+        self._prior.settle_cap(fit, self._tests.threshold(1), self._memory.enabled)
         if linearized or (not fit.failed and fit.converged):
             self._state = WarmStart(fit.q, fit.tensions, list(fit.arc_lengths), list(fit.forces))
             # (A reused linearization has kept its anchors already.)
@@ -419,8 +431,23 @@ class ContactObserver:
         """Remembered friction states that this frame's data contradict (indices)."""
         if not self._memory.entries or fit.failed:
             return set()
-        ratios = axial_ratios(fit, self._cones)
+        ratios = axial_ratios(fit, self._cones, self._prior)
         return self._memory.stale(fit.arc_lengths, ratios, self._tests.threshold(1))
+
+    def _refit(self, frame: FrameData, fit: Fit) -> tuple[Fit, int]:
+        """Gauss-Newton from ``fit`` with its contact set; its linearizations."""
+        refit = self._solver.fit(frame, fit.q, fit.tensions, fit.arc_lengths, fit.forces)
+        if self._exact is not None and not refit.failed and refit.converged and refit.arc_lengths:
+            refit = self._exact.refine(frame, refit)
+        return refit, refit.iterations
+
+    def _released_cap(self, frame: FrameData, fit: Fit) -> bool:
+        """Whether this fit contradicts the body's prior at the tip's cap (then released)."""
+        if fit.failed:
+            return False
+        dof = self._tests.dof(frame, len(fit.arc_lengths))
+        poor = fit.chi_square > self._tests.threshold(dof)
+        return self._prior.release_cap(fit, self._tests.threshold(1), poor)
 
     # ------------------------------------------------------------------ inputs
     def _frame(

@@ -140,7 +140,8 @@ class GaussNewton:
                 return Fit.failure(q, tensions, s, f, iteration)
             P = self._damped(lin.N, layout)
             lb, ub = self._bounds(layout, s, tensions, trust)
-            G, h = self.cones.linearized(layout, f, lin.geometry.tangents, lin.geometry.points)
+            geometry = lin.geometry
+            G, h = self.cones.linearized(layout, f, geometry.tangents, geometry.points, s)
             result = self.qp.solve(P, lin.S.T @ lin.e0, G, h, lb, ub)
             if not result.ok:
                 return Fit.failure(q, tensions, s, f, iteration, lin.chi2_data, P)
@@ -181,12 +182,16 @@ class GaussNewton:
         tensions: np.ndarray,
         trust: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Step bounds: locations on the body within their trust radii, tensions >= 0."""
+        """Step bounds: locations on the body within their trust radii, tensions >= 0.
+
+        A contact at the tip's open cap stays there: leaving it would make it a body contact,
+        another hypothesis (:mod:`observer.cones`), and the fit would chatter between them.
+        """
         lb = np.full(layout.size, -np.inf)
         ub = np.full(layout.size, np.inf)
         for c in range(layout.n_contacts):
             k = layout.location(c)
-            if self.sites.fixed:
+            if self.sites.fixed or self.cones.holds_at_cap(arc_lengths[c]):
                 lb[k] = ub[k] = 0.0
             else:
                 lb[k] = max(self.sites.first_joint - arc_lengths[c], -trust[c])

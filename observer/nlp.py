@@ -17,8 +17,10 @@ times the lateral direction of the start (``axial_offsets``: the prior's mean
 :math:`m |f_\perp|` is :math:`f \cdot v` to first order about the start). The observer passes
 those of its Gauss-Newton fit, so both minimize the same objective. Cones:
 
-- unknown environment (the force enters through the wall):
+- unknown environment, through the tube's wall (body):
   :math:`(f \cdot t)^2 \le \mu^2 (|f|^2 - (f \cdot t)^2)`, :math:`t` the contact's tangent;
+- unknown environment, at the tip's cap (:mod:`observer.cones`):
+  :math:`f \cdot t \le \mu \sqrt{|f|^2 - (f \cdot t)^2 + \epsilon^2}`;
 - known surface with normal :math:`n`: :math:`f \cdot n \ge 0` and
   :math:`|f|^2 - (f \cdot n)^2 \le \mu^2 (f \cdot n)^2`.
 
@@ -40,6 +42,7 @@ import numpy as np
 
 from models import SymbolicChain
 
+from .cones import ConeKind, ExactCone
 from .measurement import MeasurementModel
 
 __all__ = ["ExactConeRefinement", "RefinementResult"]
@@ -49,6 +52,9 @@ __all__ = ["ExactConeRefinement", "RefinementResult"]
 _IPOPT_TOLERANCE = 1e-10
 #: IPOPT iterations allowed [-]: from a converged Gauss-Newton start, 5-20 are typical.
 _IPOPT_ITERATIONS = 100
+#: Smoothing of the cap cone's lateral norm at a purely axial force [N] (1 uN: far below any
+#: force resolution, large enough for IPOPT's derivatives of the root).
+_CAP_FLOOR = 1e-6
 #: Structures kept built [-] (each holds a compiled NLP).
 _CACHE_SIZE = 8
 
@@ -95,7 +101,7 @@ class ExactConeRefinement:
         tensions_measured: np.ndarray,
         tension_std: np.ndarray,
         start: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-        cones: list[tuple[np.ndarray | None, float]],
+        cones: list[ExactCone],
         fixed_locations: bool,
         axial_weights: np.ndarray | None = None,
         axial_offsets: np.ndarray | None = None,
@@ -107,8 +113,9 @@ class ExactConeRefinement:
             tensions_measured: Measured proximal tensions (n_tendons,) [N].
             tension_std: Their standard deviations (n_tendons,) [N].
             start: ``(q, tensions, forces (C, 3), arc_lengths (C,))`` of the Gauss-Newton fit.
-            cones: Per contact ``(normal, mu)``: ``normal`` of its known surface (or ``None``
-                for the wall cone about the tangent) and the friction coefficient [-].
+            cones: Per contact its exact cone (:class:`observer.cones.ExactCone`): body or cap
+                (about the tangent), or a known surface's (about its normal), and the friction
+                coefficient [-].
             fixed_locations: Keep the arc lengths (known contact locations).
             axial_weights: Per contact, 1 / standard deviation of the axial-force prior
                 [1/N] (see ``ContactObserver``'s ``axial_prior``; 0 for none); only wall
@@ -123,9 +130,10 @@ class ExactConeRefinement:
         q0, t0, f0, s0 = (np.asarray(x, dtype=float) for x in start)
         f0 = f0.reshape(-1, 3)
         links = self.symbolic.links_at(s0) if len(s0) else ()
-        surfaces = tuple(None if n is None else tuple(np.round(n, 12)) for n, _ in cones)
-        mus = tuple(float(mu) for _, mu in cones)
-        key = (links, surfaces, mus, fixed_locations, model.layout)
+        surfaces = tuple(None if c.normal is None else tuple(np.round(c.normal, 12)) for c in cones)
+        mus = tuple(float(c.friction_coefficient) for c in cones)
+        kinds = tuple(c.kind for c in cones)
+        key = (links, kinds, surfaces, mus, fixed_locations, model.layout)
         if key not in self._solvers:
             if len(self._solvers) >= _CACHE_SIZE:
                 self._solvers.pop(next(iter(self._solvers)))
@@ -206,18 +214,24 @@ class ExactConeRefinement:
         lbg += [0.0] * nv
         ubg += [0.0] * nv
         _, rotations = sym.link_frames(q)
-        for c, (normal, mu) in enumerate(cones):
+        for c, (kind, normal, mu) in enumerate(cones):
             f = forces[:, c]
-            if normal is None:
+            if kind != ConeKind.SURFACE:
                 link = links[c]
                 tangent = rotations[link][:, 2] if link >= 0 else ca.DM([0.0, 0.0, 1.0])
                 axial = ca.dot(f, tangent)
                 offset = ca.dot(f, axial_offsets[:, c])
                 objective += (axial_weights[c] * (axial - offset)) ** 2
-                constraints.append(axial**2 - mu**2 * (ca.dot(f, f) - axial**2))
+                if kind == ConeKind.CAP:
+                    # f . t <= mu |f_perp|; the floor keeps the root smooth at f_perp = 0.
+                    lateral = ca.sqrt(ca.fmax(ca.dot(f, f) - axial**2, 0.0) + _CAP_FLOOR**2)
+                    constraints.append(axial - mu * lateral)
+                else:
+                    constraints.append(axial**2 - mu**2 * (ca.dot(f, f) - axial**2))
                 lbg.append(-ca.inf)
                 ubg.append(0.0)
             else:
+                assert normal is not None  # a surface's cone
                 n = ca.DM(np.asarray(normal, dtype=float))
                 pressing = ca.dot(f, n)
                 constraints += [pressing, ca.dot(f, f) - (1.0 + mu**2) * pressing**2]

@@ -84,9 +84,11 @@ class QPSolver:
         self.name = name
         self._solve_qp = qpsolvers.solve_qp
         # OSQP is a first-order method: ask for tight tolerances so that noise-free data
-        # reproduce the truth; active-set and interior-point backends are exact anyway.
+        # reproduce the truth; active-set and interior-point backends are exact anyway. A
+        # tip's cap bounds its axial force on one side only, and a direction the data hardly
+        # see then takes ADMM 1e5 iterations (tens of ms) to settle: allow them.
         self._options: dict[str, Any] = (
-            {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 20000} if name == "osqp" else {}
+            {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000} if name == "osqp" else {}
         )
 
     def solve(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .axial_prior import AxialPrior
-from .cones import Cones
+from .cones import Cones, ExactCone
 from .fit import Fit, FrameData
 from .gauss_newton import fit_from_linearization
 from .linearization import Linearizer
@@ -53,7 +53,7 @@ class ExactStage:
         assert fit.configuration is not None  # a full fit
         s = np.array(fit.arc_lengths)
         positions = fit.configuration.positions(s)
-        cones = self.cones.exact(positions)
+        cones = self.cones.exact(positions, fit.arc_lengths)
         tangents = fit.configuration.tangents(s)
         weights, offsets = self._prior_weights(fit, tangents, positions, cones)
         result = self.nlp.solve(
@@ -86,7 +86,7 @@ class ExactStage:
         fit: Fit,
         tangents: np.ndarray,
         positions: np.ndarray,
-        cones: list[tuple[np.ndarray | None, float]],
+        cones: list[ExactCone],
     ) -> tuple[np.ndarray, np.ndarray]:
         """The NLP's axial-prior weights (n_c,) and offsets (n_c, 3), from the fit's prior.
 
@@ -96,7 +96,9 @@ class ExactStage:
         layout = fit.layout
         weights = np.zeros(len(cones))
         rows, _ = self.prior.rows(layout, fit.forces, tangents, positions, fit.arc_lengths)
-        prior_contacts = [c for c, (normal, _) in enumerate(cones) if normal is None]
+        prior_contacts = [
+            c for c, s in enumerate(fit.arc_lengths) if self.prior.applies(positions[c], s)
+        ]
         offsets = np.zeros((len(cones), 3))
         for row, c in zip(rows, prior_contacts if len(rows) else [], strict=True):
             block = row[layout.force(c)]

@@ -426,13 +426,18 @@ def test_nlp_refinement_keeps_the_axial_prior():
 
 
 def _weakly_observed_tip(axial_prior):  # noqa: ANN001, ANN202
-    """A nearly straight catheter pushed at the tip, seen by positions: axial unobservable."""
+    """A nearly straight catheter pushed near the tip, seen by positions: axial unobservable.
+
+    The contact is one link short of the tip: a body contact, whose cone bounds the axial
+    part both ways (the cap's: tests/test_tip_cap.py).
+    """
     catheter = presets.yaftian()
     chain = catheter.discretize(50)
-    tangent = chain.solve_statics([0.05, 0.0]).tangents([catheter.length])[0]
+    s = catheter.length - catheter.length / 50
+    tangent = chain.solve_statics([0.05, 0.0]).tangents([s])[0]
     normal = np.cross([0.0, 1.0, 0.0], tangent)
     truth = 0.05 * normal
-    shape = own_model_measurement(catheter, [0.05, 0.0], [(catheter.length, truth)])
+    shape = own_model_measurement(catheter, [0.05, 0.0], [(s, truth)])
     rng = np.random.default_rng(9)
     noisy = ShapeMeasurement(
         arc_lengths=shape.arc_lengths,
@@ -440,12 +445,12 @@ def _weakly_observed_tip(axial_prior):  # noqa: ANN001, ANN202
         position_std=1e-4,
     )
     observer = ContactObserver(
-        catheter, max_contacts=1, contact_locations=[catheter.length], axial_prior=axial_prior
+        catheter, max_contacts=1, contact_locations=[s], axial_prior=axial_prior
     )
     estimate = observer.estimate([0.05, 0.0], noisy)
     assert estimate.status is EstimateStatus.OK, estimate.message
     contact = estimate.contacts[0]
-    t = Configuration(chain, estimate.q).tangents([catheter.length])[0]
+    t = Configuration(chain, estimate.q).tangents([s])[0]
     ratio = (contact.force @ t) / np.linalg.norm(lateral(contact.force, t))
     axial_sd = float(np.sqrt(t @ contact.force_covariance @ t))
     return ratio, axial_sd, np.linalg.norm(lateral(contact.force, t))

@@ -1,0 +1,73 @@
+"""Test data for tip contacts of any direction: the tip's cap pushed into walls.
+
+Made like :mod:`tests.scenarios` (the independent Cosserat rod read through the same simulated
+sensors), on Back et al.'s four-tendon catheter, whose soft tip bends by up to 80 deg.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models import PointLoad, presets
+from tests import scenarios
+
+#: Friction coefficient of the walls of :func:`back_cap_frames` [-].
+WALL_FRICTION = 0.5
+
+
+def random_cap_direction(rng: np.random.Generator, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """A wall normal the cap can face and a force direction in its friction cone (tip frame).
+
+    The normal is uniform over the hemisphere that faces the tip (n . t <= 0,
+    from head-on to grazing); the force's tangential part is uniform over the cone's disk
+    (at most ``mu`` times its normal part). Both unit vectors, in the tip's frame (z along
+    the tangent).
+    """
+    cos_theta = rng.uniform(0.0, 1.0)
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    sin_theta = np.sqrt(1.0 - cos_theta**2)
+    normal = np.array([sin_theta * np.cos(phi), sin_theta * np.sin(phi), -cos_theta])
+    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    beta = rng.uniform(0.0, 2.0 * np.pi)
+    slip = mu * np.sqrt(rng.uniform(0.0, 1.0))  # uniform over the disk of radius mu
+    direction = normal + slip * (np.cos(beta) * e1 + np.sin(beta) * e2)
+    return normal, direction / np.linalg.norm(direction)
+
+
+def back_cap_frames(
+    n_frames: int, rng: np.random.Generator, **sensors
+) -> tuple[list[scenarios.Frame], list[np.ndarray], list[np.ndarray]]:
+    """The tip of Back et al.'s catheter pushed into walls of random orientation, 10-30 mN.
+
+    Each frame has its own wall (:func:`random_cap_direction`, friction ``WALL_FRICTION``,
+    fixed in the loaded tip frame by a follower load, see :func:`tests.scenarios.tip_force`)
+    and its own tensions on two neighbouring tendons, so the tip bends by 0-80 deg in
+    turning directions: the axial part of the force may dominate.
+
+    Returns:
+        The frames, the walls' normals (base frame, pointing toward the catheter) and the
+        walls' points (the loaded tip's position) [m].
+    """
+    catheter = scenarios.frictionless(presets.back2016())
+    solver = scenarios.fine_solver(catheter)
+    frames, normals, points = [], [], []
+    while len(frames) < n_frames:
+        i = len(frames)
+        phase = 2 * np.pi * i / n_frames
+        tensions = [0.3 + 0.2 * np.cos(phase), 0.0, 0.2 + 0.15 * np.sin(phase), 0.0]
+        normal, direction = random_cap_direction(rng, WALL_FRICTION)
+        magnitude = rng.uniform(0.01, 0.03)
+        try:
+            force = scenarios.tip_force(solver, tensions, direction, magnitude)
+        except RuntimeError:
+            continue  # no follower equilibrium for this wall: draw another
+        loaded = solver.solve(tensions, [PointLoad(catheter.length, force)])
+        rotation = loaded.rotations([catheter.length])[0]
+        frames.append(
+            scenarios.simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors)
+        )
+        normals.append(rotation @ normal)
+        points.append(loaded.tip_position.copy())
+    return frames, normals, points
