@@ -12,6 +12,13 @@ its defaults (axial prior on, carried from frame to frame by ``axial_memory``); 
 constrained least squares, and the noise-free rows show the estimator exact without the prior
 and the prior's pull with it.
 
+The tip's cap (a contact at the distal end) is pushed into walls of random orientation in
+the rows "tip into random walls" (``tests/cap_scenarios.py``): there the target is the
+Cramer-Rao bound of the same error (:func:`observer.cramer_rao_bound`, RMS over frames: the
+Fisher information of the observer's linearized measurement model at the true state, with
+the tension noise), printed in the target column. Tensions are given to the observer with the
+noise the data have (1 % of the reading).
+
 Streaming speed is measured with the default reuse of linearizations and with full fits of
 every frame ("reused%": frames fitted on a reused linearization; "iter": Gauss-Newton
 linearizations per frame), on long smooth sequences (the accuracy frames jump far between
@@ -38,17 +45,42 @@ import qpsolvers  # noqa: E402
 
 from models import Configuration, PointLoad, presets  # noqa: E402
 from models.kinematics import chain_kinematics  # noqa: E402
-from observer import ContactObserver, ShapeMeasurement, Surface  # noqa: E402
-from tests import scenarios  # noqa: E402
+from observer import ContactObserver, ShapeMeasurement, Surface, cramer_rao_bound  # noqa: E402
+from tests import cap_scenarios, scenarios  # noqa: E402
+
+
+def tension_noise(tensions: np.ndarray) -> np.ndarray:
+    """The tension sensors' noise as the data have it [N]: 1 % of the reading.
+
+    (The observer's default, 1 % plus 1 mN, is meant for sensors of unknown quality: at the
+    0-0.5 N of these scenarios it claims up to twice the noise the data have, and the
+    covariance would claim that much more too.) The floor, 0.1 mN, keeps the tension prior of
+    a slack tendon finite.
+    """
+    return np.maximum(scenarios.TENSION_RELATIVE_STD * np.asarray(tensions), 1e-4)
 
 
 def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
-    """Run the observer over a frame sequence; return the error statistics."""
+    """Run the observer over a frame sequence; return the error statistics.
+
+    ``observer`` may also be a list, one observer per frame (walls that change every frame).
+    ``bound_mN`` / ``lateral_bound_mN``: the RMS over frames of the Cramer-Rao bound of the
+    total and lateral force errors (:func:`observer.cramer_rao_bound`, at the true state,
+    locations known, the axial part a nuisance parameter for the lateral one).
+    """
     lateral, total, nees, location, right, times, statuses = [], [], [], [], 0, [], []
     predicted = []  # lateral variance the estimate claims [N^2]
-    for frame in frames:
+    bound, lateral_bound = [], []  # Cramer-Rao bounds of the squared errors [N^2]
+    observers = observer if isinstance(observer, list) else [observer] * len(frames)
+    for observer, frame in zip(observers, frames, strict=True):
+        if frame.contacts and observer.fixed_locations:
+            crb = cramer_rao_bound(observer, frame.true_tensions, frame.shape, frame.contacts)
+            for block, tangent in zip(crb, frame.tangents, strict=True):
+                across = np.eye(3) - np.outer(tangent, tangent)
+                bound.append(float(np.trace(block)))
+                lateral_bound.append(float(np.trace(across @ block @ across)))
         start = time.perf_counter()
-        estimate = observer.estimate(frame.tensions, frame.shape)
+        estimate = observer.estimate(frame.tensions, frame.shape, tension_noise(frame.tensions))
         times.append(time.perf_counter() - start)
         statuses.append(estimate.status.value)
         right += len(estimate.contacts) == len(frame.contacts)
@@ -78,6 +110,10 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
         "count_right": right / len(frames),
         "ms": 1e3 * float(np.median(times)),
         "ok": sum(s in ("ok", "no_contact") for s in statuses) / len(frames),
+        "bound_mN": 1e3 * float(np.sqrt(np.mean(bound))) if bound else float("nan"),
+        "lateral_bound_mN": 1e3 * float(np.sqrt(np.mean(lateral_bound)))
+        if lateral_bound
+        else float("nan"),
     }
 
 
@@ -148,9 +184,13 @@ def accuracy(n_frames: int) -> None:
     wall = Surface(point=np.zeros(3), normal=scenarios.WALL_NORMAL, capture_distance=1.0)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length], surfaces=[wall])
     row("Back, wall normal given, 32 positions", "total <= 10 mN", score(obs, frames))
+    frames = scenarios.back_wall_frames(n_frames, rng, positions=False, curvatures=True)
+    obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length], surfaces=[wall])
+    row("  same, 32 FBG curvatures", "total <= 10 mN", score(obs, frames))
     frames = scenarios.back_tip_frames(n_frames, rng, positions=False, tip_pose=True)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length])
     row("Back, tip pose only (0.1 mm, 0.5 deg)", "lateral <= 10 mN", score(obs, frames))
+    cap_walls(n_frames, rng)
     # Two draws: the NEES of a dozen frames scatters by about +-0.2.
     frames = [
         f for _ in range(2) for f in scenarios.multi_contact_frames(n_frames, rng, curvatures=True)
@@ -164,6 +204,48 @@ def accuracy(n_frames: int) -> None:
     free_space(max(n_frames, 200), rng)
 
 
+def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
+    """The tip's cap pushed into walls of random orientation (mu = 0.5), Back's catheter.
+
+    Each frame its own wall, from head-on to grazing, the force anywhere in the wall's
+    friction cone (``tests/cap_scenarios.py``), so that the axial part often dominates; the
+    observer is told mu = 0.5. CRB: the Cramer-Rao bound of the same error (RMS over frames).
+    """
+    back = scenarios.frictionless(presets.back2016())
+    tip = [back.length]
+    mu = cap_scenarios.WALL_FRICTION
+    fbg, normals, points = cap_scenarios.back_cap_frames(
+        n_frames, rng, positions=False, curvatures=True
+    )
+    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    result = score(obs, fbg)
+    bound = result["bound_mN"]
+    row(
+        "Back, tip into random walls, 32 FBG",
+        f"total <= 1.5 x CRB {bound:.2f} = {1.5 * bound:.2f} mN",
+        result,
+    )
+    frames, _, _ = cap_scenarios.back_cap_frames(n_frames, rng)
+    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    result = score(obs, frames)
+    bound = result["lateral_bound_mN"]
+    row(
+        "  same, 32 positions",
+        f"lateral <= 1.5 x CRB {bound:.2f} = {1.5 * bound:.2f} mN",
+        result,
+    )
+    walls = [
+        ContactObserver(
+            back,
+            max_contacts=1,
+            contact_locations=tip,
+            surfaces=[Surface(point, normal, friction_coefficient=mu)],
+        )
+        for point, normal in zip(points, normals, strict=True)
+    ]
+    row("  same walls given as Surface, 32 FBG", "total <= 10 mN", score(walls, fbg))
+
+
 def free_space(n_frames: int, rng: np.random.Generator) -> None:
     """False contacts in free space (0.5 % of 200 frames is one frame)."""
     catheter = scenarios.long_catheter()
@@ -172,7 +254,7 @@ def free_space(n_frames: int, rng: np.random.Generator) -> None:
     for i in range(n_frames):
         tensions = [0.1 + 0.8 * (0.5 - 0.5 * np.cos(2 * np.pi * i / n_frames)), 0.0]
         frame = scenarios.simulate(catheter, tensions, [], rng, curvatures=True)
-        estimate = obs.estimate(frame.tensions, frame.shape)
+        estimate = obs.estimate(frame.tensions, frame.shape, tension_noise(frame.tensions))
         alarms += any(np.linalg.norm(c.force) > 0.01 for c in estimate.contacts)
     print(
         f"free space, varying tension: contact > 10 mN in {100 * alarms / n_frames:.1f} % of "

@@ -8,12 +8,14 @@ standard deviation :math:`\mu |f_\perp| / \sqrt{3}`), which puts such an estimat
 cone's centre, the minimum mean-square error choice. In a stream the prior's mean and width come
 from the temporal memory (:mod:`observer.axial_memory`).
 
-A contact at the tip's cap (:mod:`observer.cones`) may push back along the tangent as hard as
-it likes: the body's prior is only its first hypothesis (the side of the tip touching). Where
-the data contradict it (an innovation test, :meth:`observer.axial_memory.AxialMemory.cap_test`),
-the cap's prior is released and its axial part is what the data say, with the variance they
-give; where they do not see the axial part, the prior stays, and its width is in the
-covariance.
+A contact at the tip's cap (:mod:`observer.cones`) may be pushed back along the tangent as
+hard as the wall likes. Its first hypothesis is still the body's (the side of the tip
+touching: the body's cone, this prior); where a fit under it shows that the data see the
+axial part or deny the prior (:meth:`AxialPrior.release_cap`), the same contacts are fitted
+again with the cap's cone open and no prior at the tip, and that fit is kept if it confirms
+the need (:meth:`AxialPrior.open_supported`). Then the axial part is what the data say, with
+the variance they give; where they do not see it, the body's prior stays, and its width is in
+the covariance. The open cap is kept for the next frames while the data keep needing it.
 """
 
 from __future__ import annotations

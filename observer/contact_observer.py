@@ -84,7 +84,9 @@ class ContactObserver:
         n_links: Links of the observer's PRB chain.
         max_contacts: Largest number of simultaneous contacts (>= 0).
         friction_coefficient: Friction between catheter wall and environment [-], >= 0; bounds
-            the axial part of a contact force.
+            the axial part of a contact force on the body, and how far a contact at the
+            distal end (the tip's cap, :mod:`observer.cones`) may pull the tip forward: the cap
+            may be pushed back along the tangent freely, where the data ask for it.
         surfaces: Known environment surfaces (:class:`Surface`), a list or tuple.
         qp_solver: qpsolvers backend name; ``None`` picks the fastest installed
             (:data:`observer.qp.DEFAULT_SOLVERS`).
@@ -123,7 +125,9 @@ class ContactObserver:
             catheter seen by positions), the estimate then sits at the cone's centre instead
             of on an edge picked by the noise, and its covariance is the cone's width; the
             price is a pull toward the centre on noise-free data. ``False``: plain
-            constrained least squares.
+            constrained least squares. At the tip's cap the body's cone and this prior are
+            the first hypothesis; where the data see the axial force or deny the prior, the
+            cap's cone opens there without a prior (:mod:`observer.axial_prior`).
         axial_memory: Temporal prior on the axial part [frames], finite and >= 0: how long a
             contact keeps its friction state (the ratio of its axial to its lateral force), as the
             correlation time of a random walk that reverts to the cone's spread. A frame's
