@@ -344,6 +344,12 @@ class ContactObserver:
         frame = self._frame(tensions, shape, tension_std)
         state = self._state or WarmStart(self.chain.neutral(), frame.tensions.copy())
         fit, iterations, linearized = self._fit_frame(frame, state)
+        if self._cones.cap_open and (fit.failed or not fit.converged):
+            # The open cap lets a weakly seen axial force run off: back to the body's
+            # hypothesis for this frame (the test below may open the cap again, from there).
+            self._prior.close_cap()
+            fit, more, linearized = self._fit_frame(frame, state)
+            iterations += more
         stale = self._stale_memory(fit)
         if stale:
             # A contact's friction state changed (it started to slide, or it is another
