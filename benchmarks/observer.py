@@ -110,6 +110,7 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
         "count_right": right / len(frames),
         "ms": 1e3 * float(np.median(times)),
         "ok": sum(s in ("ok", "no_contact") for s in statuses) / len(frames),
+        "not_ok": sorted(s for s in set(statuses) if s not in ("ok", "no_contact")),
         "bound_mN": 1e3 * float(np.sqrt(np.mean(bound))) if bound else float("nan"),
         "lateral_bound_mN": 1e3 * float(np.sqrt(np.mean(lateral_bound)))
         if lateral_bound
@@ -123,6 +124,7 @@ def row(name: str, target: str, result: dict) -> None:
         f"{result['total_mN']:8.2f} {result['nees']:6.2f} "
         f"{result['location_mm']:7.2f} {100 * result['count_right']:6.0f} {result['ms']:8.2f}"
         f" {100 * result['ok']:5.0f}  {target}"
+        + (f"  (not ok: {', '.join(result['not_ok'])})" if result["not_ok"] else "")
     )
 
 
@@ -190,7 +192,7 @@ def accuracy(n_frames: int) -> None:
     frames = scenarios.back_tip_frames(n_frames, rng, positions=False, tip_pose=True)
     obs = ContactObserver(back, max_contacts=1, contact_locations=[back.length])
     row("Back, tip pose only (0.1 mm, 0.5 deg)", "lateral <= 10 mN", score(obs, frames))
-    cap_walls(n_frames, rng)
+    cap_walls(n_frames, np.random.default_rng(2028))  # its own draws: rows added above keep them
     # Two draws: the NEES of a dozen frames scatters by about +-0.2.
     frames = [
         f for _ in range(2) for f in scenarios.multi_contact_frames(n_frames, rng, curvatures=True)
@@ -209,7 +211,10 @@ def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
 
     Each frame its own wall, from head-on to grazing, the force anywhere in the wall's
     friction cone (``tests/cap_scenarios.py``), so that the axial part often dominates; the
-    observer is told mu = 0.5. CRB: the Cramer-Rao bound of the same error (RMS over frames).
+    observer is told mu = 0.5 and that the tip may be pushed any way (``tip_cap="open"``);
+    "auto" rows show the default, whose body hypothesis at the tip claims too narrow an axial
+    spread where the data do not see a head-on push. CRB: the Cramer-Rao bound of the same
+    error (RMS over frames).
     """
     back = scenarios.frictionless(presets.back2016())
     tip = [back.length]
@@ -217,7 +222,9 @@ def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
     fbg, normals, points = cap_scenarios.back_cap_frames(
         n_frames, rng, positions=False, curvatures=True
     )
-    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    obs = ContactObserver(
+        back, max_contacts=1, contact_locations=tip, friction_coefficient=mu, tip_cap="open"
+    )
     result = score(obs, fbg)
     bound = result["bound_mN"]
     row(
@@ -226,7 +233,9 @@ def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
         result,
     )
     frames, _, _ = cap_scenarios.back_cap_frames(n_frames, rng)
-    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    obs = ContactObserver(
+        back, max_contacts=1, contact_locations=tip, friction_coefficient=mu, tip_cap="open"
+    )
     result = score(obs, frames)
     bound = result["lateral_bound_mN"]
     row(
@@ -240,10 +249,15 @@ def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
             max_contacts=1,
             contact_locations=tip,
             surfaces=[Surface(point, normal, friction_coefficient=mu)],
+            tip_cap="open",
         )
         for point, normal in zip(points, normals, strict=True)
     ]
     row("  same walls given as Surface, 32 FBG", "total <= 10 mN", score(walls, fbg))
+    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    row('  32 FBG, tip_cap="auto" (default)', "(hypotheses)", score(obs, fbg))
+    obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
+    row('  32 positions, tip_cap="auto" (default)', "(hypotheses)", score(obs, frames))
 
 
 def free_space(n_frames: int, rng: np.random.Generator) -> None:

@@ -53,14 +53,19 @@ class AxialPrior:
     Args:
         enabled: Whether the prior applies (the observer's ``axial_prior``).
         cones: The friction cones; contacts on a known surface have no axial prior.
-        memory: Where a contact's prior mean and width come from, and whether the cap's
-            prior is released.
+        memory: Where a contact's prior mean and width come from.
+        tip_cap: The observer's ``tip_cap``: ``"auto"`` (the hypotheses below), ``"open"``
+            (the cap always open) or ``"body"`` (never).
     """
 
-    def __init__(self, enabled: bool, cones: Cones, memory: AxialMemory) -> None:
+    def __init__(
+        self, enabled: bool, cones: Cones, memory: AxialMemory, tip_cap: str = "auto"
+    ) -> None:
         self.enabled = enabled
         self.cones = cones
         self.memory = memory
+        self.tip_cap = tip_cap
+        cones.cap_open = False  # every stream starts from the body's hypothesis
 
     def applies(self, point: np.ndarray, arc_length: float) -> bool:
         """Whether a contact at ``point`` [m], ``arc_length`` [m] has an axial prior row.
@@ -144,7 +149,12 @@ class AxialPrior:
             threshold: The innovation test's threshold [-].
             poor: Whether the fit's residual failed its chi-square test.
         """
-        if self.cones.cap_open or not self.enabled:
+        if self.cones.cap_open or self.tip_cap == "body":
+            return False
+        if self.tip_cap == "open":  # the cap wherever a contact is at it
+            self.cones.cap_open = any(self.cones.is_cap(s) for s in fit.arc_lengths)
+            return self.cones.cap_open
+        if not self.enabled:
             return False
         scores = self._cap_scores(fit)
         if not scores:
@@ -172,6 +182,8 @@ class AxialPrior:
         """
         if fit.failed:
             return False
+        if self.tip_cap == "open":
+            return any(self.cones.is_cap(s) for s in fit.arc_lengths)
         was, self.cones.cap_open = self.cones.cap_open, False  # score the body's prior
         try:
             scores = self._cap_scores(fit)
@@ -186,7 +198,8 @@ class AxialPrior:
         own), the next frame starts from the body's hypothesis again.
         """
         if self.cones.cap_open:
-            self.cones.cap_open = persistent and self.open_supported(fit, threshold)
+            keep = persistent or self.tip_cap == "open"
+            self.cones.cap_open = keep and self.open_supported(fit, threshold)
 
     def _cap_scores(self, fit: Fit) -> list[tuple[float, float]]:
         """Per cap contact with a prior: its residual u and the fit's variance of u [-]."""

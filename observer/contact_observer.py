@@ -144,6 +144,17 @@ class ContactObserver:
             started to slide, or another one took its place) is dropped and the frame fitted
             again without it.
 
+        tip_cap: How a contact at the distal end (s = L) is treated. ``"auto"``: first
+            like the body (its cone and axial prior: the side of the tip touching), with the
+            cap's cone opened where the data see the axial force or deny the prior (a
+            sideways touch stays within the body's claims; a head-on push that the data do
+            not see is then reported with the body's narrower axial spread). ``"open"``: the
+            cap's cone, no axial prior at the tip (the axial part is what the data say, with
+            their variance: for a tip pushed into walls of any orientation, as in ablation);
+            a frame that starts far from its solution is fitted under the body's hypothesis
+            first, then refitted from there with the cap open. ``"body"``: never the cap
+            (the behaviour before the cap).
+
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
     """
@@ -167,6 +178,7 @@ class ContactObserver:
         linearization_tolerance: float = 0.1,
         axial_prior: bool = True,
         axial_memory: float = 10.0,
+        tip_cap: str = "auto",
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -187,6 +199,7 @@ class ContactObserver:
             linearization_tolerance=linearization_tolerance,
             axial_prior=axial_prior,
             axial_memory=axial_memory,
+            tip_cap=tip_cap,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -202,7 +215,7 @@ class ContactObserver:
         self._memory = AxialMemory(
             settings.friction_coefficient, sites.merge_distance, settings.axial_memory
         )
-        prior = AxialPrior(settings.axial_prior, cones, self._memory)
+        prior = AxialPrior(settings.axial_prior, cones, self._memory, settings.tip_cap)
         self._cones, self._prior = cones, prior
         self._linearizer = Linearizer(chain, settings.gravity, sites.fixed, prior)
         self._tests = ChiSquareTests(settings.confidence, sites.per_contact)
@@ -295,6 +308,11 @@ class ContactObserver:
     def axial_memory(self) -> float:
         """Correlation time of the temporal axial prior [frames]."""
         return self.settings.axial_memory
+
+    @property
+    def tip_cap(self) -> str:
+        """How a contact at the distal end is treated: ``"auto"``, ``"open"`` or ``"body"``."""
+        return self.settings.tip_cap
 
     @property
     def merge_distance(self) -> float:

@@ -19,7 +19,10 @@ from ._checks import brief, flag, float_array, integer, number
 from .exceptions import InputError
 from .surface import Surface
 
-__all__ = ["ObserverSettings"]
+__all__ = ["TIP_CAP_MODES", "ObserverSettings"]
+
+#: How a contact at the distal end may be treated (``tip_cap`` of the observer).
+TIP_CAP_MODES = ("auto", "open", "body")
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,8 @@ class ObserverSettings:
         linearization_tolerance: Streaming shortcut [standard deviations], >= 0.
         axial_prior: Give the axial part of wall contacts a prior over the friction cone.
         axial_memory: Correlation time of the temporal axial prior [frames], finite, >= 0.
+        tip_cap: How a contact at the distal end is treated: ``"auto"``, ``"open"`` or
+            ``"body"`` (see :class:`observer.ContactObserver`).
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -67,6 +72,7 @@ class ObserverSettings:
     linearization_tolerance: float = 0.1
     axial_prior: bool = True
     axial_memory: float = 10.0
+    tip_cap: str = "auto"
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -97,6 +103,11 @@ class ObserverSettings:
         )
         self._set("axial_prior", flag(self.axial_prior, "axial_prior"))
         self._set("axial_memory", number(self.axial_memory, "axial_memory", low=0.0, unit="frames"))
+        if self.tip_cap not in TIP_CAP_MODES:
+            raise InputError(
+                f"tip_cap: expected one of {', '.join(map(repr, TIP_CAP_MODES))}, "
+                f"got {brief(self.tip_cap)}"
+            )
         if self.merge_distance is not None:
             self._set(
                 "merge_distance",

@@ -199,3 +199,45 @@ def test_tip_pushed_into_random_walls_on_independent_data():
         bound = cramer_rao_bound(observer, frame.true_tensions, frame.shape, frame.contacts)
         bounds.append(np.trace(bound[0]))
     assert np.sqrt(np.mean(errors)) <= 2.0 * np.sqrt(np.mean(bounds))
+
+
+def test_tip_cap_setting_is_validated():
+    catheter = presets.back2016()
+    with pytest.raises(InputError, match="tip_cap"):
+        ContactObserver(catheter, tip_cap="cap")
+    assert ContactObserver(catheter, tip_cap="open").tip_cap == "open"
+
+
+@pytest.mark.parametrize("tip_cap", ["open", "body"])
+def test_tip_cap_modes_on_the_back2016_sweep(tip_cap):
+    # "open": the cap's cone at once, no prior at the tip: exact wherever the load is a
+    # possible contact force. "body": the tip is treated like the body (the behaviour before
+    # the cap): the mostly axial loads at the end of the sweep lie outside its cone.
+    catheter = presets.back2016()
+    length = catheter.length
+    chain = catheter.discretize(50)
+    force = np.array([-0.015, 0.005, 0.0])  # [N] the example's load
+    s = np.linspace(length / 32, length, 32)
+    s_fbg = np.linspace(length / 64, length - length / 64, 32)
+    observer = ContactObserver(
+        catheter, max_contacts=1, contact_locations=[length], tip_cap=tip_cap
+    )
+    errors = []
+    for tension in (0.4, 0.6, 0.8):  # [N] axial part -0.26, -0.55, -0.77 of the load
+        eq = chain.solve_statics([tension, 0.0, 0.0, 0.0], [PointLoad(length, force)])
+        shape = ShapeMeasurement(
+            arc_lengths=s,
+            positions=eq.positions(s),
+            position_std=1e-4,
+            curvature_arc_lengths=s_fbg,
+            curvatures=eq.curvatures(s_fbg)[:, :2],
+            curvature_std=0.05,
+        )
+        estimate = observer.estimate([tension, 0.0, 0.0, 0.0], shape)
+        if tip_cap == "open":
+            assert estimate.status is EstimateStatus.OK, estimate.message
+        errors.append(np.linalg.norm(estimate.contacts[0].force - force))
+    if tip_cap == "open":
+        assert max(errors) < 1e-5, errors  # [N] Gauss-Newton's stopping test, as above
+    else:
+        assert errors[-1] > 1e-3, "the body's cone cannot hold a mostly axial load"
