@@ -4,6 +4,7 @@ The Meshcat viewer lives in :mod:`observer.viz` and is imported on first use, so
 ``import observer`` works without the ``viz`` extra.
 """
 
+from .bounds import cramer_rao_bound
 from .camera import CameraShape, ImageFrame, extract_centerline, render_catheter_image
 from .contact_observer import Contact, ContactEstimate, ContactObserver, EstimateStatus, Surface
 from .control import ControlStatus, SteeringCommand, SteeringMPC, TipTarget
@@ -32,4 +33,5 @@ __all__ = [
     "SteeringMPC",
     "Surface",
     "TipTarget",
+    "cramer_rao_bound",
 ]

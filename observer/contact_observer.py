@@ -90,7 +90,9 @@ class ContactObserver:
         n_links: Links of the observer's PRB chain.
         max_contacts: Largest number of simultaneous contacts (>= 0).
         friction_coefficient: Friction between catheter wall and environment [-], >= 0; bounds
-            the axial part of a contact force.
+            the axial part of a contact force on the body, and how far a contact at the
+            distal end (the tip's cap, :mod:`observer.cones`) may pull the tip forward: the cap
+            may be pushed back along the tangent freely, where the data ask for it.
         surfaces: Known environment surfaces (:class:`Surface`), a list or tuple.
         qp_solver: qpsolvers backend name; ``None`` picks the fastest installed
             (:data:`observer.qp.DEFAULT_SOLVERS`).
@@ -129,7 +131,9 @@ class ContactObserver:
             catheter seen by positions), the estimate then sits at the cone's centre instead
             of on an edge picked by the noise, and its covariance is the cone's width; the
             price is a pull toward the centre on noise-free data. ``False``: plain
-            constrained least squares.
+            constrained least squares. At the tip's cap the body's cone and this prior are
+            the first hypothesis; where the data see the axial force or deny the prior, the
+            cap's cone opens there without a prior (:mod:`observer.axial_prior`).
         axial_memory: Temporal prior on the axial part [frames], finite and >= 0: how long a
             contact keeps its friction state (the ratio of its axial to its lateral force), as the
             correlation time of a random walk that reverts to the cone's spread. A frame's
@@ -168,6 +172,17 @@ class ContactObserver:
             speed and load; a frame does at least two linearizations (plus the streaming
             shortcut's checks), whatever the time. Both limits may be given.
 
+        tip_cap: How a contact at the distal end (s = L) is treated. ``"auto"``: first
+            like the body (its cone and axial prior: the side of the tip touching), with the
+            cap's cone opened where the data see the axial force or deny the prior (a
+            sideways touch stays within the body's claims; a head-on push that the data do
+            not see is then reported with the body's narrower axial spread). ``"open"``: the
+            cap's cone, no axial prior at the tip (the axial part is what the data say, with
+            their variance: for a tip pushed into walls of any orientation, as in ablation);
+            a frame that starts far from its solution is fitted under the body's hypothesis
+            first, then refitted from there with the cap open. ``"body"``: never the cap
+            (the behaviour before the cap).
+
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
     """
@@ -194,6 +209,7 @@ class ContactObserver:
         insertion_range: tuple[float, float] = (0.0, 0.0),
         frame_budget: int | None = None,
         frame_time: float | None = None,
+        tip_cap: str = "auto",
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -217,6 +233,7 @@ class ContactObserver:
             insertion_range=insertion_range,
             frame_budget=frame_budget,
             frame_time=frame_time,
+            tip_cap=tip_cap,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -233,12 +250,12 @@ class ContactObserver:
     def _build_pipeline(self, settings: ObserverSettings, sites: ContactSites) -> None:
         """The stages of the estimate, each given the pieces it needs."""
         chain, n_t = self.chain, self.catheter.n_tendons
-        cones = Cones(settings.friction_coefficient, tuple(settings.surfaces))
+        cones = Cones(settings.friction_coefficient, tuple(settings.surfaces), self.catheter.length)
         self._memory = AxialMemory(
             settings.friction_coefficient, sites.merge_distance, settings.axial_memory
         )
-        prior = AxialPrior(settings.axial_prior, cones, self._memory)
-        self._cones = cones
+        prior = AxialPrior(settings.axial_prior, cones, self._memory, settings.tip_cap)
+        self._cones, self._prior = cones, prior
         self._linearizer = Linearizer(chain, settings.gravity, sites.fixed, prior)
         self._tests = ChiSquareTests(settings.confidence, sites.per_contact)
         self._solver = GaussNewton(
@@ -337,6 +354,11 @@ class ContactObserver:
         return self.settings.insertion_range
 
     @property
+    def tip_cap(self) -> str:
+        """How a contact at the distal end is treated: ``"auto"``, ``"open"`` or ``"body"``."""
+        return self.settings.tip_cap
+
+    @property
     def merge_distance(self) -> float:
         """Contacts closer than this merge [m]."""
         return self.sites.merge_distance
@@ -359,6 +381,7 @@ class ContactObserver:
         self._last_insertion = None
         self._linearizer.forget()
         self._memory.clear()
+        self._prior.close_cap()
         self._reuse.reset()
 
     def prepare(self, shape: ShapeMeasurement, insertion: float = 0.0) -> None:
@@ -418,6 +441,17 @@ class ContactObserver:
         settings = self.settings
         budget = FrameBudget(settings.frame_budget, settings.frame_time, self._iteration_cost)
         fit, iterations, linearized = self._fit_frame(frame, state, budget)
+        if (
+            self._cones.cap_open
+            and (fit.failed or not fit.converged)
+            and not fit.stopped
+            and budget.allows(2)
+        ):
+            # The open cap lets a weakly seen axial force run off: back to the body's
+            # hypothesis for this frame (the test below may open the cap again, from there).
+            self._prior.close_cap()
+            fit, more, linearized = self._fit_frame(frame, state, budget)
+            iterations += more
         stale = self._stale_memory(fit)
         if stale:
             # A contact's friction state changed (it started to slide, or it is another
@@ -429,6 +463,16 @@ class ContactObserver:
                 iterations += more
             else:
                 fit.stopped = budget.cut = True
+        if not fit.stopped and budget.allows(2) and self._released_cap(frame, fit):
+            # The tip may be pushed along its tangent beyond what the body's cone allows (a
+            # head-on push), or the data see its axial part: fit the same contacts again
+            # with the cap's cone open and no prior there, and keep that if it holds.
+            refit, more = self._refit(frame, fit, budget)
+            iterations += more
+            if not refit.stopped and self._prior.open_supported(refit, self._tests.threshold(1)):
+                fit, linearized = refit, False
+            else:
+                self._prior.close_cap()
         self._iteration_cost = budget.iteration_cost
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized
@@ -436,9 +480,10 @@ class ContactObserver:
         for contact in estimate.contacts:  # from the chain's base to the exit
             contact.arc_length -= fit.exit_arc_length
         if estimate.status == EstimateStatus.OK and self._memory.enabled:
-            self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones))
+            self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones, self._prior))
         else:
             self._memory.clear()
+        self._prior.settle_cap(fit, self._tests.threshold(1), self._memory.enabled)
         if linearized or (not fit.failed and (fit.converged or fit.stopped)):
             if fit.restart:
                 self._state = WarmStart(fit.q, fit.tensions)
@@ -571,8 +616,25 @@ class ContactObserver:
         """Remembered friction states that this frame's data contradict (indices)."""
         if not self._memory.entries or fit.failed:
             return set()
-        ratios = axial_ratios(fit, self._cones)
+        ratios = axial_ratios(fit, self._cones, self._prior)
         return self._memory.stale(fit.arc_lengths, ratios, self._tests.threshold(1))
+
+    def _refit(self, frame: FrameData, fit: Fit, budget: FrameBudget) -> tuple[Fit, int]:
+        """Gauss-Newton from ``fit`` with its contact set; its linearizations."""
+        refit = self._solver.fit(
+            frame, fit.q, fit.tensions, fit.arc_lengths, fit.forces, budget=budget
+        )
+        if self._exact is not None and not refit.failed and refit.converged and refit.arc_lengths:
+            refit = self._exact.refine(frame, refit)
+        return refit, refit.iterations
+
+    def _released_cap(self, frame: FrameData, fit: Fit) -> bool:
+        """Whether this fit contradicts the body's prior at the tip's cap (then released)."""
+        if fit.failed:
+            return False
+        dof = self._tests.dof(frame, len(fit.arc_lengths))
+        poor = fit.chi_square > self._tests.threshold(dof)
+        return self._prior.release_cap(fit, self._tests.threshold(1), poor)
 
     # ------------------------------------------------------------------ inputs
     def _frame(

@@ -164,7 +164,8 @@ class GaussNewton:
             P = self._damped(lin.N, layout)
             low = max(self.sites.first_joint, frame.lowest_arc_length)
             lb, ub = self._bounds(layout, s, tensions, trust, low)
-            G, h = self.cones.linearized(layout, f, lin.geometry.tangents, lin.geometry.points)
+            geometry = lin.geometry
+            G, h = self.cones.linearized(layout, f, geometry.tangents, geometry.points, s)
             result = self.qp.solve(P, lin.S.T @ lin.e0, G, h, lb, ub)
             if not result.ok:
                 return Fit.failure(q, tensions, s, f, iteration, lin.chi2_data, P)
@@ -216,12 +217,15 @@ class GaussNewton:
 
         ``low``: the smallest arc length a location may take [m]: the first joint, or the
         introducer's exit if it is farther.
+
+        A contact at the tip's open cap stays there: leaving it would make it a body contact,
+        another hypothesis (:mod:`observer.cones`), and the fit would chatter between them.
         """
         lb = np.full(layout.size, -np.inf)
         ub = np.full(layout.size, np.inf)
         for c in range(layout.n_contacts):
             k = layout.location(c)
-            if self.sites.fixed:
+            if self.sites.fixed or self.cones.holds_at_cap(arc_lengths[c]):
                 lb[k] = ub[k] = 0.0
             else:
                 lb[k] = min(max(low - arc_lengths[c], -trust[c]), 0.0)

@@ -20,7 +20,10 @@ from ._checks import brief, flag, float_array, integer, number
 from .exceptions import InputError
 from .surface import Surface
 
-__all__ = ["ObserverSettings"]
+__all__ = ["TIP_CAP_MODES", "ObserverSettings"]
+
+#: How a contact at the distal end may be treated (``tip_cap`` of the observer).
+TIP_CAP_MODES = ("auto", "open", "body")
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,8 @@ class ObserverSettings:
             lower <= upper; ``(0, 0)``: a fixed free length (the catheter's).
         frame_budget: Linearizations per frame, >= 2, or ``None`` (no limit).
         frame_time: Wall time per frame [s], > 0, or ``None`` (no limit).
+        tip_cap: How a contact at the distal end is treated: ``"auto"``, ``"open"`` or
+            ``"body"`` (see :class:`observer.ContactObserver`).
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -75,6 +80,7 @@ class ObserverSettings:
     insertion_range: tuple[float, float] = (0.0, 0.0)
     frame_budget: int | None = None
     frame_time: float | None = None
+    tip_cap: str = "auto"
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -125,6 +131,11 @@ class ObserverSettings:
             raise InputError(
                 'refinement: "nlp" does not model the introducer; use "qp" with an '
                 f"insertion_range (got {self.insertion_range})"
+            )
+        if self.tip_cap not in TIP_CAP_MODES:
+            raise InputError(
+                f"tip_cap: expected one of {', '.join(map(repr, TIP_CAP_MODES))}, "
+                f"got {brief(self.tip_cap)}"
             )
         if self.merge_distance is not None:
             self._set(
