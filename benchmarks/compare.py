@@ -313,9 +313,12 @@ def known_places(n_frames: int, rng: np.random.Generator) -> list[Row]:
     khan_pairs, khan_t = [], []
     for f in frames:
         places = [s for s, _ in f.contacts]
-        for j, confidence in enumerate((0.999, 0.51)):
+        for j, present in enumerate((False, True)):
             observer = ContactObserver(
-                catheter, max_contacts=len(places), contact_locations=places, confidence=confidence
+                catheter,
+                max_contacts=len(places),
+                contact_locations=places,
+                contacts_present=present,
             )
             estimate, seconds = timed(observer.estimate, f.tensions, f.shape)
             ours_t[j].append(seconds)
@@ -331,10 +334,10 @@ def known_places(n_frames: int, rng: np.random.Generator) -> list[Row]:
             khan_pairs.append((result.forces[k], truth, tangent))
     ours = Row(name, "ours (ContactObserver)", "32 FBG + places", force_errors(ours_pairs[0]))
     ours.ms = 1e3 * float(np.median(ours_t[0]))
-    ours.note = f"{missed[0]} of {len(khan_pairs)} contacts dropped (default confidence 0.999)"
-    lower = Row(name, "  same, confidence 0.51", "32 FBG + places", force_errors(ours_pairs[1]))
+    ours.note = f"{missed[0]} of {len(khan_pairs)} contacts dropped (the data decide which act)"
+    lower = Row(name, "  same, contacts_present", "32 FBG + places", force_errors(ours_pairs[1]))
     lower.ms = 1e3 * float(np.median(ours_t[1]))
-    lower.note = f"{missed[1]} dropped (the contacts are known to be there: keep them)"
+    lower.note = f"{missed[1]} dropped (told, as Khan's method assumes, that all are in contact)"
     row = Row(name, "Khan et al.", "32 FBG + places", force_errors(khan_pairs), paper="RMSE 30 mN")
     row.ms = 1e3 * float(np.median(khan_t))
     print("\nKhan et al., relative damping of the least squares on the same frames:")

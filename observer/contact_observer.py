@@ -182,6 +182,12 @@ class ContactObserver:
             a frame that starts far from its solution is fitted under the body's hypothesis
             first, then refitted from there with the cap open. ``"body"``: never the cap
             (the behaviour before the cap).
+        contacts_present: With ``contact_locations``: every known place is in contact in
+            every frame (the known-contact setting of Khan et al.): the search puts every
+            place in the fit and never drops one for an insignificant force (each force is
+            only held to its cone, so it may still come out near zero). ``False`` (default):
+            the known places are where contacts may act, and the data decide which do.
+            Needs ``max_contacts`` >= the number of places.
 
     Raises:
         InputError: On invalid settings, or if the QP backend is not installed.
@@ -210,6 +216,7 @@ class ContactObserver:
         frame_budget: int | None = None,
         frame_time: float | None = None,
         tip_cap: str = "auto",
+        contacts_present: bool = False,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -234,6 +241,7 @@ class ContactObserver:
             frame_budget=frame_budget,
             frame_time=frame_time,
             tip_cap=tip_cap,
+            contacts_present=contacts_present,
         )
         self.catheter = catheter
         self.chain: PRBChain = settings.discretize(catheter)
@@ -268,6 +276,7 @@ class ContactObserver:
             chain,
             settings.friction_coefficient,
             settings.max_contacts,
+            keep_all=settings.contacts_present,
         )
         self._exact = (
             ExactStage(
@@ -602,7 +611,7 @@ class ContactObserver:
         """
         if fit.failed:
             return True
-        if fit.converged:
+        if fit.converged or self.settings.contacts_present:
             return False
         adequate = fit.chi_square <= self._tests.threshold(
             self._tests.dof(frame, len(fit.arc_lengths))

@@ -37,6 +37,8 @@ class ContactSearch:
         friction_coefficient: The wall's friction coefficient [-] (a proposal is put in
             its cone).
         max_contacts: Largest number of contacts.
+        keep_all: Every known place is in contact (``contacts_present``): the search adds
+            the known places until all are in the fit, and never drops or merges one.
     """
 
     def __init__(
@@ -47,7 +49,9 @@ class ContactSearch:
         chain: PRBChain,
         friction_coefficient: float,
         max_contacts: int,
+        keep_all: bool = False,
     ) -> None:
+        self.keep_all = keep_all
         self.solver = solver
         self.tests = tests
         self.sites = sites
@@ -66,7 +70,8 @@ class ContactSearch:
         """
         budget = FrameBudget(None) if budget is None else budget
         extra = 0
-        if fit.converged:  # the tests that drop contacts need a converged fit
+        keep = self.keep_all
+        if fit.converged and not keep:  # the tests that drop contacts need a converged fit
             fit, merged_iterations = self.merge_and_drop(frame, fit, budget)
             extra += merged_iterations
         # Each round proposes one contact; a round that ends with no more contacts than it
@@ -75,9 +80,12 @@ class ContactSearch:
             if fit.stopped or len(fit.arc_lengths) >= self.max_contacts:
                 break
             before = len(fit.arc_lengths)
-            if fit.chi_square <= self.tests.threshold(self.tests.dof(frame, before)):
+            if keep:
+                if before >= len(self.sites.candidates):
+                    break
+            elif fit.chi_square <= self.tests.threshold(self.tests.dof(frame, before)):
                 break
-            proposal = self.propose(fit, frame.lowest_arc_length)
+            proposal = self.propose(fit, frame.lowest_arc_length, exclude=keep)
             if proposal is None:
                 break
             s_new, f_new = proposal
@@ -99,6 +107,12 @@ class ContactSearch:
             if trial.stopped and not trial.failed:
                 return trial, extra  # the proposal is confirmed (or dropped) next frame
             gain = fit.chi_square - trial.chi_square
+            if keep and not trial.failed:
+                fit = trial  # a known contact: in the fit whatever its gain
+                if not trial.converged:
+                    fit.search_incomplete = True
+                    break
+                continue
             if trial.failed or not trial.converged:
                 # chi^2 asks for another contact but its fit did not converge: the search is
                 # unfinished, and the estimate must say so even if the current fit converges.
@@ -206,6 +220,8 @@ class ContactSearch:
         n_c = len(fit.arc_lengths)
         if fit.chi_square > self.tests.threshold(self.tests.dof(frame, n_c)):
             return False
+        if self.keep_all:
+            return n_c == len(self.sites.candidates)
         s = np.sort(fit.arc_lengths)
         if n_c > 1 and np.min(np.diff(s)) < self.sites.merge_distance:
             return False
@@ -213,13 +229,16 @@ class ContactSearch:
             return min(self.force_significance(fit)) >= self.tests.threshold(3)
         return True
 
-    def propose(self, fit: Fit, lowest: float = 0.0) -> tuple[float, np.ndarray] | None:
+    def propose(
+        self, fit: Fit, lowest: float = 0.0, exclude: bool = False
+    ) -> tuple[float, np.ndarray] | None:
         """Best new contact by orthogonal matching pursuit on the linearized model.
 
         Args:
             fit: A full fit (with its linearization).
             lowest: Smallest chain arc length a contact may take in this frame [m] (the
                 introducer's exit); candidates proximal to it are not proposed.
+            exclude: Do not propose a candidate the fit has already.
 
         Returns:
             Its arc length [m] and force [N] (put in the wall's cone), or ``None`` if a
@@ -240,8 +259,12 @@ class ContactSearch:
         candidates = self.sites.candidates
         if lowest > 0.0:
             candidates = candidates[candidates >= lowest]
-            if candidates.size == 0:
-                return None
+        if exclude and fit.arc_lengths:
+            present = np.asarray(fit.arc_lengths)
+            gap = np.abs(candidates[:, None] - present[None, :]).min(axis=1)
+            candidates = candidates[gap > 1e-9 * self.sites.length]
+        if candidates.size == 0:
+            return None
         K = len(candidates)
         S_candidates = -_point_sensitivities(self.chain, configuration, candidates, X)  # (m, 3K)
         S_candidates = np.vstack([S_candidates, np.zeros((fit.sensitivity.shape[0] - m, 3 * K))])

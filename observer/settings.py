@@ -55,6 +55,7 @@ class ObserverSettings:
         frame_time: Wall time per frame [s], > 0, or ``None`` (no limit).
         tip_cap: How a contact at the distal end is treated: ``"auto"``, ``"open"`` or
             ``"body"`` (see :class:`observer.ContactObserver`).
+        contacts_present: With ``contact_locations``: every known place is in contact.
 
     Raises:
         InputError: On a value of the wrong type or out of its range; the message names the
@@ -81,6 +82,7 @@ class ObserverSettings:
     frame_budget: int | None = None
     frame_time: float | None = None
     tip_cap: str = "auto"
+    contacts_present: bool = False
 
     def __post_init__(self) -> None:
         # The order of the checks is the order of the arguments a message names first.
@@ -137,6 +139,19 @@ class ObserverSettings:
                 f"tip_cap: expected one of {', '.join(map(repr, TIP_CAP_MODES))}, "
                 f"got {brief(self.tip_cap)}"
             )
+        self._set("contacts_present", flag(self.contacts_present, "contacts_present"))
+        if self.contacts_present:
+            if self.contact_locations is None:
+                raise InputError(
+                    "contacts_present: only with known contact_locations (the places that are "
+                    "in contact); without them the observer finds the contacts itself"
+                )
+            count = np.size(self.contact_locations)
+            if count > self.max_contacts:
+                raise InputError(
+                    f"contacts_present: {count} known contact_locations are all in contact, "
+                    f"more than max_contacts={self.max_contacts}: raise max_contacts to {count}"
+                )
         if self.merge_distance is not None:
             self._set(
                 "merge_distance",
