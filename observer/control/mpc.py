@@ -33,6 +33,7 @@ from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
 from .feedback import OutputDisturbance, WallMotion
 from .horizon_qp import HorizonQP, QPData
+from .nlp_mpc import NLPHorizon
 from .prediction import Linearization, PRBPrediction
 from .target import TipTarget
 
@@ -113,6 +114,11 @@ class SteeringMPC:
         accept_poor_fit: Use estimates of status ``poor_fit`` too (the observer's model
             differs from the catheter: its numbers are still the best fit; a controller in
             closed loop meets that routinely). ``ok`` estimates are always used.
+        prediction: ``"linear"`` (default): the linearized prediction and the sparse QP;
+            ``"nlp"``: the full nonlinear PRB statics in a CasADi NLP solved by IPOPT
+            (:class:`observer.control.nlp_mpc.NLPHorizon`; slower, for cross-checks and large
+            moves; sliding contacts only).
+        nlp_options: IPOPT options for ``prediction="nlp"`` (e.g. ``{"max_iter": 50}``).
 
     Raises:
         InputError: On invalid settings.
@@ -145,6 +151,8 @@ class SteeringMPC:
         wall_window: int = 14,
         accept_poor_fit: bool = True,
         stick: bool = False,
+        prediction: str = "linear",
+        nlp_options: dict | None = None,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -195,6 +203,7 @@ class SteeringMPC:
         self._pairs = antagonistic_pairs(catheter)
         self.model = PRBPrediction(catheter, integer(n_links, "n_links", 1), self.layout)
         self.qp = HorizonQP(self.horizon, self.layout.size, qp_solver)
+        self.nlp = self._nlp(prediction, nlp_options)
         self._disturbance = OutputDisturbance(gain)
         self._wall = WallMotion(integer(wall_window, "wall_window", 5), self.dt)
         self.accepted_estimates = {EstimateStatus.OK}
@@ -210,6 +219,8 @@ class SteeringMPC:
         self._last = None
         self.model.reset()
         self.qp.reset()
+        if self.nlp is not None:
+            self.nlp.reset()
         self._disturbance.reset()
         self._wall.reset()
 
@@ -267,16 +278,14 @@ class SteeringMPC:
                 u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
             )
         data, status, message = self._qp_data(lin, u_meas, u_last, y_meas, target, measured_force)
-        solution = self.qp.solve(data)
+        if self.nlp is None:
+            solution, failure = self.qp.solve(data), f"QP backend {self.qp.solver!r} failed"
+        else:
+            solution = self.nlp.solve(data, lin, contact)
+            failure = self.nlp.failure
         if solution.inputs is None:
             return self._hold(
-                u_last,
-                insertion,
-                roll,
-                y_meas,
-                start,
-                ControlStatus.SOLVER_FAILED,
-                f"QP backend {self.qp.solver!r} failed",
+                u_last, insertion, roll, y_meas, start, ControlStatus.SOLVER_FAILED, failure
             )
         command = self.layout.clip(solution.inputs[0])
         self._last = command
@@ -301,6 +310,16 @@ class SteeringMPC:
         )
 
     # ------------------------------------------------------------------------- internals
+    def _nlp(self, prediction: object, options: dict | None) -> NLPHorizon | None:
+        """The NLP horizon for ``prediction="nlp"``, ``None`` for the linear one."""
+        if prediction == "linear":
+            return None
+        if prediction != "nlp":
+            raise InputError(f"prediction: expected 'linear' or 'nlp', got {prediction!r}")
+        if self.stick:
+            raise InputError("prediction='nlp' predicts sliding contacts: use stick=False")
+        return NLPHorizon(self.model, self.layout, self.horizon, self.wall_compliance, options)
+
     def _check(self, tensions, shape, insertion, roll, target, estimate):  # noqa: ANN001, ANN202
         n_t = self.catheter.n_tendons
         tension = numbers(tensions, "tensions").reshape(-1)
