@@ -55,9 +55,12 @@ from .prediction import Linearization, PRBPrediction, free_length_catheter, rota
 __all__ = ["NLPHorizon"]
 
 #: IPOPT settings: quiet, converged to well below the tracking scale (the cost is in units
-#: of a 0.1 mm error squared), a bounded number of iterations per control step.
+#: of a 0.1 mm error squared), a bounded number of iterations per control step. The problem
+#: is already scaled (moves per full-rate step); IPOPT's gradient scaling shrinks the cost
+#: by the tracking gradient and leaves cost-free slack tendons ~5e-5 N off their bound.
 _IPOPT_DEFAULTS = {
     "print_level": 0,
+    "nlp_scaling_method": "none",
     "tol": 1e-8,
     "acceptable_tol": 1e-6,
     "max_iter": 200,
