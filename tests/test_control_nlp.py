@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models import PointLoad, StaticsSolver, presets
+from models import ContactSimulator, Environment, PointLoad, StaticsSolver, presets
 from observer import (
     Contact,
     ContactEstimate,
@@ -16,7 +16,13 @@ from observer import (
     SteeringMPC,
     TipTarget,
 )
-from observer.control.loop import controller_catheter
+from observer.control.loop import (
+    PlantDifferences,
+    Reference,
+    controller_catheter,
+    plant_catheter,
+    run_closed_loop,
+)
 
 LINKS = 20
 #: Large enough that one step may move a tension by 1 N: the large move fits in the horizon.
@@ -145,3 +151,44 @@ def test_a_failed_ipopt_solve_is_a_status_not_a_command(catheter):
 def test_bad_nlp_settings_are_refused(catheter, options, match):
     with pytest.raises(InputError, match=match):
         SteeringMPC(catheter, n_links=10, **options)
+
+
+@pytest.mark.slow  # 60 closed-loop steps of the NLP: ~6 s of CPU
+def test_closed_loop_with_the_nlp_follows_the_qp_loop(catheter):
+    """A 13 mm step against a softer, finer plant with friction, noise and delay."""
+    differences = PlantDifferences(links_factor=2, stiffness_factor=0.8)
+    goal = StaticsSolver(catheter.discretize(LINKS)).solve([0.25, 0.0, 0.1, 0.0]).tip_position
+    results = []
+    for prediction in ("linear", "nlp"):
+        plant = ContactSimulator(
+            plant_catheter(presets.back2016(), differences), Environment([]), 40
+        )
+        mpc = SteeringMPC(
+            catheter,
+            n_links=LINKS,
+            delay=differences.delay,
+            prediction=prediction,
+            qp_solver="daqp",
+        )
+        result = run_closed_loop(
+            plant,
+            mpc,
+            Reference(position=lambda t: goal),
+            60,
+            differences=differences,
+            rng=np.random.default_rng(0),
+        )
+        assert ControlStatus.SOLVER_FAILED not in result.statuses, prediction
+        errors = result.tip_errors()
+        # Noise 0.1 mm on the sensed tip: the offset to a 20 % softer plant removed by feedback.
+        assert np.sqrt(np.mean(errors[-20:] ** 2)) < 0.15e-3, (prediction, errors[-20:])
+        tensions = result.commands[:, :4]
+        assert np.all(tensions >= -1e-9) and np.all(tensions <= 5.0 + 1e-9), prediction
+        moves = np.abs(np.diff(tensions, axis=0))
+        assert np.all(moves <= mpc.layout.rate[0] * mpc.dt * (1 + 1e-6) + 1e-9), prediction
+        results.append(result)
+    # The same noise: the two loops take nearly the same path (the tip moves ~1.3 mm a step
+    # at first, where the predictions differ most), and the same one once settled.
+    apart = np.linalg.norm(results[0].tips - results[1].tips, axis=1)
+    assert np.max(apart) < 0.3e-3, apart
+    assert np.max(apart[20:]) < 0.05e-3, apart
