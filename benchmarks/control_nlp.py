@@ -10,8 +10,10 @@ core::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/control_nlp.py
 
-``--quick`` runs fewer repetitions and one chain (a smoke test, not the figures).
-:func:`nlp_table` is the function another benchmark may call to add these rows.
+A second table runs a free-space step in closed loop with either prediction (the same plant,
+noise and seed). ``--quick`` runs fewer repetitions, one chain and a shorter loop (a smoke
+test, not the figures). :func:`nlp_table` and :func:`closed_loop_table` are what another
+benchmark may call to add these rows.
 """
 
 from __future__ import annotations
@@ -28,9 +30,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from models import StaticsSolver, presets  # noqa: E402
+from models import ContactSimulator, Environment, StaticsSolver, presets  # noqa: E402
 from observer import ShapeMeasurement, SteeringMPC, TipTarget  # noqa: E402
-from observer.control.loop import controller_catheter  # noqa: E402
+from observer.control.loop import (  # noqa: E402
+    PlantDifferences,
+    Reference,
+    controller_catheter,
+    plant_catheter,
+    run_closed_loop,
+)
 
 #: Moves of the tip target from the current tip [m] (lateral, and a little along the axis).
 MOVES = (0.3e-3, 3e-3, 10e-3)
@@ -98,11 +106,57 @@ def nlp_table(quick: bool) -> None:
         print(f"{links:5d} | NLP build (first call, CPU): {build:.1f} s")
 
 
+def closed_loop_table(quick: bool) -> None:
+    """Print the free-space step in closed loop with either prediction (same plant and noise)."""
+    catheter = controller_catheter(presets.back2016())
+    differences = PlantDifferences(links_factor=2, stiffness_factor=0.8)
+    goal = StaticsSolver(catheter.discretize(20)).solve([0.25, 0.0, 0.1, 0.0]).tip_position
+    steps = 30 if quick else 60
+    print("\nClosed loop: a 13 mm step in free space, 20-link controller, plant 2x the links,")
+    print("20 % softer, channel friction, 1 % tension and 0.1 mm sensor noise, one step of delay")
+    header = (
+        f"{'prediction':>10} | {'RMSE last 20 [mm]':>17} {'max after 0.2 s [mm]':>20} | "
+        f"{'step med [ms]':>13} {'p90 [ms]':>8} | statuses"
+    )
+    print(header)
+    print("-" * len(header))
+    for prediction in ("linear", "nlp"):
+        plant = ContactSimulator(
+            plant_catheter(presets.back2016(), differences), Environment([]), 40
+        )
+        mpc = SteeringMPC(
+            catheter, n_links=20, delay=differences.delay, prediction=prediction, qp_solver="daqp"
+        )
+        mpc.step(  # the NLP's problem is built here, outside the timed loop
+            np.zeros(4),
+            _shape(catheter.length, np.array([0.0, 0.0, catheter.length])),
+            target=TipTarget(position=goal),
+        )
+        mpc.reset()
+        result = run_closed_loop(
+            plant,
+            mpc,
+            Reference(position=lambda t: goal),
+            steps,
+            differences=differences,
+            rng=np.random.default_rng(0),
+        )
+        errors = result.tip_errors()
+        times = 1e3 * result.step_times  # wall time of the step (the machine may be loaded)
+        counts = {s.value: result.statuses.count(s) for s in dict.fromkeys(result.statuses)}
+        print(
+            f"{prediction:>10} | {1e3 * np.sqrt(np.mean(errors[-20:] ** 2)):17.3f} "
+            f"{1e3 * np.max(errors[20:]):20.3f} | {np.median(times):13.2f} "
+            f"{np.percentile(times, 90):8.2f} | {counts}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     args = parser.parse_args(argv)
     nlp_table(args.quick)
+    closed_loop_table(args.quick)
     return 0
 
 
