@@ -79,7 +79,6 @@ class _Structure:
     chain: SymbolicChain
     statics: StaticsSolver
     contact: bool
-    n_x: int
     n_g: int
     #: The last solution: inputs (N, n_u), angles (N, nv), normal forces and slacks (N, 1).
     previous: tuple[np.ndarray, ...] | None = None
@@ -183,29 +182,7 @@ class NLPHorizon:
             data.tension_cost,
         ]
         if use_contact:
-            assert lin.contact is not None
-            selection = structure.chain.link_selection([s_c])[:, 0]
-            p_c = rotation @ np.array(structure.chain.positions(q_bar, [s_c])).reshape(3)
-            motion = data.force_offsets / lin.contact.normal_per_wall
-            compliance = self.wall_compliance
-            wall = float(e @ p_c) + compliance * force0 + motion
-            c_d = (
-                -lin.contact.normal_gradient[layout.insertion] / lin.contact.normal_per_wall
-                if layout.insertion is not None
-                else 0.0
-            )
-            targets = data.force_targets if data.force_targets is not None else np.zeros(N)
-            params += [
-                e,
-                f_t,
-                [s_c],
-                selection,
-                wall,
-                [compliance, c_d, data.force_weight if data.force_targets is not None else 0.0],
-                targets,
-                [data.force_limit if np.isfinite(data.force_limit) else 1e9],
-                [_SLACK_LINEAR * data.force_weight * max(1.0, data.force_limit)],
-            ]
+            params += self._contact_parameters(structure, data, lin, q_bar, rotation, s_c, f_t)
         p = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in params])
         lbx, ubx = self._bounds(data, nv, use_contact)
         x0 = self._initial(structure, data, q_bar, force0)
@@ -225,25 +202,53 @@ class NLPHorizon:
             structure.previous = None
             return QPSolution(None, None, None, 0.0, elapsed)
         self.failure = ""
-        delta = x[:n_rate].reshape(N, n_u)
-        inputs = data.u_bar + delta * data.scale
-        q = x[n_rate : n_rate + N * nv].reshape(N, nv)
-        tips = np.array(structure.tips(x, p)).T
-        forces, slack, slacks = None, 0.0, np.zeros((N, 1))
-        if use_contact:
-            offset = n_rate + N * nv
-            forces = x[offset : offset + N]
-            slacks = x[offset + N :].reshape(N, 1)
-            slack = float(max(np.max(slacks), 0.0))
-        structure.previous = (
-            inputs,
-            q,
-            (forces if forces is not None else np.zeros(N)).reshape(N, 1),
-            slacks,
-        )
-        return QPSolution(inputs, tips, forces, slack, elapsed)
+        return self._unpack(structure, data, x, structure.tips(x, p), elapsed)
 
     # ---------------------------------------------------------------------- internals
+    def _contact_parameters(self, structure, data, lin, q_bar, rotation, s_c, f_t) -> list:  # noqa: ANN001, PLR0913
+        """The contact's parameters: direction, load, wall, force cost and limit."""
+        N, layout, c = self.horizon, self.layout, lin.contact
+        assert c is not None and data.force0 is not None
+        e, force0 = c.direction, float(data.force0)
+        p_c = rotation @ np.array(structure.chain.positions(q_bar, [s_c])).reshape(3)
+        # The wall where the model at u_bar carries force0 (the QP's force at u_bar), moved
+        # by the estimated wall motion over the horizon (the QP's force offsets per N/m).
+        motion = data.force_offsets / c.normal_per_wall
+        wall = float(e @ p_c) + self.wall_compliance * force0 + motion
+        # Insertion moves the contact point along e by the free response (first order).
+        i_d = layout.insertion
+        c_d = -c.normal_gradient[i_d] / c.normal_per_wall if i_d is not None else 0.0
+        regulated = data.force_targets is not None
+        targets = data.force_targets if data.force_targets is not None else np.zeros(N)
+        limit = data.force_limit if np.isfinite(data.force_limit) else _BIG
+        return [
+            e,
+            f_t,
+            [s_c],
+            structure.chain.link_selection([s_c])[:, 0],
+            wall,
+            [self.wall_compliance, c_d, data.force_weight if regulated else 0.0],
+            targets,
+            [limit],
+            [_SLACK_LINEAR * data.force_weight * max(1.0, min(limit, 1e3))],
+        ]
+
+    def _unpack(self, structure: _Structure, data: QPData, x: np.ndarray, tips, elapsed: float):  # noqa: ANN001, ANN202
+        """The solution of the variables ``x``; kept (with its angles) as the next warm start."""
+        N, n_u, nv = self.horizon, self.layout.size, structure.chain.nv
+        n_rate = N * n_u
+        inputs = data.u_bar + x[:n_rate].reshape(N, n_u) * data.scale
+        q = x[n_rate : n_rate + N * nv].reshape(N, nv)
+        forces, slack = None, 0.0
+        lam, slacks = np.zeros((N, 1)), np.zeros((N, 1))
+        if structure.contact:
+            offset = n_rate + N * nv
+            forces = x[offset : offset + N]
+            lam, slacks = forces.reshape(N, 1), x[offset + N :].reshape(N, 1)
+            slack = float(max(np.max(slacks), 0.0))
+        structure.previous = (inputs, q, lam, slacks)
+        return QPSolution(inputs, np.array(tips).T, forces, slack, elapsed)
+
     def _bounds(self, data: QPData, nv: int, contact: bool) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the variables: the inputs' (scaled), free angles and forces, slacks >= 0."""
         N = self.horizon
@@ -349,6 +354,4 @@ class NLPHorizon:
             {"ipopt": self.options, "print_time": False, "error_on_fail": False},
         )
         tip_function = ca.Function("predicted_tips", [x, p], [ca.horzcat(*tips)])
-        return _Structure(
-            solver, tip_function, sym, StaticsSolver(chain), contact, int(x.numel()), int(g.numel())
-        )
+        return _Structure(solver, tip_function, sym, StaticsSolver(chain), contact, int(g.numel()))
