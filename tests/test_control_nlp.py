@@ -72,6 +72,26 @@ def test_free_space_small_moves_agree_with_the_qp(catheter, controllers, rng):
         )  # [m]: 2 % of the move
 
 
+def test_small_moves_with_roll_and_insertion_agree_with_the_qp(catheter):
+    """Roll turns the shape (nonlinear in the NLP), insertion is first order in both."""
+    settings = dict(SETTINGS, roll_rate=2.0, insertion_bounds=(-5e-3, 5e-3))
+    controllers = [SteeringMPC(catheter, prediction=p, **settings) for p in ("linear", "nlp")]
+    u = np.array([0.3, 0.0, 0.1, 0.0])
+    roll = 0.3  # [rad]
+    c, s = np.cos(roll), np.sin(roll)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    tip = turn @ StaticsSolver(catheter.discretize(LINKS)).solve(u).tip_position
+    goal = tip + np.array([0.2e-3, 0.3e-3, 0.05e-3])
+    qp, nlp = _first_steps(
+        controllers, u, _shape(catheter, tip), roll=roll, target=TipTarget(position=goal)
+    )
+    assert qp.status == nlp.status == ControlStatus.OK, (qp.message, nlp.message)
+    assert np.allclose(nlp.tensions, qp.tensions, atol=2e-3), (nlp.tensions, qp.tensions)
+    assert nlp.roll == pytest.approx(qp.roll, abs=1e-4)  # [rad]: 1 % of a full-rate step
+    assert nlp.insertion == pytest.approx(qp.insertion, abs=1e-6)  # [m]: 1 % of a step
+    assert np.allclose(nlp.predicted_tip_positions, qp.predicted_tip_positions, atol=5e-6)
+
+
 def _touching(catheter, u, force):
     """The tip pressed by ``force`` (on the catheter) and the observer's estimate of it."""
     eq = StaticsSolver(catheter.discretize(LINKS)).solve(
