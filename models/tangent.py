@@ -38,6 +38,21 @@ import scipy.linalg.lapack
 
 __all__ = ["DENSE_LIMIT", "StructuredTangent", "TangentFactor"]
 
+try:  # np.linalg.inv's ufunc: its Python wrapper costs more than inverting a 3x3 block
+    from numpy.linalg._umath_linalg import inv as _inverse_ufunc
+
+    def _inverse(matrix: np.ndarray, out: np.ndarray) -> None:
+        _inverse_ufunc(matrix, out=out, signature="d->d")
+
+except ImportError:  # pragma: no cover - numpy without the private module
+
+    def _inverse(matrix: np.ndarray, out: np.ndarray) -> None:
+        try:
+            out[...] = np.linalg.inv(matrix)
+        except np.linalg.LinAlgError:
+            out[...] = np.nan
+
+
 #: Largest number of coordinates factorized densely: below it one LAPACK LU beats the O(n)
 #: Python loop over joint blocks (measured by ``benchmarks/statics.py``: about 300 coordinates
 #: on one core).
@@ -254,28 +269,35 @@ class _BlockFactor(TangentFactor):
         self._U, self._Z = U, Z
         self._forward: list[tuple[int, np.ndarray]] | None = None
         self._backward: list[tuple[int, np.ndarray]] | None = None
-        self._pivots = np.empty((n, d, d))
         self._pivot_inverses = np.empty((n, d, d))
-        self._G = np.empty((n, rl, d))
         self._PE = np.empty((n, d, ru))  # P_k^{-1} E_k
+        # One product serves P_k and G_k: rows [U_k; I] S_k Z_k^T taken from [D_k; V_k^T].
+        left = np.empty((n, d + rl, rl))
+        left[:, :d] = U
+        left[:, d:] = np.eye(rl)
+        reduced = np.empty((n, d + rl, d))  # P_k above G_k
+        reduced[:, :d] = D
+        reduced[:, d:] = V.transpose(0, 2, 1)
         S = np.zeros((rl, ru))
-        inv = np.linalg.inv
-        for k in range(n):
-            US = U[k] @ S
-            ZT = Z[k].T
-            P = D[k] - US @ ZT
-            try:
-                P_inv = inv(P)
-            except np.linalg.LinAlgError as error:
-                raise np.linalg.LinAlgError(f"singular pivot block {k} of the tangent") from error
-            G = V[k].T - S @ ZT
-            PE = P_inv @ (W[k] - US)
-            S = S + G @ PE
-            self._pivots[k] = P
-            self._pivot_inverses[k] = P_inv
-            self._G[k] = G
-            self._PE[k] = PE
+        # The per-block loop is sequential (S_k feeds P_k): a handful of small products per
+        # block, on views made once, with the inverse ufunc called without np.linalg.inv's
+        # per-call wrapper (a singular pivot gives NaN, found below).
+        steps = zip(left, Z.transpose(0, 2, 1), reduced, W, self._pivot_inverses, self._PE)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+            for left_k, ZT_k, reduced_k, W_k, P_inv, PE in steps:
+                X = left_k @ S
+                reduced_k -= X @ ZT_k
+                _inverse(reduced_k[:d], out=P_inv)
+                np.matmul(P_inv, W_k - X[:d], out=PE)
+                S = S + reduced_k[d:] @ PE
+        self._pivots = reduced[:, :d]
+        self._G = reduced[:, d:]
         if not np.all(np.isfinite(self._pivot_inverses)):
+            pivots_finite = np.all(np.isfinite(self._pivots), axis=(1, 2))
+            inverses_finite = np.all(np.isfinite(self._pivot_inverses), axis=(1, 2))
+            first = int(np.argmin(inverses_finite))
+            if pivots_finite[first]:
+                raise np.linalg.LinAlgError(f"singular pivot block {first} of the tangent")
             raise np.linalg.LinAlgError("the block factorization of the tangent overflowed")
 
     def pivots_positive_definite(self) -> bool:
