@@ -35,7 +35,7 @@ from functools import cache
 import numpy as np
 
 from .chain import PRBChain
-from .kinematics import LinkFrames, chain_frames, cross
+from .kinematics import LinkFrames, chain_frames, cross, hat
 from .loads import PointLoad
 from .strain import joint_strain
 from .tangent import StructuredTangent
@@ -259,28 +259,33 @@ class Assembler:
         tau = np.einsum("kdc,kc->kd", axes, moment_sum - cross(origins, force_sum)).reshape(-1)
         if not tangent:
             return tau, None
-        moments = cross(origins[:, None], axes)  # o x a, (n, d, 3)
         outer_all = sums[:, 6:15].reshape(n, 3, 3)
         couple_all = sums[:, 15:18]
-
-        def spread(outer_sum: np.ndarray, vector: np.ndarray) -> np.ndarray:
-            """(G - tr(G) I) v for per-block G (n, 3, 3) and per-coordinate v (n, d, 3)."""
-            trace = np.trace(outer_sum, axis1=1, axis2=2)
-            return vector @ outer_sum.transpose(0, 2, 1) - trace[:, None, None] * vector
-
-        Y = spread(outer_all, axes) + cross(moments, force_sum[:, None])
-        Z = None
+        # X, Y and Z of the module docstring are linear in the axes with one 3x3 map per block,
+        # in row form v -> v @ M: (G - tr G I) v is v @ (G^T - tr G I), (o x v) x F is
+        # v @ ((o . F) I - F o^T) and v x c is v @ hat(c). Built per block (n of them), then
+        # one product with the axes, instead of per-coordinate cross products.
+        dead = outer_all.transpose(0, 2, 1) - force_sum[:, :, None] * origins[:, None, :]
+        diagonal = np.einsum("kc,kc->k", origins, force_sum) - np.trace(outer_all, axis1=1, axis2=2)
+        dead.reshape(n, 9)[:, ::4] += diagonal[:, None]
         if problem.has_follower:
             outer_follow = sums[:, 18:27].reshape(n, 3, 3)
             force_follow, couple_follow = sums[:, 27:30], sums[:, 30:33]
+            trace_follow = np.trace(outer_follow, axis1=1, axis2=2)
             # X over the dead loads only: all loads less the followers.
-            X = Y - spread(outer_follow, axes) - cross(moments, force_follow[:, None])
-            X += cross(axes, (couple_all - couple_follow)[:, None])
-            Y -= spread(outer_follow.transpose(0, 2, 1), axes)
-            Y -= cross(couple_follow[:, None], axes)
-            Z = -cross(force_follow[:, None], axes)
+            map_x = dead - outer_follow.transpose(0, 2, 1)
+            map_x += force_follow[:, :, None] * origins[:, None, :]
+            map_x += hat(couple_all - couple_follow)
+            shift = trace_follow - np.einsum("kc,kc->k", origins, force_follow)
+            map_x.reshape(n, 9)[:, ::4] += shift[:, None]
+            map_y = dead - outer_follow
+            map_y += hat(couple_follow)
+            map_y.reshape(n, 9)[:, ::4] += trace_follow[:, None]
+            X, Y, Z = axes @ map_x, axes @ map_y, axes @ hat(force_follow)
+            moments = cross(origins[:, None], axes)  # o x a, (n, d, 3)
         else:
-            X = Y + cross(axes, couple_all[:, None])
+            X, Y, Z = axes @ (dead + hat(couple_all)), axes @ dead, None
+            moments = None
         # Within one joint block the coordinates are ordered: lower triangle from X, strict
         # upper from Y and Z.
         axes_t = axes.transpose(0, 2, 1)
