@@ -303,7 +303,11 @@ class _BlockFactor(TangentFactor):
     def pivots_positive_definite(self) -> bool:
         """All pivot blocks positive definite (for a symmetric matrix: the matrix is)."""
         sym = 0.5 * (self._pivots + self._pivots.transpose(0, 2, 1))
-        return bool(np.all(np.linalg.eigvalsh(sym)[:, 0] > 0.0))
+        try:  # a batched Cholesky: a third of the time of the smallest eigenvalues
+            np.linalg.cholesky(sym)
+        except np.linalg.LinAlgError:
+            return False
+        return True
 
     def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
         if transpose and not self._tangent.symmetric:
