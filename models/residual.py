@@ -81,7 +81,8 @@ class Problem:
         #: Whether the loads derive from a potential (then the tangent is symmetric): dead
         #: forces do; follower loads and dead couples (a fixed world moment does no
         #: path-independent work under finite rotations) do not.
-        self.conservative = not self.has_follower and not np.any(self.couples[self.order])
+        self.has_couples = bool(np.any(self.couples[self.order]))
+        self.conservative = not self.has_follower and not self.has_couples
 
     def scaled(self, factor: float) -> Problem:
         """The same problem with tensions, loads and gravity scaled by ``factor``."""
@@ -283,14 +284,18 @@ class Assembler:
             map_y.reshape(n, 9)[:, ::4] += trace_follow[:, None]
             X, Y, Z = axes @ map_x, axes @ map_y, axes @ hat(force_follow)
             moments = cross(origins[:, None], axes)  # o x a, (n, d, 3)
-        else:
+        elif problem.has_couples:
             X, Y, Z = axes @ (dead + hat(couple_all)), axes @ dead, None
             moments = None
+        else:  # point forces alone (contacts, gravity): X = Y
+            X = Y = axes @ dead
+            Z = moments = None
         # Within one joint block the coordinates are ordered: lower triangle from X, strict
         # upper from Y and Z.
         axes_t = axes.transpose(0, 2, 1)
         lower = X @ axes_t
-        upper = axes @ Y.transpose(0, 2, 1)
+        # With X = Y the strict upper part is the transpose of the lower one's (the same sums).
+        upper = lower.transpose(0, 2, 1) if X is Y else axes @ Y.transpose(0, 2, 1)
         if Z is not None:
             upper += moments @ Z.transpose(0, 2, 1)
         within = np.where(_lower_triangle(d), lower, upper)
