@@ -127,6 +127,59 @@ def pull_wire_table(quick: bool) -> None:
         )
 
 
+def vessel_table(quick: bool) -> None:
+    print("\nNavigation through the curved vessel (models.scenarios.vessel_insertion: Back")
+    print("et al.'s catheter, a 12 mm bend, lumen 2.5 mm wider than the catheter, wall friction")
+    print("0.1); the tip's target along the centreline at 5 mm/s while the controller inserts and")
+    print("steers, contacts from the observer (Yu et al.: 1.909 mm RMSE in a simulated aorta);")
+    print("figures after 0.5 s; 'distal only': the body contacts left out of the prediction")
+    header = (
+        f"{'controller':>21} | {'RMSE [mm]':>9} {'max [mm]':>8} | {'force max [N]':>13} | "
+        f"{'body contacts':>13} | {'step med/p99 [ms]':>17} | {'plant':>16} | {'constraints':>12}"
+    )
+    print(header)
+    print("-" * len(header))
+    duration = 1.5 if quick else 5.0
+    cases = (("mpc", {}), ("jacobian", {}), ("mpc, distal only", {"body_contacts": False}))
+    for name, options in cases:
+        kind = name.split(",")[0]
+        setup = setups.vessel_navigation(kind, duration=duration, **options)
+        counter = BodyCount(setup.controller)
+        setup.controller = counter  # type: ignore[assignment]  # duck-typed
+        result, times = run(setup)
+        setup.controller = counter.controller
+        counted = result.times >= setup.settle_time
+        errors = result.tip_errors()[counted]
+        ok, why = constraints_hold(setup, result)
+        failure = result.plant_failure
+        plant = "all steps" if failure is None else f"failed at {failure.time:.2f} s"
+        print(
+            f"{name:>21} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} {1e3 * errors.max():8.3f} | "
+            f"{result.max_contact_forces.max():13.3f} | {np.mean(counter.counts):13.2f} | "
+            f"{1e3 * np.median(times):7.2f} {1e3 * np.percentile(times, 99):9.2f} | "
+            f"{plant:>16} | {why:>12}"
+        )
+
+
+class BodyCount:
+    """Counts the body contacts that enter the controller's prediction each step."""
+
+    def __init__(self, controller) -> None:  # noqa: ANN001
+        self.controller = controller
+        self.horizon = controller.horizon
+        self.layout = controller.layout
+        self.force_limit = controller.force_limit
+        self.counts: list[int] = []
+
+    def step(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        """The controller's step; the number of body contacts its linearization held."""
+        command = self.controller.step(*args, **kwargs)
+        model = getattr(self.controller, "_mpc", self.controller)
+        body = model.last_linearization.body if model.last_linearization is not None else None
+        self.counts.append(0 if body is None else len(body.normals))
+        return command
+
+
 def constraints_hold(setup: setups.ClosedLoopSetup, result: LoopResult) -> tuple[bool, str]:
     """Bounds and rates of every command, and the plant's force below the limit."""
     layout = setups_layout(setup)
@@ -312,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     parser.add_argument(
         "--only",
-        choices=("tracking", "pullwire", "force", "speed", "observability"),
+        choices=("tracking", "pullwire", "vessel", "force", "speed", "observability"),
         help="one of the tables",
     )
     args = parser.parse_args(argv)
@@ -323,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
         tracking_table(args.quick)
     if args.only in (None, "tracking", "pullwire"):
         pull_wire_table(args.quick)
+    if args.only in (None, "vessel"):
+        vessel_table(args.quick)
     if args.only in (None, "force"):
         force_table(args.quick)
     if args.only in (None, "observability"):

@@ -159,6 +159,61 @@ def test_contact_compliance_matches_finite_differences(catheter):
     )
 
 
+def _held_tip(solver, tensions, arc_length, force, wall):
+    """Tip with a load at ``arc_length`` whose normal part keeps that point on ``wall``.
+
+    ``wall`` is (point, unit normal): the normal force is found by secant iterations on the
+    statics (an independent route from the controller's constrained tangent).
+    """
+    point, normal = wall
+
+    def gap(extra):
+        loads = [PointLoad(arc_length, force=force + extra * normal)]
+        eq = solver.solve(tensions, loads)
+        return float(normal @ (eq.positions([arc_length])[0] - point)), eq
+
+    a, b = 0.0, 1e-3  # [N]
+    ga, gb = gap(a)[0], gap(b)[0]
+    for _ in range(8):
+        a, b, ga = b, b - gb * (b - a) / (gb - ga), gb
+        gb, eq = gap(b)
+        if abs(gb) < 1e-13:  # [m]
+            break
+    return eq.tip_position, b
+
+
+def test_body_contact_holds_its_wall_against_finite_differences(catheter):
+    """A body contact in the prediction: tip Jacobian with the contact point kept on its wall.
+
+    Reference: the statics re-solved at perturbed tensions with the contact's normal force
+    adjusted until the point is back on the wall (sliding freely along it).
+    """
+    prediction = PRBPrediction(catheter, 20, _layout(4))
+    solver = StaticsSolver(catheter.discretize(20))
+    u = np.array([0.3, 0.0, 0.05, 0.0])
+    s_body = 0.03  # [m]
+    force = np.array([-0.05, 0.01, 0.0])  # [N] on the catheter, toward -x
+    normal = force / np.linalg.norm(force)
+    lin = prediction.linearize(u, body_arc_lengths=[s_body], body_forces=[force])
+    assert lin.body is not None
+    point = solver.solve(u, [PointLoad(s_body, force=force)]).positions([s_body])[0]
+    free = prediction.linearize(u, s_body, force, normal).tip_jacobian  # as a load only
+    h = 1e-4  # [N]: central differences; the secant closes the gap to 1e-13 m
+    for j in (0, 2):
+        du = np.zeros(4)
+        du[j] = h
+        plus, lambda_plus = _held_tip(solver, u + du, s_body, force, (point, normal))
+        minus, lambda_minus = _held_tip(solver, u - du, s_body, force, (point, normal))
+        numeric = (plus - minus) / (2 * h)
+        # The normal force's response to the tension.
+        dlambda = (lambda_plus - lambda_minus) / (2 * h)
+        assert lin.body.gradient[0, j] == pytest.approx(dlambda, rel=1e-3, abs=1e-6), j
+        column = lin.tip_jacobian[:, j]
+        assert np.allclose(column, numeric, rtol=1e-3, atol=1e-3 * np.linalg.norm(numeric)), j
+        # The constraint matters: the free response differs by far more than the tolerance.
+        assert np.linalg.norm(free[:, j] - numeric) > 0.1 * np.linalg.norm(numeric), j
+
+
 def test_insertion_sensitivity_matches_a_longer_catheter(catheter):
     """Constant curvature: inserting 1 mm moves the tip like a 1 mm longer free arc.
 
@@ -375,3 +430,80 @@ def test_a_failed_model_holds_the_last_command(catheter, monkeypatch):
     held = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target)
     assert held.status == ControlStatus.MODEL_FAILED and "no equilibrium" in held.message
     assert np.array_equal(held.tensions, first.tensions)
+
+
+def _estimate(contacts):
+    from observer import ContactEstimate, EstimateStatus
+
+    return ContactEstimate(
+        status=EstimateStatus.OK,
+        contacts=contacts,
+        q=np.zeros(1),
+        tensions=np.zeros(4),
+        residual=0.0,
+        dof=1,
+        iterations=1,
+        solve_time=0.0,
+    )
+
+
+def test_every_reported_contact_enters_the_prediction(catheter):
+    """The distal contact with its force response, each other one as a body load held."""
+    from observer import Contact
+
+    def contact(s, force):
+        return Contact(s, np.array([0.0, 0.0, s]), np.array(force), np.eye(3) * 1e-6, 1e-4)
+
+    distal = contact(0.05, [-0.05, 0.0, 0.0])
+    body = [contact(0.02, [0.03, 0.0, 0.0]), contact(0.03, [0.0, 0.02, 0.0])]
+    noise = contact(0.01, [1e-3, 0.0, 0.0])  # below the body-force floor: no wall to hold
+    target = TipTarget(position=[1e-3, 0.0, 0.0555])
+    mpc = SteeringMPC(catheter, n_links=20, horizon=5, qp_solver="daqp")
+    command = mpc.step(
+        np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate=_estimate([*body, distal, noise])
+    )
+    assert command.status == ControlStatus.OK, command.message
+    lin = mpc.last_linearization
+    assert lin.contact is not None and np.allclose(lin.contact.direction, [-1.0, 0.0, 0.0])
+    assert lin.body is not None and np.allclose(lin.body.forces, [c.force for c in body])
+    # Held walls change what the inputs do to the tip (against the same loads, not held).
+    free = PRBPrediction(catheter, 20, mpc.layout).linearize(
+        mpc.layout.clip(np.zeros(4)), 0.05, distal.force, [-1.0, 0.0, 0.0], stick=False
+    )
+    assert not np.allclose(lin.tip_jacobian, free.tip_jacobian, rtol=0.05)
+    ablation = SteeringMPC(catheter, n_links=20, horizon=5, qp_solver="daqp", body_contacts=False)
+    ablation.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate=_estimate([distal]))
+    assert ablation.last_linearization.body is None
+
+
+class _FailingPlant:
+    """A plant whose ``fail_at``-th solve does not converge (the rest is the real one)."""
+
+    def __init__(self, simulator, fail_at):
+        self.simulator, self.fail_at, self.calls = simulator, fail_at, 0
+
+    def __getattr__(self, name):
+        return getattr(self.simulator, name)
+
+    def solve(self, *args, **kwargs):
+        from models import ConvergenceError
+
+        self.calls += 1
+        if self.calls > self.fail_at:
+            raise ConvergenceError("iteration limit reached", residual=1.0, iterations=60)
+        return self.simulator.solve(*args, **kwargs)
+
+
+def test_a_failed_plant_step_ends_the_run_and_is_reported(catheter):
+    """The loop stops at the failed plant step and says so; the steps before it are kept."""
+    simulator = ContactSimulator(catheter, Environment([]), 20)
+    mpc = SteeringMPC(catheter, n_links=20, horizon=5, qp_solver="daqp")
+    reference = Reference(position=lambda t: np.array([1e-3, 0.0, 0.0555]))
+    result = run_closed_loop(_FailingPlant(simulator, 4), mpc, reference, 10)
+    failure = result.plant_failure
+    assert not result.completed and failure is not None
+    assert failure.step == 4 and "iteration limit" in failure.message
+    assert len(result.times) == 4 and len(result.statuses) == 4
+    assert failure.time == pytest.approx(0.04)
+    complete = run_closed_loop(simulator, mpc, reference, 3)
+    assert complete.completed and len(complete.times) == 3

@@ -34,6 +34,7 @@ from .target import TipTarget
 __all__ = [
     "LoopResult",
     "PlantDifferences",
+    "PlantFailure",
     "Reference",
     "calibrate_stiffness",
     "controller_catheter",
@@ -152,6 +153,23 @@ class Reference:
         return TipTarget(position=position, force=force, position_weight=weight)
 
 
+@dataclass(frozen=True)
+class PlantFailure:
+    """A plant step that did not converge: where the closed loop stopped.
+
+    Attributes:
+        step: Index of the step [-] (the result holds the steps before it).
+        time: Its time [s].
+        message: The plant solver's message.
+        inputs: The (tensions [N], insertion [m], roll [rad]) it was asked to apply.
+    """
+
+    step: int
+    time: float
+    message: str
+    inputs: tuple[np.ndarray, float, float]
+
+
 @dataclass
 class LoopResult:
     """The record of one closed-loop run (truth from the plant).
@@ -172,6 +190,11 @@ class LoopResult:
         insertions: Applied insertions [m], (K,).
         max_contact_forces: Largest true contact force norm, (K,) [N]: any single contact,
             or the sum of those near the tip (a compliant wall spreads the tip's force).
+        states: The plant states, if kept.
+        estimated_contacts: The observer's contacts at each step, as (position [m],
+            force [N]) pairs in the base frame (an empty list without an observer).
+        plant_failure: The plant step that failed (:class:`PlantFailure`; the run stopped
+            there and K counts the steps before it), or ``None``.
     """
 
     times: np.ndarray
@@ -189,6 +212,18 @@ class LoopResult:
     insertions: np.ndarray
     max_contact_forces: np.ndarray
     states: list = field(default_factory=list)
+    estimated_contacts: list = field(default_factory=list)
+    plant_failure: PlantFailure | None = None
+
+    @property
+    def estimated_counts(self) -> np.ndarray:
+        """Number of contacts the observer reported at each step, (K,)."""
+        return np.array([len(c) for c in self.estimated_contacts], dtype=int)
+
+    @property
+    def completed(self) -> bool:
+        """Whether every step ran (no plant failure)."""
+        return self.plant_failure is None
 
     def tip_errors(self) -> np.ndarray:
         """Distance of the true tip from the position target at each step, (K,) [m]."""
@@ -243,7 +278,10 @@ def run_closed_loop(  # noqa: PLR0913
     tensions0 = np.zeros(n_t) if initial_tensions is None else np.asarray(initial_tensions, float)
     queue = [(tensions0, initial_insertion, 0.0)] * (differences.delay + 1)
     horizon = controller.horizon
-    records: dict[str, list] = {key: [] for key in LoopResult.__dataclass_fields__}
+    records: dict[str, list] = {
+        key: [] for key in LoopResult.__dataclass_fields__ if key != "plant_failure"
+    }
+    failure = None
     for k in range(steps):
         t = k * dt
         if move_obstacles is not None:
@@ -251,7 +289,13 @@ def run_closed_loop(  # noqa: PLR0913
         tensions, insertion, roll = queue[0]
         noisy = tensions * (1.0 + differences.tension_noise * rng.standard_normal(n_t))
         applied = np.maximum(noisy, 0.0)
-        state = simulator.solve(applied, insertion=insertion, roll=roll)
+        try:
+            state = simulator.solve(applied, insertion=insertion, roll=roll)
+        except ConvergenceError as error:
+            # The plant has no state at these inputs: the run ends here, reported as the
+            # plant's failure (not the controller's), with the steps before it kept.
+            failure = PlantFailure(k, t, str(error), (tensions, insertion, roll))
+            break
         shape, readings = read_sensors(state, sensor_points, differences, rng)
         estimate = None
         if observer is not None:
@@ -270,10 +314,10 @@ def run_closed_loop(  # noqa: PLR0913
         if keep_states:
             records["states"].append(state)
     arrays = {
-        key: (values if key in ("statuses", "states") else np.array(values))
+        key: (values if key in ("statuses", "states", "estimated_contacts") else np.array(values))
         for key, values in records.items()
     }
-    return LoopResult(**arrays)  # type: ignore[arg-type]  # the fields, each recorded above
+    return LoopResult(**arrays, plant_failure=failure)  # type: ignore[arg-type]  # recorded above
 
 
 def read_sensors(state, count: int, differences: PlantDifferences, rng: np.random.Generator):  # noqa: ANN001, ANN201
@@ -311,6 +355,9 @@ def _record(records, t, state, reference, estimate, command, applied, insertion,
     if estimate is not None and estimate.contacts:
         distal = max(estimate.contacts, key=lambda c: c.arc_length)
         estimated = distal.force
+    records["estimated_contacts"].append(
+        [] if estimate is None else [(c.position, c.force) for c in estimate.contacts]
+    )
     records["times"].append(t)
     records["tips"].append(tip)
     records["position_targets"].append(

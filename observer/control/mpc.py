@@ -46,6 +46,8 @@ _CONTACT_SHARE = 0.1
 _REACH_TOLERANCE = 0.2e-3
 #: Contacts this share of the length from the tip are tip contacts [-].
 _TIP_ZONE = 0.05
+#: Body contacts below this force are noise of the estimate, not walls to hold [N].
+_BODY_FORCE = 5e-3
 #: Slack of the force limit counted as a softened constraint [N].
 _SLACK_TOLERANCE = 1e-5
 
@@ -113,6 +115,14 @@ class SteeringMPC:
         accept_poor_fit: Use estimates of status ``poor_fit`` too (the observer's model
             differs from the catheter: its numbers are still the best fit; a controller in
             closed loop meets that routinely). ``ok`` estimates are always used.
+        contact_hold: Steps for which the body contacts of the last used estimate stay in
+            the prediction while the observer's estimates are not used (not converged,
+            ill-conditioned) [-], >= 0. A body contact that blinks in and out of the
+            prediction moves the model's tip by its compliance every step, and the
+            output-disturbance filter cannot follow that; 0: no hold.
+        body_contacts: Predict with the body contacts (every estimated contact but the
+            most distal) as loads holding their walls; ``False``: the most distal only (an
+            ablation).
 
     Raises:
         InputError: On invalid settings.
@@ -145,6 +155,8 @@ class SteeringMPC:
         wall_window: int = 14,
         accept_poor_fit: bool = True,
         stick: bool = False,
+        contact_hold: int = 0,
+        body_contacts: bool = True,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -200,6 +212,12 @@ class SteeringMPC:
         self.accepted_estimates = {EstimateStatus.OK}
         if flag(accept_poor_fit, "accept_poor_fit"):
             self.accepted_estimates.add(EstimateStatus.POOR_FIT)
+        self.contact_hold = integer(contact_hold, "contact_hold", 0)
+        self.use_body_contacts = flag(body_contacts, "body_contacts")
+        #: The linearization of the last step (``None`` before the first, or if it failed).
+        self.last_linearization: Linearization | None = None
+        self._held: ContactEstimate | None = None
+        self._held_age = 0
         self._last: np.ndarray | None = None
         self._contact_force = np.zeros(3)
         # Times after the measurement at which each command of the horizon takes effect [s].
@@ -208,6 +226,8 @@ class SteeringMPC:
     def reset(self) -> None:
         """Forget the streaming state: last command, warm starts, disturbance, wall motion."""
         self._last = None
+        self._held = None
+        self.last_linearization = None
         self.model.reset()
         self.qp.reset()
         self._disturbance.reset()
@@ -253,6 +273,7 @@ class SteeringMPC:
             float(u_meas[self.layout.insertion]) if self.layout.insertion is not None else 0.0
         )
         contact, direction, measured_force = self._contact(estimate, target, y_meas, free_length)
+        body_arcs, body_forces = self.body_contacts(estimate, contact)
         try:
             lin = self.model.linearize(
                 u_last,
@@ -261,11 +282,15 @@ class SteeringMPC:
                 direction,
                 self.wall_compliance,
                 self.stick,
+                body_arcs,
+                body_forces,
             )
         except (ConvergenceError, ModelError) as error:
+            self.last_linearization = None
             return self._hold(
                 u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
             )
+        self.last_linearization = lin
         data, status, message = self._qp_data(lin, u_meas, u_last, y_meas, target, measured_force)
         solution = self.qp.solve(data)
         if solution.inputs is None:
@@ -327,6 +352,38 @@ class SteeringMPC:
             )
         y = tip_measurement(shape, self.catheter.length + d if self.layout.use_insertion else None)
         return self.layout.stack(tension, d, phi), y
+
+    def body_contacts(
+        self, estimate: ContactEstimate | None, regulated: Contact | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The estimate's contacts other than ``regulated``: arc lengths [m], forces [N].
+
+        Every contact the observer reports enters the prediction: the regulated one (the
+        most distal) with its force response, the others as loads that hold their walls
+        (:class:`observer.control.prediction.BodyConstraint`). Contacts below
+        :data:`_BODY_FORCE` carry no direction to hold (noise) and are left out. While the
+        observer's estimates are not used, those of the last used one stay for
+        ``contact_hold`` steps.
+        """
+        if not self.use_body_contacts:
+            return None, None
+        if estimate is not None and estimate.status in self.accepted_estimates:
+            self._held, self._held_age = estimate, 0
+        elif self._held is not None and self._held_age < self.contact_hold:
+            estimate, self._held_age = self._held, self._held_age + 1
+        else:
+            return None, None
+        others = [
+            c
+            for c in estimate.contacts
+            if c is not regulated and float(np.linalg.norm(c.force)) > _BODY_FORCE
+        ]
+        if not others:
+            return None, None
+        return (
+            np.array([c.arc_length for c in others]),
+            np.array([c.force for c in others], dtype=float),
+        )
 
     def _contact(self, estimate, target: TipTarget, tip: np.ndarray, free_length: float):  # noqa: ANN001, ANN202
         """The contact to predict with, the regulated direction and the measured force along it."""

@@ -47,7 +47,13 @@ from models.kinematics import chain_kinematics, point_jacobians
 
 from .actuators import ActuatorLayout
 
-__all__ = ["ContactLinearization", "Linearization", "PRBPrediction", "free_length_catheter"]
+__all__ = [
+    "BodyConstraint",
+    "ContactLinearization",
+    "Linearization",
+    "PRBPrediction",
+    "free_length_catheter",
+]
 
 #: A Newton step moving a joint by more than this is followed by a full solve [rad]: the
 #: real-time iteration is only trusted close to the equilibrium.
@@ -90,20 +96,55 @@ class ContactLinearization:
 
 
 @dataclass
+class BodyConstraint:
+    r"""The body contacts of the linearization: loads that hold their walls, sliding.
+
+    Each contact :math:`i` keeps its point on its wall along its force's direction
+    :math:`e_i` (the wall's normal; sliding freely along it), so its normal force responds
+    to the inputs as :math:`\delta\lambda = -M^{-1} G\, \delta u` with :math:`M = E H^{-1}
+    E^T`, :math:`E` the rows :math:`e_i^T J_i` and :math:`G` the rows :math:`e_i^T` times
+    the free response of the point; every point then moves by its free response plus
+    :math:`J_p H^{-1} E^T \delta\lambda`.
+
+    Attributes:
+        normals: Unit directions of the contact forces, base frame, (m, 3).
+        forces: The estimated forces (the loads), base frame [N], (m, 3).
+        joint_response: :math:`H^{-1} E^T`, joint motion per newton of each normal force, (nv, m).
+        gradient: :math:`d\lambda / du`, (m, n_u) [N per input unit].
+    """
+
+    normals: np.ndarray
+    forces: np.ndarray
+    joint_response: np.ndarray
+    gradient: np.ndarray
+
+    def force_jacobians(self) -> np.ndarray:
+        """Each contact force per input, (m, 3, n_u)."""
+        return self.normals[:, :, None] * self.gradient[:, None, :]
+
+    def held(self, rotation, jacobians, response):  # noqa: ANN001, ANN201
+        """Point ``i``'s response to the inputs with the contacts held, (3, n_u)."""
+        return lambda i: response(i) + rotation @ jacobians[i] @ self.joint_response @ self.gradient
+
+
+@dataclass
 class Linearization:
     r"""The model at the linearization inputs.
 
     Attributes:
         inputs: The inputs :math:`\bar u` it was taken at, (n_u,).
         tip: Model tip position at :math:`\bar u`, base frame [m], (3,).
-        tip_jacobian: Free tip response :math:`\partial y / \partial u` (loads held), (3, n_u).
+        tip_jacobian: Tip response :math:`\partial y / \partial u` (loads held; the body
+            contacts holding their walls), (3, n_u).
         contact: The contact, or ``None``.
+        body: The body contacts held (:class:`BodyConstraint`), or ``None``.
     """
 
     inputs: np.ndarray
     tip: np.ndarray
     tip_jacobian: np.ndarray
     contact: ContactLinearization | None
+    body: BodyConstraint | None = None
 
     def contact_tip_jacobian(self) -> np.ndarray:
         """Tip response to the inputs with the contact holding its wall, (3, n_u)."""
@@ -192,6 +233,8 @@ class PRBPrediction:
         direction: np.ndarray | None = None,
         wall_compliance: float = 0.0,
         stick: bool = True,
+        body_arc_lengths: np.ndarray | None = None,
+        body_forces: np.ndarray | None = None,
     ) -> Linearization:
         r"""Linearize at ``inputs`` (with the estimated contact force as a load, if any).
 
@@ -203,6 +246,10 @@ class PRBPrediction:
             wall_compliance: :math:`1/k` of the wall [m/N], >= 0.
             stick: The contact sticks (the point held in all directions, the stiffer and
                 safer prediction); ``False``: it slides freely along the wall.
+            body_arc_lengths: Where the other contacts (on the body) act, from the exit [m],
+                (m,); they are loads at their estimated forces and hold their walls, sliding
+                (:meth:`_body_constraint`).
+            body_forces: Their estimated forces on the catheter, base frame [N], (m, 3).
 
         Raises:
             models.ConvergenceError: If the statics do not converge at these inputs.
@@ -220,10 +267,18 @@ class PRBPrediction:
         if contact_arc_length is not None and contact_force is not None:
             s = float(np.clip(contact_arc_length - rest, 0.0, length))
             loads.append(PointLoad(s, force=rotation.T @ contact_force))
+        n_body = 0 if body_arc_lengths is None else len(body_arc_lengths)
+        for s_body, f_body in zip(
+            np.zeros(0) if body_arc_lengths is None else body_arc_lengths,
+            np.zeros((0, 3)) if body_forces is None else body_forces,
+            strict=True,
+        ):
+            s = float(np.clip(s_body - rest, 0.0, length))
+            loads.append(PointLoad(s, force=rotation.T @ np.asarray(f_body, dtype=float)))
         q, solve, dq_dt = self._equilibrium(model, tensions, loads)
         # One kinematics pass serves the points, their Jacobians and the base's turn.
         joint_jacobian, frames = chain_kinematics(chain, q)
-        s_points = np.array([length] if not loads else [length, loads[0].arc_length])
+        s_points = np.array([length, *[load.arc_length for load in loads]])
         points, link = frames.points(chain, s_points)  # model frame
         jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
         # Base curvature in the base frame (the first joint's strain over its segment): the
@@ -244,15 +299,45 @@ class PRBPrediction:
             return np.hstack(columns)
 
         tip = rotation @ moved[0]
-        tip_jacobian = response(0)
+        body = None
+        if n_body:
+            assert body_forces is not None  # with the arc lengths
+            first = len(loads) - n_body + 1  # index of the first body point
+            body, solve = self._body_constraint(
+                np.asarray(body_forces, dtype=float),
+                [rotation @ jacobians[i] for i in range(first, first + n_body)],
+                [response(i) for i in range(first, first + n_body)],
+                solve,
+            )
+        # Each point's response with the body contacts holding their walls.
+        held = (lambda i: response(i)) if body is None else body.held(rotation, jacobians, response)
+        tip_jacobian = held(0)
         contact = None
-        if loads:
+        if len(loads) > n_body:
             e = np.asarray(direction if direction is not None else contact_force, dtype=float)
             e = e / np.linalg.norm(e)
             contact = self._contact(
-                e, rotation, jacobians, solve, response(1), moved[1], wall_compliance, stick
+                e, rotation, jacobians, solve, held(1), moved[1], wall_compliance, stick
             )
-        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact)
+        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
+
+    @staticmethod
+    def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205
+        """The body contacts as sliding constraints, and the tangent solve that holds them."""
+        normals = forces / np.maximum(np.linalg.norm(forces, axis=1, keepdims=True), 1e-12)
+        E = np.array([e @ J for e, J in zip(normals, point_jacobians, strict=True)])  # (m, nv)
+        X = solve(E.T)  # (nv, m)
+        M = E @ X
+        M = M + 1e-9 * np.trace(M) / len(M) * np.eye(len(M))  # two contacts nearly one
+        g = np.array([e @ R for e, R in zip(normals, responses, strict=True)])  # (m, n_u)
+        gradient = -np.linalg.solve(M, g)
+
+        def held_solve(rhs: np.ndarray) -> np.ndarray:
+            Y = solve(rhs)
+            return Y - X @ np.linalg.solve(M, E @ Y)
+
+        constraint = BodyConstraint(normals, forces, X, gradient)
+        return constraint, held_solve
 
     @staticmethod
     def _contact(e, rotation, jacobians, solve, free, position, wall_compliance, stick):  # noqa: ANN001, ANN205, PLR0913

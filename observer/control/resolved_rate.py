@@ -38,7 +38,8 @@ class ResolvedRateController:
 
     Args:
         catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
-            insertion_rate, roll_rate, force_limit, delay: As :class:`observer.SteeringMPC`
+            insertion_rate, roll_rate, force_limit, delay, contact_hold, body_contacts: As
+            :class:`observer.SteeringMPC`
             (``horizon`` only sets how many target rows are read).
         gain: Share of the position error corrected per step [-], in (0, 1].
         force_gain: Share of the force error corrected per step [-], in (0, 1].
@@ -64,6 +65,8 @@ class ResolvedRateController:
         damping: float = 1e-4,
         approach_speed: float = 2e-3,
         wall_stiffness: float = np.inf,
+        contact_hold: int = 0,
+        body_contacts: bool = True,
     ) -> None:
         # The input checks, the model and the contact selection are the MPC's.
         self._mpc = SteeringMPC(
@@ -82,6 +85,8 @@ class ResolvedRateController:
             approach_speed=approach_speed,
             wall_stiffness=wall_stiffness,
             disturbance_gain=1.0,
+            contact_hold=contact_hold,
+            body_contacts=body_contacts,
         )
         self.horizon = integer(horizon, "horizon", 1)
         self.dt = self._mpc.dt
@@ -114,6 +119,7 @@ class ResolvedRateController:
             float(u_meas[layout.insertion]) if layout.insertion is not None else 0.0
         )
         contact, direction, measured = mpc._contact(estimate, target, y, free_length)  # noqa: SLF001
+        body_arcs, body_forces = mpc.body_contacts(estimate, contact)
         try:
             lin = mpc.model.linearize(
                 u_last,
@@ -122,11 +128,15 @@ class ResolvedRateController:
                 direction,
                 mpc.wall_compliance,
                 mpc.stick,
+                body_arcs,
+                body_forces,
             )
         except (ConvergenceError, ModelError) as error:
+            mpc.last_linearization = None
             return mpc._hold(
                 u_last, insertion, roll, y, start, ControlStatus.MODEL_FAILED, str(error)
             )  # noqa: SLF001
+        mpc.last_linearization = lin
         status = ControlStatus.OK
         move = np.zeros(layout.size)
         forces = target.forces(self.horizon)

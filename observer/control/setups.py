@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import ContactSimulator, Environment, Plane, Tissue, presets, scenarios
+from models import ContactSimulator, Environment, Plane, Tissue, Vessel, presets, scenarios
 
 from ..contact_observer import ContactObserver
 from ..surface import Surface
@@ -46,6 +46,7 @@ __all__ = [
     "force_regulation",
     "pull_wire_tracking",
     "tip_tracking",
+    "vessel_navigation",
 ]
 
 #: Controllers the set-ups can build: ours and the baseline.
@@ -85,6 +86,7 @@ class ClosedLoopSetup:
     initial_tensions: np.ndarray | None = None
     settle_time: float = 1.0
     normal: np.ndarray | None = None
+    initial_insertion: float = 0.0
 
     def run(self, rng: np.random.Generator | None = None, keep_states: bool = False) -> LoopResult:
         """Run the loop (seeded noise) and return its record."""
@@ -99,6 +101,7 @@ class ClosedLoopSetup:
             rng=rng or np.random.default_rng(0),
             move_obstacles=self.move_obstacles,
             initial_tensions=self.initial_tensions,
+            initial_insertion=self.initial_insertion,
             keep_states=keep_states,
         )
 
@@ -107,7 +110,13 @@ def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
     if kind == "mpc":
         return SteeringMPC(catheter, **settings)
     if kind == "jacobian":
-        dropped = ("qp_solver", "move_weight", "wall_window", "force_response_time")
+        dropped = (
+            "qp_solver",
+            "move_weight",
+            "wall_window",
+            "force_response_time",
+            "disturbance_gain",
+        )
         return ResolvedRateController(
             catheter, **{k: v for k, v in settings.items() if k not in dropped}
         )
@@ -346,4 +355,87 @@ def force_regulation(
         initial_tensions=np.array([1.0, 0.0]),
         settle_time=0.5 if approach_gap == 0 else 0.0,
         normal=normal,
+    )
+
+
+def vessel_navigation(
+    controller: str = "mpc",
+    *,
+    duration: float = 5.0,
+    speed: float = 5e-3,
+    start_free_length: float = 15e-3,
+    differences: PlantDifferences | None = None,
+    n_links: int = 50,
+    qp_solver: str = "daqp",
+    max_contacts: int = 3,
+    contact_hold: int = 0,
+    disturbance_gain: float = 1.0,
+    body_contacts: bool = True,
+    move_weight: float = 1e-3,
+) -> ClosedLoopSetup:
+    """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
+
+    The vessel of :func:`models.scenarios.vessel_insertion` (Back et al.'s catheter, an
+    aortic-arch-like bend of 12 mm radius starting 20 mm above the introducer's exit, lumen
+    2.5 mm wider than the catheter's radius, wall friction 0.1). The tip's target moves along
+    the centreline at ``speed`` [m/s] from ``start_free_length`` [m] above the exit, where the
+    catheter starts straight; the controller inserts and steers with the four tendons. The
+    body rests on the vessel's wall in the bend: the contact observer (no known surfaces,
+    ``max_contacts`` point contacts, the insertion given) reports every contact, and the
+    controller predicts with all of them.
+    """
+    differences = differences or PlantDifferences()
+    nominal = presets.back2016()
+    plant = plant_catheter(nominal, differences)
+    scenario = scenarios.vessel_insertion(plant, start_free_length=start_free_length)
+    vessel = scenario.environment.obstacles[0]
+    bounds = scenario.insertion_range  # [m]
+    simulator = ContactSimulator(
+        plant, scenario.environment, n_links * differences.links_factor, insertion_range=bounds
+    )
+    told = controller_catheter(nominal)
+    settings = dict(
+        n_links=n_links,
+        horizon=10,
+        dt=0.01,
+        tension_bounds=(0.0, 5.0),
+        tension_rate=20.0,
+        insertion_bounds=bounds,
+        insertion_rate=0.02,  # [m/s]: four times the path's speed
+        delay=differences.delay,
+        force_limit=0.4,
+        qp_solver=qp_solver,
+        contact_hold=contact_hold,
+        disturbance_gain=disturbance_gain,
+        body_contacts=body_contacts,
+        move_weight=move_weight,
+    )
+    observer = ContactObserver(
+        told,
+        n_links=n_links,
+        max_contacts=max_contacts,
+        friction_coefficient=vessel.friction_coefficient,
+        insertion_range=bounds,
+    )
+    assert isinstance(vessel, Vessel)  # the scenario's vessel
+    below = -float(vessel.centerline[0, 2])  # [m]: the centreline starts below the exit
+
+    def path(t: float) -> np.ndarray:
+        return np.asarray(vessel.point_at(below + start_free_length + speed * t))
+
+    return ClosedLoopSetup(
+        name="vessel navigation",
+        description=(
+            f"the tip along the centreline of a {1e3 * 12e-3:g} mm bend at "
+            f"{1e3 * speed:g} mm/s, inserting, with body contacts"
+        ),
+        simulator=simulator,
+        controller=_controller(controller, told, settings),
+        reference=Reference(position=path),
+        steps=round(duration / 0.01),
+        dt=0.01,
+        differences=differences,
+        observer=observer,
+        initial_insertion=bounds[0],
+        settle_time=0.5,
     )

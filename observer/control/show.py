@@ -1,7 +1,7 @@
 """Meshcat views of a closed-loop run: live (``--meshcat``) and recorded to HTML (``--html``).
 
 Draws the plant's catheter at every step, its walls (moving with the run), the plant's true
-contact forces and the observer's estimate as arrows, the reference path and the target
+contact forces and the observer's estimated contacts as arrows, the reference path and the target
 points, and the controller's predicted tip path over the horizon (live: every frame; HTML:
 the last step's, next to the whole reference). Needs the ``viz`` extra; imported lazily.
 """
@@ -68,7 +68,9 @@ def show_run(  # noqa: PLR0913
         for k in range(0, len(result.times), every):
             state = result.states[k]
             estimated = []
-            if np.all(np.isfinite(result.estimated_forces[k])):
+            if result.estimated_contacts and result.estimated_contacts[k]:
+                estimated = [ForceArrow(p, f) for p, f in result.estimated_contacts[k]]
+            elif np.all(np.isfinite(result.estimated_forces[k])):
                 estimated = [ForceArrow(result.tips[k], result.estimated_forces[k])]
             recording.add_state(state, estimated_contacts=estimated, environment=environment)
             if live:
