@@ -382,6 +382,35 @@ def test_force_regulation_meets_the_issue():
     assert result.max_contact_forces.max() <= 0.4
 
 
+@pytest.mark.slow
+def test_vessel_navigation_meets_the_issue():
+    """Through the curved vessel with body contacts: tip RMSE <= 0.5 mm, forces <= 0.4 N.
+
+    The whole run (5 s: the straight part and 25 mm of the bend) against the finer plant,
+    contacts from the observer; every constraint in every step, and no plant failure.
+    """
+    from observer.control import setups
+
+    setup = setups.vessel_navigation(duration=5.0)
+    used = []
+    step = setup.controller.step
+
+    def counted_step(*args, **kwargs):
+        command = step(*args, **kwargs)
+        body = setup.controller.last_linearization.body
+        used.append(0 if body is None else len(body.normals))
+        return command
+
+    setup.controller.step = counted_step
+    result = setup.run()
+    assert result.completed, result.plant_failure
+    errors = result.tip_errors()[result.times >= setup.settle_time]
+    assert np.sqrt(np.mean(errors**2)) <= 0.5e-3, np.sqrt(np.mean(errors**2))
+    assert result.max_contact_forces.max() <= 0.4, result.max_contact_forces.max()
+    _check_constraints(setup.controller, result)
+    assert np.count_nonzero(used) > 50, "the body contacts entered the prediction"
+
+
 def _installed_solvers():
     import qpsolvers
 

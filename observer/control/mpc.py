@@ -438,7 +438,9 @@ class SteeringMPC:
             c = lin.contact
             gradient = c.normal_gradient
             force0 = measured_force + gradient @ (lin.inputs - u_meas)
-            motion = self._wall.displacement(self._times)
+            # The wall's motion is extrapolated under a force target only: a tip steered
+            # along a wall (a vessel) moves its contact point, which is no motion of the wall.
+            motion = self._wall.displacement(self._times) if forces is not None else np.zeros(N)
             offsets = motion * c.normal_per_wall
             tip_offsets = motion[:, None] * (c.tip_coupling @ c.force_per_wall)
             limit = self._force_bound(c.direction, measured_force, self._contact_force)

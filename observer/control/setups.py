@@ -116,6 +116,7 @@ def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
             "wall_window",
             "force_response_time",
             "disturbance_gain",
+            "co_contraction_weight",
         )
         return ResolvedRateController(
             catheter, **{k: v for k, v in settings.items() if k not in dropped}
@@ -409,6 +410,8 @@ def vessel_navigation(
         disturbance_gain=disturbance_gain,
         body_contacts=body_contacts,
         move_weight=move_weight,
+        # [1/N]: in the bend an antagonist's pull only presses the body on the wall.
+        co_contraction_weight=10.0,
     )
     observer = ContactObserver(
         told,
