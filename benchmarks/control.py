@@ -147,10 +147,10 @@ def vessel_table(quick: bool) -> None:
         counter = BodyCount(setup.controller)
         setup.controller = counter  # type: ignore[assignment]  # duck-typed
         result, times = run(setup)
+        ok, why = constraints_hold(setup, result)
         setup.controller = counter.controller
         counted = result.times >= setup.settle_time
         errors = result.tip_errors()[counted]
-        ok, why = constraints_hold(setup, result)
         failure = result.plant_failure
         plant = "all steps" if failure is None else f"failed at {failure.time:.2f} s"
         print(
@@ -168,7 +168,8 @@ class BodyCount:
         self.controller = controller
         self.horizon = controller.horizon
         self.layout = controller.layout
-        self.force_limit = controller.force_limit
+        # The baseline's limit is its inner model's: the plant's force is checked for both.
+        self.force_limit = getattr(controller, "_mpc", controller).force_limit
         self.counts: list[int] = []
 
     def step(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201

@@ -108,3 +108,16 @@ def test_demo_wall_sweep_estimates_the_simulated_force():
     for row in touching:
         assert row["status"] == "ok"
         assert abs(row["estimated_x"] - row["true_x"]) < 5e-3, row
+
+
+def test_navigate_vessel_prints_its_table_and_records_html(tmp_path, capsys):
+    """The vessel example: its table headless, and the run recorded to HTML with --html."""
+    import runpy
+
+    pytest.importorskip("meshcat")
+    module = runpy.run_path(str(ROOT / "examples" / "navigate_vessel.py"), run_name="example")
+    html = tmp_path / "vessel.html"
+    assert module["main"](["--seconds", "0.3", "--html", str(html)]) == 0
+    out = capsys.readouterr().out
+    assert "tip error [mm]" in out and "contacts true/est." in out
+    assert html.is_file() and html.stat().st_size > 1000
