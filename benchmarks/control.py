@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from observer.baselines import YuSteering  # noqa: E402
 from observer.control import setups  # noqa: E402
 from observer.control.loop import LoopResult  # noqa: E402
 
@@ -60,47 +61,6 @@ class Timed:
         return command
 
 
-class YuBaseline:
-    """Yu et al.'s controller (``observer.baselines``) behind the steering interface.
-
-    Its Gaussian-mixture kinematics are learned from the plant itself (pitch-stretch and
-    insertion procedures on the plant's catheter, as the paper learns them on its robot); it
-    reads the measured tip only, and has no rate limits (its layout's rates are unbounded).
-    """
-
-    def __init__(self, setup: setups.ClosedLoopSetup, seed: int = 3) -> None:
-        from observer.baselines import YuController, yu_training_data
-        from observer.control.actuators import ActuatorLayout
-
-        plant = setup.simulator.catheter
-        low, high = setup.simulator.insertion_range
-        data = yu_training_data(plant, np.random.default_rng(seed), max_tension=8.0)
-        self.yu = YuController(plant, data, period=setup.dt, insertion_range=(low, high))
-        self.horizon = setup.controller.horizon
-        unbounded = 1e9  # its rates are not limited: no rate constraint to check
-        self.layout = ActuatorLayout.build(
-            1, (0.0, 8.0), unbounded, (low, high), unbounded, unbounded, None
-        )
-
-    def step(self, tensions, shape, insertion=0.0, roll=0.0, target=None, estimate=None):  # noqa: ANN001, ANN201
-        """Yu's step on the measured tip toward the first target row."""
-        from observer.control import ControlStatus, SteeringCommand, tip_measurement
-
-        start = time.perf_counter()
-        tip = tip_measurement(shape)
-        goal = target.positions(self.horizon)[0]
-        command = self.yu.step(tip, goal)
-        return SteeringCommand(
-            tensions=np.asarray(command.tensions, dtype=float),
-            insertion=float(command.insertion),
-            roll=float(command.roll),
-            predicted_tip_positions=np.tile(goal, (self.horizon, 1)),
-            predicted_contact_forces=None,
-            status=ControlStatus.OK,
-            solve_time=time.perf_counter() - start,
-        )
-
-
 def pull_wire_table(quick: bool) -> None:
     print("\nYu et al.'s set-up: one pull wire, insertion and roll (yu_ablation), a 10 mm square")
     print("20 mm off the axis in 10 s at 100 Hz; the seed-003 scheme (Gaussian-mixture kinematics")
@@ -116,7 +76,10 @@ def pull_wire_table(quick: bool) -> None:
             "square", "mpc" if kind == "yu (003)" else kind, duration=2.0 if quick else 10.0
         )
         if kind == "yu (003)":
-            setup.controller = YuBaseline(setup)  # type: ignore[assignment]  # duck-typed
+            simulator = setup.simulator  # Yu's kinematics are learned on the plant itself
+            setup.controller = YuSteering(  # type: ignore[assignment]  # duck-typed
+                simulator.catheter, setup.dt, simulator.insertion_range, setup.controller.horizon
+            )
         result, times = run(setup)
         errors = result.tip_errors()[result.times >= 1.0]
         ok, why = constraints_hold(setup, result)
