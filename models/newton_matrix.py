@@ -15,33 +15,10 @@ import numpy as np
 import scipy.linalg.lapack
 
 from .tangent import DENSE_LIMIT, StructuredTangent, TangentFactor
+from .tangent import _CholeskyFactor as _Cholesky
+from .tangent import _DenseFactor as _LU
 
 __all__ = ["NewtonMatrix"]
-
-
-class _LU(TangentFactor):
-    def __init__(self, matrix: np.ndarray) -> None:
-        lu, piv, info = scipy.linalg.lapack.dgetrf(matrix)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"singular tangent (getrf info {info})")
-        self._lu, self._piv = lu, piv
-
-    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
-        x, info = scipy.linalg.lapack.dgetrs(self._lu, self._piv, rhs, trans=int(transpose))
-        if info != 0:
-            raise np.linalg.LinAlgError(f"getrs failed (info {info})")
-        return x
-
-
-class _Cholesky(TangentFactor):
-    def __init__(self, cholesky: np.ndarray) -> None:
-        self._cholesky = cholesky
-
-    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:  # noqa: ARG002
-        x, info = scipy.linalg.lapack.dpotrs(self._cholesky, rhs, lower=1)  # H^T = H
-        if info != 0:
-            raise np.linalg.LinAlgError(f"potrs failed (info {info})")
-        return x
 
 
 class NewtonMatrix:
