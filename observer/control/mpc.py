@@ -20,6 +20,7 @@ as (horizon, 3) rows are read at those times.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,6 +72,17 @@ def tip_measurement(shape: ShapeMeasurement, free_length: float | None = None) -
         "shape: the controller needs the tip's position: give tip_position, or track a point "
         "at the tip (the last arc length equal to the free length)"
     )
+
+
+class _Step(NamedTuple):
+    """A step's inputs and linearization (:meth:`SteeringMPC._linearized`)."""
+
+    u_meas: np.ndarray  # measured inputs
+    y_meas: np.ndarray  # measured tip [m]
+    u_last: np.ndarray  # last command
+    contact: Contact | None  # the most distal estimated contact used
+    measured_force: float | None  # its force along the regulated direction [N]
+    lin: Linearization
 
 
 class SteeringMPC:
@@ -278,31 +290,11 @@ class SteeringMPC:
             InputError: On invalid inputs.
         """
         start = time.perf_counter()
-        u_meas, y_meas = self._check(tensions, shape, insertion, roll, target, estimate)
+        step = self._linearized(tensions, shape, insertion, roll, target, estimate, start)
+        if isinstance(step, SteeringCommand):
+            return step  # the model failed: the last command is held
         assert target is not None  # checked
-        u_last = self._last if self._last is not None else self.layout.clip(u_meas)
-        free_length = self.catheter.length + (
-            float(u_meas[self.layout.insertion]) if self.layout.insertion is not None else 0.0
-        )
-        contact, direction, measured_force = self._contact(estimate, target, y_meas, free_length)
-        body_arcs, body_forces = self.body_contacts(estimate, contact)
-        try:
-            lin = self.model.linearize(
-                u_last,
-                None if contact is None else contact.arc_length,
-                None if contact is None else contact.force,
-                direction,
-                self.wall_compliance,
-                self.stick,
-                body_arcs,
-                body_forces,
-            )
-        except (ConvergenceError, ModelError) as error:
-            self.last_linearization = None
-            return self._hold(
-                u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
-            )
-        self.last_linearization = lin
+        u_meas, y_meas, u_last, contact, measured_force, lin = step
         data, status, message = self._qp_data(lin, u_meas, u_last, y_meas, target, measured_force)
         if self.nlp is None:
             solution, failure = self.qp.solve(data), f"QP backend {self.qp.solver!r} failed"
@@ -437,6 +429,51 @@ class SteeringMPC:
             float(point @ direction) + indentation, direction, "tip" if at_tip else "fit"
         )
         return contact, direction, along
+
+    def _linearized(  # noqa: PLR0913
+        self,
+        tensions: np.ndarray,
+        shape: ShapeMeasurement,
+        insertion: float,
+        roll: float,
+        target: TipTarget | None,
+        estimate: ContactEstimate | None,
+        start: float,
+    ) -> SteeringCommand | _Step:
+        """A step's checked inputs, its contacts and the model linearized at the last command.
+
+        Shared by this controller and the resolved-rate baseline. Returns the command that
+        holds the last one (``model_failed``) if the statics fail at the last command.
+
+        Raises:
+            InputError: On invalid inputs.
+        """
+        u_meas, y_meas = self._check(tensions, shape, insertion, roll, target, estimate)
+        assert target is not None  # checked
+        u_last = self._last if self._last is not None else self.layout.clip(u_meas)
+        free_length = self.catheter.length + (
+            float(u_meas[self.layout.insertion]) if self.layout.insertion is not None else 0.0
+        )
+        contact, direction, measured_force = self._contact(estimate, target, y_meas, free_length)
+        body_arcs, body_forces = self.body_contacts(estimate, contact)
+        try:
+            lin = self.model.linearize(
+                u_last,
+                None if contact is None else contact.arc_length,
+                None if contact is None else contact.force,
+                direction,
+                self.wall_compliance,
+                self.stick,
+                body_arcs,
+                body_forces,
+            )
+        except (ConvergenceError, ModelError) as error:
+            self.last_linearization = None
+            return self._hold(
+                u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
+            )
+        self.last_linearization = lin
+        return _Step(u_meas, y_meas, u_last, contact, measured_force, lin)
 
     def _qp_data(
         self, lin: Linearization, u_meas, u_last, y_meas, target: TipTarget, measured_force

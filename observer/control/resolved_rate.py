@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from models import Catheter, ConvergenceError, ModelError
+from models import Catheter
 
 from .._checks import integer, number
 from ..estimate import ContactEstimate
@@ -112,31 +112,13 @@ class ResolvedRateController:
         """One step (arguments as :meth:`observer.SteeringMPC.step`)."""
         start = time.perf_counter()
         mpc, layout = self._mpc, self.layout
-        u_meas, y = mpc._check(tensions, shape, insertion, roll, target, estimate)  # noqa: SLF001
-        assert target is not None
-        u_last = mpc._last if mpc._last is not None else layout.clip(u_meas)  # noqa: SLF001
-        free_length = mpc.catheter.length + (
-            float(u_meas[layout.insertion]) if layout.insertion is not None else 0.0
+        prepared = mpc._linearized(  # noqa: SLF001
+            tensions, shape, insertion, roll, target, estimate, start
         )
-        contact, direction, measured = mpc._contact(estimate, target, y, free_length)  # noqa: SLF001
-        body_arcs, body_forces = mpc.body_contacts(estimate, contact)
-        try:
-            lin = mpc.model.linearize(
-                u_last,
-                None if contact is None else contact.arc_length,
-                None if contact is None else contact.force,
-                direction,
-                mpc.wall_compliance,
-                mpc.stick,
-                body_arcs,
-                body_forces,
-            )
-        except (ConvergenceError, ModelError) as error:
-            mpc.last_linearization = None
-            return mpc._hold(
-                u_last, insertion, roll, y, start, ControlStatus.MODEL_FAILED, str(error)
-            )  # noqa: SLF001
-        mpc.last_linearization = lin
+        if isinstance(prepared, SteeringCommand):
+            return prepared  # the model failed: the last command is held
+        assert target is not None
+        _, y, u_last, _, measured, lin = prepared
         status = ControlStatus.OK
         move = np.zeros(layout.size)
         forces = target.forces(self.horizon)
