@@ -41,6 +41,9 @@ from observer.baselines import YuSteering  # noqa: E402
 from observer.control import setups  # noqa: E402
 from observer.control.loop import LoopResult  # noqa: E402
 
+#: Perforation risk above this contact force [N]: the limit every controller is checked against.
+CLINICAL_FORCE_LIMIT = 0.4
+
 #: Extra baseline controllers: name -> factory(setup) -> controller (see the docstring).
 BASELINES: dict[str, Callable] = {}
 
@@ -159,7 +162,10 @@ def constraints_hold(setup: setups.ClosedLoopSetup, result: LoopResult) -> tuple
         problems.append("bounds")
     if np.any(np.abs(np.diff(u, axis=0)) > rate * (1 + 1e-6) + 1e-12):
         problems.append("rates")
-    limit = getattr(setup.controller, "force_limit", np.inf)
+    # The controller's own limit (the resolved-rate baseline keeps it in its model), or the
+    # clinical one for a controller without a force limit (Yu et al.'s).
+    model = getattr(setup.controller, "_mpc", setup.controller)
+    limit = getattr(model, "force_limit", CLINICAL_FORCE_LIMIT)
     if np.any(result.max_contact_forces > limit):
         problems.append(f"force {result.max_contact_forces.max():.3f} N")
     return not problems, ", ".join(problems) or "all hold"
