@@ -24,7 +24,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import ContactSimulator, Environment, Plane, Tissue, Vessel, presets, scenarios
+from models import (
+    Catheter,
+    ContactSimulator,
+    Environment,
+    Plane,
+    Tissue,
+    Vessel,
+    presets,
+    scenarios,
+)
 
 from ..contact_observer import ContactObserver
 from ..surface import Surface
@@ -106,6 +115,19 @@ class ClosedLoopSetup:
         )
 
 
+def _plant(
+    catheter: Catheter,
+    environment: Environment,
+    n_links: int,
+    differences: PlantDifferences,
+    insertion_range: tuple[float, float],
+) -> ContactSimulator:
+    """The plant: ``catheter`` simulated at ``links_factor`` times the controller's links."""
+    return ContactSimulator(
+        catheter, environment, n_links * differences.links_factor, insertion_range=insertion_range
+    )
+
+
 def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
     if kind == "mpc":
         return SteeringMPC(catheter, **settings)
@@ -162,11 +184,8 @@ def tip_tracking(
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
     bounds = (-5e-3, 5e-3)  # [m] insertion
-    simulator = ContactSimulator(
-        plant_catheter(nominal, differences),
-        Environment([]),
-        n_links * differences.links_factor,
-        insertion_range=bounds,
+    simulator = _plant(
+        plant_catheter(nominal, differences), Environment([]), n_links, differences, bounds
     )
     settings = dict(
         n_links=n_links,
@@ -212,11 +231,8 @@ def pull_wire_tracking(
     differences = differences or PlantDifferences()
     nominal = presets.yu_ablation()
     bounds = (-0.02, 0.03)  # [m] insertion
-    simulator = ContactSimulator(
-        plant_catheter(nominal, differences),
-        Environment([]),
-        n_links * differences.links_factor,
-        insertion_range=bounds,
+    simulator = _plant(
+        plant_catheter(nominal, differences), Environment([]), n_links, differences, bounds
     )
     settings = dict(
         n_links=n_links,
@@ -304,9 +320,7 @@ def force_regulation(
         wall.set_pose(motion.displacement(t))  # from where it was built
 
     insertion = (-0.02, 0.01)  # [m]
-    simulator = ContactSimulator(
-        plant, Environment([wall]), n_links * differences.links_factor, insertion_range=insertion
-    )
+    simulator = _plant(plant, Environment([wall]), n_links, differences, insertion)
     told = controller_catheter(nominal)
     if calibrate:
         told = calibrate_stiffness(plant, told, np.random.default_rng(seed))
@@ -391,9 +405,7 @@ def vessel_navigation(
     scenario = scenarios.vessel_insertion(plant, start_free_length=start_free_length)
     vessel = scenario.environment.obstacles[0]
     bounds = scenario.insertion_range  # [m]
-    simulator = ContactSimulator(
-        plant, scenario.environment, n_links * differences.links_factor, insertion_range=bounds
-    )
+    simulator = _plant(plant, scenario.environment, n_links, differences, bounds)
     told = controller_catheter(nominal)
     settings = dict(
         n_links=n_links,
