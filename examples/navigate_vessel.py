@@ -26,12 +26,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from observer import MissingDependencyError
 from observer.control import setups
+from observer.control.show import add_view_arguments, show_requested
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,10 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         "--controller", choices=setups.CONTROLLERS, default="mpc", help="ours or the baseline"
     )
     parser.add_argument("--speed", type=float, default=5e-3, help="target speed [m/s]")
-    parser.add_argument("--meshcat", action="store_true", help="play the run live in Meshcat")
-    parser.add_argument("--open", action="store_true", help="with --meshcat, open a browser")
-    parser.add_argument("--hold", type=float, default=30.0, help="seconds the viewer stays up")
-    parser.add_argument("--html", type=Path, help="write the recorded run to this HTML file")
+    add_view_arguments(parser)
     args = parser.parse_args(argv)
     if not 0.1 <= args.seconds <= 8.0:
         parser.error(f"--seconds: expected 0.1 to 8 (the vessel's end), got {args.seconds}")
@@ -89,18 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             f"step {1e3 * np.median(result.step_times):.2f} ms; "
             f"total {time.perf_counter() - start:.1f} s"
         )
-    if args.meshcat or args.html is not None:
-        from observer.control.show import show_run
-
-        show_run(
-            setup,
-            result,
-            live=args.meshcat,
-            html=args.html,
-            open_browser=args.open,
-            hold=args.hold if args.meshcat else 0.0,
-            every=2,
-        )
+    show_requested(setup, result, args, every=2)
     return 0 if result.plant_failure is None else 1
 
 

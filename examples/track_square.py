@@ -21,12 +21,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from observer import MissingDependencyError
 from observer.control import setups
+from observer.control.show import add_view_arguments, show_requested
 
 
 def summary(name: str, result) -> str:  # noqa: ANN001
@@ -44,10 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=2.0, help="duration (10: one lap)")
     parser.add_argument("--shape", choices=("square", "circle"), default="square")
     parser.add_argument("--no-baseline", action="store_true", help="skip the Jacobian baseline")
-    parser.add_argument("--meshcat", action="store_true", help="play the run live in Meshcat")
-    parser.add_argument("--open", action="store_true", help="with --meshcat, open a browser")
-    parser.add_argument("--hold", type=float, default=30.0, help="seconds the viewer stays up")
-    parser.add_argument("--html", type=Path, help="write the recorded run to this HTML file")
+    add_view_arguments(parser)
     args = parser.parse_args(argv)
     if not 1.0 < args.seconds <= 60.0:
         parser.error(f"--seconds: expected more than 1 and up to 60, got {args.seconds}")
@@ -81,17 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         baseline = setups.tip_tracking(args.shape, "jacobian", duration=args.seconds).run()
         print(summary("Jacobian", baseline))
     print(f"total {time.perf_counter() - start:.1f} s")
-    if args.meshcat or args.html is not None:
-        from observer.control.show import show_run
-
-        show_run(
-            setup,
-            result,
-            live=args.meshcat,
-            html=args.html,
-            open_browser=args.open,
-            hold=args.hold if args.meshcat else 0.0,
-        )
+    show_requested(setup, result, args)
     return 0
 
 

@@ -8,6 +8,7 @@ the last step's, next to the whole reference). Needs the ``viz`` extra; imported
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
@@ -16,7 +17,32 @@ import numpy as np
 from .loop import LoopResult
 from .setups import ClosedLoopSetup
 
-__all__ = ["show_run"]
+__all__ = ["add_view_arguments", "show_requested", "show_run"]
+
+
+def add_view_arguments(parser: argparse.ArgumentParser) -> None:
+    """The command-line options of a closed-loop example's views (``--meshcat``, ``--html``)."""
+    parser.add_argument("--meshcat", action="store_true", help="play the run live in Meshcat")
+    parser.add_argument("--open", action="store_true", help="with --meshcat, open a browser")
+    parser.add_argument("--hold", type=float, default=30.0, help="seconds the viewer stays up")
+    parser.add_argument("--html", type=Path, help="write the recorded run to this HTML file")
+
+
+def show_requested(
+    setup: ClosedLoopSetup, result: LoopResult, args: argparse.Namespace, every: int = 5
+) -> Path | None:
+    """:func:`show_run` as the options of :func:`add_view_arguments` ask (nothing if none)."""
+    if not args.meshcat and args.html is None:
+        return None
+    return show_run(
+        setup,
+        result,
+        live=args.meshcat,
+        html=args.html,
+        open_browser=args.open,
+        hold=args.hold if args.meshcat else 0.0,
+        every=every,
+    )
 
 
 def show_run(  # noqa: PLR0913
