@@ -211,6 +211,55 @@ class Centerline:
             beyond the ends (on the straight extensions).
         """
         sigma, lo, hi = self._coarse(points)
+        if self._constant_radius:
+            self._closest_on_centerline(points, sigma, lo, hi)
+        else:
+            self._maximize(points, sigma, lo, hi)
+        return sigma
+
+    def _closest_on_centerline(
+        self, points: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> None:
+        r"""Newton on :math:`|p - c(\sigma)|^2 / 2` within the brackets, in place (constant radius).
+
+        With a constant radius the maximizer of :math:`r - |p - c|` is the closest centreline
+        point, the minimizer of the smooth :math:`|p - c|^2 / 2` (on the centreline itself
+        :math:`r - |p - c|` has a kink at its maximum, where Newton's steps on it fail).
+        Bisection on the sign of :math:`(p - c) \cdot c'` when a step leaves the bracket.
+        """
+        tolerance = _STEP_TOLERANCE * self._knots[-1]
+        active = np.arange(points.shape[0])
+        for _ in range(_MAX_ITERATIONS):
+            at = sigma[active]
+            value, first, second = self._jet(at)
+            offset = points[active] - value[:, :3]
+            tangent = first[:, :3]
+            g = np.einsum("ij,ij->i", offset, tangent)
+            dg = np.einsum("ij,ij->i", offset, second[:, :3]) - np.einsum(
+                "ij,ij->i", tangent, tangent
+            )
+            rising = g > 0.0
+            low = np.where(rising, at, lo[active])
+            high = np.where(rising, hi[active], at)
+            # A step only where |p - c|^2 / 2 is convex (np.errstate costs more than this).
+            convex = dg < 0.0
+            closest = at - g / np.where(convex, dg, -1.0)
+            good = convex & (closest >= low) & (closest <= high)
+            updated = np.where(good, closest, 0.5 * (low + high))
+            sigma[active], lo[active], hi[active] = updated, low, high
+            step = np.abs(updated - at)
+            # After a Newton step delta the error is ~ delta^2 / |p - c|: a step below 1e-6
+            # |p - c| leaves the normal exact to ~1e-12.
+            quadratic = _QUADRATIC**2 * np.einsum("ij,ij->i", offset, offset)
+            moving = (step > tolerance) & ~(good & (step * step < quadratic))
+            active = active[moving]
+            if active.size == 0:
+                break
+
+    def _maximize(
+        self, points: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> None:
+        r"""Newton on :math:`r(\sigma) - |p - c(\sigma)|` within the brackets, in place."""
         tolerance = _STEP_TOLERANCE * self._knots[-1]
         floor = 1e-12 * self._knots[-1]  # [m]; 1/|p - c| terms stay finite on the axis
         active = np.arange(points.shape[0])
@@ -228,21 +277,10 @@ class Centerline:
             rising = slope > 0.0
             low = np.where(rising, at, low)
             high = np.where(rising, high, at)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                newton = at - slope / curvature
-            good = (curvature < 0.0) & (newton >= low) & (newton <= high)
-            fallback = 0.5 * (low + high)
-            if self._constant_radius:
-                # On the centreline r - |p - c| has a kink at its maximum, where Newton's
-                # steps fail and bisection took ~30 halvings; with a constant radius its
-                # maximizer is the closest centreline point, the minimizer of the smooth
-                # |p - c|^2 / 2, whose Newton step converges quadratically there too.
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    closest = at - g / dg
-                fallback = np.where(
-                    (dg < 0.0) & (closest >= low) & (closest <= high), closest, fallback
-                )
-            updated = np.where(good, newton, fallback)
+            concave = curvature < 0.0
+            newton = at - slope / np.where(concave, curvature, -1.0)
+            good = concave & (newton >= low) & (newton <= high)
+            updated = np.where(good, newton, 0.5 * (low + high))
             sigma[active], lo[active], hi[active] = updated, low, high
             step = np.abs(updated - at)
             # After a Newton step delta the error is ~ delta^2 / |p - c| (f''' ~ 1 / rho^2,
@@ -251,7 +289,6 @@ class Centerline:
             active = active[moving]
             if active.size == 0:
                 break
-        return sigma
 
     def _coarse(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Best sample per point and the bracket of its neighbours (end brackets widened)."""

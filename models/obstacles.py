@@ -474,8 +474,9 @@ class Vessel(Obstacle):
     def _query_initial(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         line = self._centerline
         sigma = line.closest_parameter(points)
-        center, tangent, _ = line.evaluate(sigma)
-        radius = line.radius(sigma)[0]
+        # Centreline, tangent and radius from one evaluation (columns x, y, z, r).
+        value, first, _ = line._jet(sigma)
+        center, tangent, radius = value[:, :3], first[:, :3], value[:, 3]
         offset = points - center
         rho = np.sqrt(np.einsum("ij,ij->i", offset, offset))
         on_axis = rho == 0.0

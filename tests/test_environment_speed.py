@@ -350,3 +350,32 @@ def test_closest_point_on_a_vessel_axis_takes_few_iterations(
     # the kink makes the distance exact to that, off it the two are the same stationary point.
     np.testing.assert_allclose(sigma, bisected, rtol=0, atol=1e-12)
     assert fast_calls <= 10 < calls[0], (fast_calls, calls[0])
+
+
+def test_closest_centerline_point_is_the_general_maximizer() -> None:
+    """With a constant radius, Newton on |p - c|^2 / 2 finds the maximizer of r - |p - c|.
+
+    Random points in a bent tube and beyond its ends; the general iteration on r - |p - c|
+    (the path of a varying radius) is the reference, to the search's tolerance (1e-12 of the
+    parameter range), and the distances match the torus the centreline follows.
+    """
+    bend, radius = 0.03, 0.008
+    theta = np.linspace(0.0, np.pi, 81)
+    vessel = Vessel(
+        np.column_stack([bend * np.cos(theta), bend * np.sin(theta), 0 * theta]), radius
+    )
+    line = vessel._centerline
+    rng = np.random.default_rng(11)
+    s = rng.uniform(-0.1, 1.1, 200) * vessel.length
+    inside = np.clip(s, 0.0, vessel.length)
+    beyond = (s - inside)[:, None] * vessel.tangent_at(inside)
+    points = vessel.point_at(inside) + beyond + rng.uniform(-0.55, 0.55, (200, 3)) * radius
+    sigma = line.closest_parameter(points)
+    general, lo, hi = line._coarse(points)
+    line._maximize(points, general, lo, hi)
+    np.testing.assert_allclose(sigma, general, rtol=0, atol=1e-12 * line.parameter_range)
+    # Away from the ends, where the closest point may lie on the straight extensions.
+    on_arc = (s > 0.1 * vessel.length) & (s < 0.9 * vessel.length)
+    to_circle = np.hypot(np.hypot(points[:, 0], points[:, 1]) - bend, points[:, 2])
+    distance = vessel.query(points).distance
+    np.testing.assert_allclose(distance[on_arc], radius - to_circle[on_arc], rtol=0, atol=1e-9)
