@@ -12,9 +12,9 @@ the next drive by the Lagrange polynomial through them:
 
 with :math:`s_0 = 0`, :math:`s_1 = -1` and the next drive at :math:`s = a`, where
 :math:`d - d_0 = a (d_0 - d_1)`. Two states give the secant (an error of second order in the
-step instead of first), three the parabola (third order). Newton then starts that much closer:
-one or two iterations fewer. Any drive off that line, or backwards (a load that reverses, where
-friction makes the path matter), gets no prediction.
+step instead of first), three the parabola (third order), four the cubic (fourth order).
+Newton then starts that much closer: one or two iterations fewer. Any drive off that line, or
+backwards (a load that reverses, where friction makes the path matter), gets no prediction.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ __all__ = ["extrapolation_weights"]
 
 #: Largest step ahead, in units of the last step [-]: beyond it extrapolation is a guess.
 _AHEAD = 2.0
-#: Range of the ratio of the two last steps for the parabola [-] (its weights stay moderate).
+#: Range of the ratio of an earlier step to the last one for the parabola and the cubic [-] (their
+#: weights stay moderate).
 _STEP_RATIO = (0.5, 2.0)
 #: Largest component of a drive change off the line, relative to the change [-] (rounding).
 _COLLINEAR = 1e-9
@@ -49,13 +50,14 @@ def extrapolation_weights(drives: Sequence[np.ndarray], target: np.ndarray) -> n
     """Weights of the last states that extrapolate them to the drive ``target``.
 
     Args:
-        drives: Drives of the last states, latest first (one, two or three), each (n,).
+        drives: Drives of the last states, latest first (one to four), each (n,).
         target: Drive of the next state, (n,).
 
     Returns:
-        Weights (2,) or (3,), summing to 1, for the states in the order of ``drives``; None
-        when the target is not ahead on the line through the last two drives (or their
-        shapes differ).
+        Weights, summing to 1, for the first two to four states in the order of ``drives``
+        (a state joins while its step to the next is on the line, within the step ratio of
+        the last one); None when the target is not ahead on the line through the last two
+        drives (or their shapes differ).
     """
     if len(drives) < 2 or any(np.shape(d) != np.shape(target) for d in drives):
         return None
@@ -64,10 +66,11 @@ def extrapolation_weights(drives: Sequence[np.ndarray], target: np.ndarray) -> n
     if ahead is None or not 0.0 < ahead <= _AHEAD:
         return None
     nodes = [0.0, -1.0]
-    if len(drives) >= 3:
-        before = _along(drives[1] - drives[2], last)
-        if before is not None and _STEP_RATIO[0] <= before <= _STEP_RATIO[1]:
-            nodes.append(-1.0 - before)
+    for later, earlier in zip(drives[1:4], drives[2:4]):
+        before = _along(later - earlier, last)
+        if before is None or not _STEP_RATIO[0] <= before <= _STEP_RATIO[1]:
+            break
+        nodes.append(nodes[-1] - before)
     weights = np.ones(len(nodes))
     for i, node in enumerate(nodes):
         for j, other in enumerate(nodes):

@@ -45,7 +45,7 @@ class Memory:
     states: dict = field(default_factory=dict)
     sliding: dict = field(default_factory=dict)
     #: What drove the state (inputs, loads, obstacle poses) as one vector, and the drives,
-    #: shapes and forces of up to two states before it, latest first (models.predictor).
+    #: shapes and forces of up to three states before it, latest first (models.predictor).
     drive: np.ndarray | None = None
     history: tuple = ()
     #: Chain arc length at the introducer's exit in the state [m] (the history's: 4th entry).
@@ -116,7 +116,7 @@ def committed(  # noqa: PLR0913
     history: tuple = ()
     if previous is not None and previous.drive is not None:
         last = (previous.drive, previous.q, previous.forces, previous.exit_arc_length)
-        history = (last, *previous.history[:1])
+        history = (last, *previous.history[:2])
     return Memory(q.copy(), kept, anchors, poses, states, sliding, drive, history, exit_arc_length)
 
 
@@ -189,7 +189,11 @@ def predicted_start(
 ) -> tuple[Configuration, dict] | None:
     """Start extrapolated from the last states when the drive keeps its direction.
 
-    See :mod:`models.predictor`.
+    See :mod:`models.predictor`: the shape through up to four states (the cubic), each
+    contact force through the latest of them that carry it. On a tension ramp the parabola
+    through three states left a pressed tip's force 1e-8 of itself off and a free shape
+    ~3e-12 rad off, which the equilibrium tolerance (1e-9 of the torques) does not accept;
+    the cubic mostly does, one evaluation fewer.
 
     Args:
         memory: The previous call's memory, or ``None``.
@@ -204,7 +208,8 @@ def predicted_start(
     if memory is None or memory.drive is None:
         return None
     states = [(memory.drive, memory.q, memory.forces, memory.exit_arc_length), *memory.history]
-    weights = extrapolation_weights([state[0] for state in states], drive)
+    drives = [state[0] for state in states]
+    weights = extrapolation_weights(drives, drive)
     if weights is None:
         return None
     q = sum(
@@ -215,16 +220,16 @@ def predicted_start(
     q[:first_coordinate] = 0.0
     if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
         return None
-    # Each force from the states that carry it (as many as the weights use).
-    by_count: dict[int, np.ndarray | None] = {len(weights): weights}
-    if len(weights) == 3:
-        by_count[2] = extrapolation_weights([state[0] for state in states[:2]], drive)
+    # Each force from the states that carry it (the latest ones in a row).
+    by_count: dict[int, np.ndarray | None] = {1: None}
     forces = {}
     for key, force in memory.forces.items():
         count = 1
-        while count < len(weights) and key in states[count][2]:
+        while count < len(states) and key in states[count][2]:
             count += 1
-        used = by_count.get(count)
+        if count not in by_count:
+            by_count[count] = extrapolation_weights(drives[:count], drive)
+        used = by_count[count]
         if used is None:
             forces[key] = force
         else:

@@ -185,6 +185,51 @@ def test_extrapolation_reproduces_polynomials() -> None:
     assert quadratic.sum() == pytest.approx(1.0, rel=1e-12)
 
 
+def test_cubic_extrapolation_reproduces_cubics() -> None:
+    """Four drives on a line (uneven steps): the cubic through them, exactly.
+
+    A fourth step far out of ratio with the last one leaves the parabola.
+    """
+    rng = np.random.default_rng(4)
+    direction, base = rng.normal(size=4), rng.normal(size=4)
+    s = np.array([0.0, -1.0, -1.7, -2.5])
+    drives = [base + si * direction for si in s]
+    weights = extrapolation_weights(drives, base + 0.8 * direction)
+    assert weights is not None and len(weights) == 4
+
+    def cubic(x: np.ndarray | float) -> np.ndarray | float:
+        return 0.3 - x + 2.0 * x**2 - 0.7 * x**3
+
+    assert weights @ cubic(s) == pytest.approx(cubic(0.8), rel=1e-12)
+    drives[3] = base - 6.0 * direction  # a step of 4.3 after one of 1: out of ratio
+    weights = extrapolation_weights(drives, base + 0.8 * direction)
+    assert weights is not None and len(weights) == 3
+
+
+def test_cubic_prediction_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a tension ramp, the start through four states: the same states, fewer evaluations.
+
+    Switched off, the prediction uses three states (the parabola) for shapes and forces.
+    """
+    evaluations = [0]
+    evaluate = StaticsSolver.evaluate
+
+    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
+        evaluations[0] += 1
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    stream = lambda: scenarios.press_wall(steps=31)  # noqa: E731
+    fast = run(stream())
+    fast_count, evaluations[0] = evaluations[0], 0
+    weights = simulation_memory.extrapolation_weights
+    monkeypatch.setattr(
+        simulation_memory, "extrapolation_weights", lambda drives, d: weights(drives[:3], d)
+    )
+    assert_same(fast, run(stream()), "press_wall, cubic and parabolic starts")
+    assert fast_count < evaluations[0], (fast_count, evaluations[0])
+
+
 def test_extrapolation_refuses_other_directions() -> None:
     drives = [np.array([1.0, 0.0]), np.array([0.0, 0.0])]
     assert extrapolation_weights(drives, np.array([2.0, 1e-3])) is None  # off the line
