@@ -221,7 +221,7 @@ def predicted_start(
     if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
         return None
     # Each force from the states that carry it (the latest ones in a row).
-    by_count: dict[int, np.ndarray | None] = {1: None}
+    by_count: dict[int, np.ndarray | None] = {1: None, len(states): weights}
     forces = {}
     for key, force in memory.forces.items():
         count = 1
