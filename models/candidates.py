@@ -44,7 +44,7 @@ class CandidateSearch:
         self.samples = samples
         self.radius = radius
 
-    def penetration_search(self, q, dq, alpha, geometry, start, setup):  # noqa: ANN001, ANN202, PLR0913
+    def penetration_search(self, q, dq, alpha, geometry, start, setup, seen=None):  # noqa: ANN001, ANN202, PLR0913
         """Shorten a step that would push the catheter deep into a rigid wall.
 
         The contact QP keeps the linearized gaps open; a large step (a big change of the
@@ -54,7 +54,9 @@ class CandidateSearch:
         the radius deeper than the deepest one now. ``start`` holds the sample points now
         (chain frame) [m]: a step that moves none of them by a tenth of the radius cannot
         land that deep in a plane or a sphere (their signed distances change no faster than
-        the point moves), so it is taken without querying them.
+        the point moves), so it is taken without querying them. Likewise, with the call's
+        query bounds ``seen`` (:meth:`candidates`), a point of a 1-Lipschitz obstacle whose
+        last gap less how far it moved since is not that deep is not queried.
 
         Returns:
             The step length and the configuration at the end of the step with its sample
@@ -79,18 +81,33 @@ class CandidateSearch:
                 if float(np.max(np.einsum("ij,ij->i", moved, moved))) < (0.09 * self.radius) ** 2:
                     return alpha, configuration, positions
             points = to_world(positions, setup)
-            deepest = min(
-                (
-                    float(np.min(p.distance)) - self.radius
-                    for o, p in zip(self.environment.obstacles, self.environment.query(points))
-                    if o.tissue is None
-                ),
-                default=0.0,
-            )
+            deepest = self._deepest(points, setup.active, allowed, seen)
             if deepest >= allowed:
                 return alpha, configuration, positions
             alpha *= 0.5
         return alpha, None, None
+
+    def _deepest(self, points, active, allowed, seen) -> float:  # noqa: ANN001
+        """The smallest gap of the points to the rigid obstacles, or 0 if larger [m].
+
+        Points whose bound in ``seen`` (last gap less the move since) is at least
+        ``allowed`` (< 0) are not queried: whether the answer is below ``allowed`` is the
+        same.
+        """
+        deepest = 0.0
+        for o, obstacle in enumerate(self.environment.obstacles):
+            if obstacle.tissue is not None:
+                continue
+            asked = points
+            if seen is not None and o in seen and type(obstacle) in _LIPSCHITZ:
+                last_points, last_gaps = seen[o][:2]
+                moved = points - last_points[active]
+                bound = last_gaps[active] - np.sqrt(np.einsum("ij,ij->i", moved, moved))
+                asked = points[bound < allowed]
+                if not len(asked):
+                    continue
+            deepest = min(deepest, float(np.min(obstacle.query(asked).distance)) - self.radius)
+        return deepest
 
     @staticmethod
     def reseated(forces: dict, normals: dict, geometry: dict) -> dict:

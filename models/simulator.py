@@ -436,7 +436,7 @@ class ContactSimulator:
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
             alpha, configuration, points = self._candidates.penetration_search(
-                q, dq, alpha, geometry, points, setup
+                q, dq, alpha, geometry, points, setup, seen
             )
             q = q.copy()
             q[free:] += alpha * dq

@@ -95,6 +95,40 @@ def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None
     assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without pruning")
 
 
+def test_penetration_search_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The step-shortening search queries only points its bounds do not clear.
+
+    Without the call's query bounds every sample point is queried at every trial step; the
+    states must be the same, with fewer points queried.
+    """
+    rows = [0]
+    deepest = candidates_module.CandidateSearch._deepest
+
+    def counted(self, points, active, allowed, seen):  # noqa: ANN001, ANN202
+        query = Vessel.query
+
+        def counting(obstacle: Vessel, asked: np.ndarray):  # noqa: ANN202
+            rows[0] += len(asked)
+            return query(obstacle, asked)
+
+        monkeypatch.setattr(Vessel, "query", counting)
+        try:
+            return deepest(self, points, active, allowed, seen)
+        finally:
+            monkeypatch.setattr(Vessel, "query", query)
+
+    monkeypatch.setattr(candidates_module.CandidateSearch, "_deepest", counted)
+    fast = run(STREAMS["vessel_insertion"]())
+    pruned, rows[0] = rows[0], 0
+    monkeypatch.setattr(
+        candidates_module.CandidateSearch,
+        "_deepest",
+        lambda self, points, active, allowed, seen: counted(self, points, active, allowed, None),
+    )
+    assert_same(fast, run(STREAMS["vessel_insertion"]()), "vessel, with and without the bounds")
+    assert 0 < pruned < rows[0], (pruned, rows[0])
+
+
 @pytest.mark.parametrize("name", ["vessel_insertion", "atrium"])
 def test_definite_stiffness_shortcut_changes_no_state(
     name: str, monkeypatch: pytest.MonkeyPatch
