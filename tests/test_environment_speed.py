@@ -89,6 +89,29 @@ def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch
     assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the known-state step")
 
 
+def test_refined_qp_step_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The QP's contact states solved again as equations: the same states, fewer evaluations.
+
+    The vessel stream of the benchmark (48 steps: its sliding contacts move from sample to
+    sample, so the QP decides often); switched off, the QP's step (Tresca bound lagging) is
+    taken.
+    """
+    evaluations = [0]
+    evaluate = StaticsSolver.evaluate
+
+    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
+        evaluations[0] += 1
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    stream = lambda: scenarios.vessel_insertion(steps=48)  # noqa: E731
+    fast = run(stream())
+    fast_count, evaluations[0] = evaluations[0], 0
+    monkeypatch.setattr(ContactStep, "refined_step", lambda *_: None)
+    assert_same(fast, run(stream()), "vessel, with and without the refined QP step")
+    assert fast_count < evaluations[0], (fast_count, evaluations[0])
+
+
 def test_query_pruning_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
     fast = run(STREAMS["vessel_insertion"]())
     monkeypatch.setattr(candidates_module, "_LIPSCHITZ", ())
