@@ -28,9 +28,10 @@ sliding one is bounded exactly along its friction direction, whose rotation with
 linearized. The contact states (off, sticking, sliding) of the last iteration, or of the last
 call, are tried first: the contact laws as equations in those states, on the candidates they
 involve only (the others must stay open), which removes the bound's lag (Newton then converges
-quadratically); the QP decides again when the answer leaves the states. Slip is
-counted from where each contact point was at the previous call (moved with its obstacle), which
-makes the result path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
+quadratically); the QP decides again when the answer leaves the states, and the states it
+finds are solved as equations on the same linearization at once. Slip is counted from where
+each contact point was at the previous call (moved with its obstacle), which makes the result
+path-dependent, with stick-slip hysteresis. A compliant obstacle's tissue law
 :math:`\lambda = F(\delta)` enters the same QP linearized, as :math:`\tfrac12 \lambda^2 / k +
 e \lambda` (for a linear tissue this is exact). Rigid walls have no penalty stiffness. The
 contact laws of one iteration are in :mod:`models.contact_step`.
@@ -47,10 +48,10 @@ motions that keep the pushing rigid contacts on their walls (sticking ones in pl
 ones on their slip lines).
 
 Speed. A call whose drive (inputs, loads, obstacle poses) moves along the line of the last
-changes starts from the states extrapolated along it (:mod:`models.predictor`), so a warm step
-of a ramp or a moving wall usually takes one or two Newton iterations (with insertion, each
-state's bending profile is first moved along with the introducer's exit,
-:func:`models.simulation_memory.exit_relative`). An iterate whose residual
+changes starts from the states extrapolated along it (:mod:`models.predictor`, up to the cubic
+through the last four), so a warm step of a ramp or a moving wall usually takes one or two
+Newton iterations (with insertion, each state's bending profile is first moved along with the
+introducer's exit, :func:`models.simulation_memory.exit_relative`). An iterate whose residual
 and contact laws hold and whose Newton step is below the tolerance is the state (its step is
 not taken and tested again). The tangent is assembled densely and factorized once per iterate
 (Cholesky when symmetric, :mod:`models.newton_matrix`), and that factorization also answers the
