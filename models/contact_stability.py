@@ -75,7 +75,7 @@ def instability(  # noqa: PLR0913
     if pushing:
         s = np.array([step.samples[k[0]] for k in pushing])
         jac = configuration.position_jacobians(s)[:, :, free:]
-        jac = np.einsum("ij,mjk->mik", setup.rotation, jac)
+        jac = setup.rotation @ jac
         J = jac.reshape(3 * len(pushing), -1)
         if M is not None:
             H = H - J.T @ M @ J

@@ -152,7 +152,7 @@ class ContactStep:
             return -factor.solve(residual), {}
         s = np.array([self.samples[k[0]] for k in keys])
         jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
-        jac = np.einsum("ij,mjk->mik", setup.rotation, jac)  # world
+        jac = setup.rotation @ jac  # world
         states = directions.setdefault("states", {})
         # A candidate without a state yet (new near an obstacle) is tried as off: the answer
         # is checked against closing on the obstacle like any other off contact.
