@@ -80,16 +80,21 @@ class ContactStep:
         expressed as an indentation. Cone: how far a friction force exceeds mu times its
         normal force.
         """
-        normal_forces = {
-            key: float(geometry[key][2] @ forces.get(key, np.zeros(3))) for key in keys
-        }
+        loaded = [key for key in keys if key in forces]
+        normal_forces = {key: float(geometry[key][2] @ forces[key]) for key in loaded}
         scale = max([abs(f) for f in normal_forces.values()] + [self.force_scale])
         complementarity = cone = 0.0
+        zero = np.zeros(3)
         for key in keys:
             _, gap, normal = geometry[key]
             obstacle = self.environment.obstacles[key[1]]
-            force = forces.get(key, np.zeros(3))
-            normal_force = normal_forces[key]
+            force = forces.get(key)
+            if force is None and obstacle.tissue is None:
+                # No force on a rigid wall: its penetration is all (the force terms are zero).
+                complementarity = max(complementarity, -gap)
+                continue
+            force = zero if force is None else force
+            normal_force = normal_forces.get(key, 0.0)
             tangential = _norm(force - normal_force * normal)
             if obstacle.tissue is None:
                 violation = max(-gap, max(normal_force, 0.0) * max(gap, 0.0) / scale)
