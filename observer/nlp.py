@@ -50,6 +50,13 @@ __all__ = ["ExactConeRefinement", "RefinementResult"]
 #: IPOPT tolerance [-] on the scaled KKT conditions: the Gauss-Newton start is already close,
 #: and 1e-10 keeps the exactness on noise-free data at the level of the Gauss-Newton fit.
 _IPOPT_TOLERANCE = 1e-10
+#: IPOPT's acceptable tolerance [-] and the iterations in a row that must meet it: a fit
+#: of tens of millimetres and newtons whose objective is a chi^2 of about 100 reaches a scaled
+#: KKT error of a few 1e-10 and no lower (the gradient's round-off), where IPOPT would end
+#: with ``Search_Direction_Becomes_Too_Small`` (a converged point reported as a failure, in
+#: about 1 of 160 cap frames). Three iterates in a row within 1e-9 are converged: IPOPT
+#: ends there with ``Solved_To_Acceptable_Level``.
+_IPOPT_ACCEPTABLE = (1e-9, 3)
 #: IPOPT iterations allowed [-]: from a converged Gauss-Newton start, 5-20 are typical.
 _IPOPT_ITERATIONS = 100
 #: Smoothing of the cap cone's lateral norm at a purely axial force [N] (1 uN: far below any
@@ -255,6 +262,8 @@ class ExactConeRefinement:
             "ipopt.sb": "yes",
             "ipopt.tol": _IPOPT_TOLERANCE,
             "ipopt.max_iter": _IPOPT_ITERATIONS,
+            "ipopt.acceptable_tol": _IPOPT_ACCEPTABLE[0],
+            "ipopt.acceptable_iter": _IPOPT_ACCEPTABLE[1],
             # The Gauss-Newton start is close to the solution: a small barrier start keeps
             # IPOPT from pushing it away from active cones.
             "ipopt.mu_init": 1e-8,

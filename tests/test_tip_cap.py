@@ -241,3 +241,28 @@ def test_tip_cap_modes_on_the_back2016_sweep(tip_cap):
         assert max(errors) < 1e-5, errors  # [N] Gauss-Newton's stopping test, as above
     else:
         assert errors[-1] > 1e-3, "the body's cone cannot hold a mostly axial load"
+
+
+@pytest.mark.slow
+def test_the_exact_cone_refinement_of_open_caps_does_not_fail_at_its_round_off():
+    # The benchmark's stream of tips pushed into random walls from 32 positions (its draws:
+    # 20 FBG frames first, then these), the cap open, the exact-cone NLP refinement. Its 20th
+    # frame converged to a scaled KKT error of 1.0e-10, where the gradient's round-off stops
+    # IPOPT short of its 1e-10 tolerance: it ended with Search_Direction_Becomes_Too_Small and
+    # the frame was reported solver_failed. Every frame of the stream is a solved NLP now.
+    rng = np.random.default_rng(2028)
+    cap_scenarios.back_cap_frames(20, rng, positions=False, curvatures=True)
+    frames, _, _ = cap_scenarios.back_cap_frames(20, rng)
+    catheter = scenarios.frictionless(presets.back2016())
+    observer = ContactObserver(
+        catheter,
+        max_contacts=1,
+        contact_locations=[catheter.length],
+        friction_coefficient=cap_scenarios.WALL_FRICTION,
+        tip_cap="open",
+        refinement="nlp",
+    )
+    for i, frame in enumerate(frames):
+        tension_std = np.maximum(0.01 * frame.tensions, 1e-4)  # [N] the data's noise
+        estimate = observer.estimate(frame.tensions, frame.shape, tension_std)
+        assert estimate.status is EstimateStatus.OK, f"frame {i}: {estimate.message}"
