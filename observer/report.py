@@ -1,7 +1,8 @@
 """The report of a fit: its status, the contacts with their covariance, the estimate.
 
 The covariance of the parameters is the inverse of the Gauss-Newton normal matrix at the
-solution; directions the data do not determine (the axial force of a nearly straight
+solution, widened where the axial prior pulled the estimate further than it says
+(:mod:`observer.covariance`); directions the data do not determine (the axial force of a nearly straight
 catheter, two contacts too close to separate) show up as large variances, and a normal matrix
 whose condition number exceeds ``max_condition`` sets the status ``ill_conditioned``. A
 residual that the contacts cannot explain (chi-square beyond its threshold with no further
@@ -14,6 +15,7 @@ import numpy as np
 
 from .chi_square import ChiSquareTests
 from .cones import Cones
+from .covariance import reported_covariance
 from .estimate import Contact, ContactEstimate, EstimateStatus
 from .fit import Fit, FrameData
 from .settings import ObserverSettings
@@ -110,7 +112,7 @@ class Reporter:
 
     def contacts(self, fit: Fit) -> list[Contact]:
         """The fit's contacts with their covariance, sorted by arc length."""
-        covariance = fit.covariance_matrix()
+        covariance = self.covariance(fit)
         layout = fit.layout
         contacts = []
         positions = fit.contact_positions()
@@ -131,6 +133,17 @@ class Reporter:
                 )
             contacts.sort(key=lambda contact: contact.arc_length)
         return contacts
+
+    def covariance(self, fit: Fit) -> np.ndarray:
+        """The covariance the report gives: widened where the axial prior pulled the fit.
+
+        See :mod:`observer.covariance`. A contact at the tip's cap kept on the body's
+        hypothesis (``tip_cap="auto"``, the cap closed) may be pushed back harder than the
+        body's cone allows, so the width its data measure is not bounded by that cone.
+        """
+        auto = self.settings.tip_cap == "auto" and not self.cones.cap_open
+        open_tip = [auto and self.cones.is_cap(s) for s in fit.arc_lengths]
+        return reported_covariance(fit, self.cones, open_tip)
 
 
 def condition_number(normal_matrix: np.ndarray) -> float:

@@ -209,7 +209,11 @@ class LinearizationReuse:
         error = model.weights * (h - model.targets)
         fit.q = fit.q + truth.dq
         fit.chi_square = float(error @ error + prior @ prior)
-        fit.predictions = fit.sensitivity = fit.augmented_residual = None
+        fit.predictions = None
+        # The true model's data residual, with the affine rows of the priors (the report's
+        # covariance reads how far the axial prior pulled the fit: observer.covariance).
+        fit.residual = error
+        fit.augmented_residual = np.concatenate([error, fit.augmented_residual[model.size :]])
         return True, truth
 
 
