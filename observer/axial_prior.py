@@ -135,14 +135,17 @@ class AxialPrior:
         cone is not the linear update it assumes); otherwise :meth:`close_cap`.
 
         The body prior's residual :math:`u` is in units of its standard deviation (its
-        precision is 1); the fit's variance of :math:`u` is :math:`V` (with the prior), so the
-        data alone see it with precision :math:`P_d = 1/V - 1` and put it at
-        :math:`u (1 + P_d) / P_d`. The cap opens when the data see the axial
-        part themselves (:math:`P_d \ge` ``CAP_RELEASE``: the prior would only pull), when
-        they contradict it (innovation :math:`z^2 = u^2 / (1 - V)` beyond ``threshold``, the
-        chi-square quantile of 1 degree of freedom at the observer's confidence), or when the
-        fit is ``poor`` (its residual beyond the chi-square test): a head-on push, which the
-        body's prior cannot follow.
+        precision is 1); the data alone put it at :math:`u_d` with variance :math:`V_d`
+        (:func:`observer.covariance.data_view`: from the data's own normal matrix and
+        gradient, so that a body cone at its edge, which stops the estimate short of where
+        the data want it, does not hide how far they want it; without the fit's
+        sensitivities, the linear update's :math:`V_d = V / (1 - V)`, :math:`u_d = u / (1 -
+        V)` from the fit's variance :math:`V` of :math:`u`). The cap opens when the data see
+        the axial part themselves (precision :math:`1 / V_d \ge` ``CAP_RELEASE``: the prior
+        would only pull), when they contradict it (innovation :math:`z^2 = u_d^2 / (1 +
+        V_d)` beyond ``threshold``, the chi-square quantile of 1 degree of freedom at the
+        observer's confidence), or when the fit is ``poor`` (its residual beyond the
+        chi-square test): a head-on push, which the body's prior cannot follow.
 
         Args:
             fit: A fit of the frame, made with the cap's prior.
@@ -156,16 +159,36 @@ class AxialPrior:
             return self.cones.cap_open
         if not self.enabled:
             return False
-        scores = self._cap_scores(fit)
+        scores = self._data_scores(fit)
         if not scores:
             return False
         if poor or any(
-            (1.0 / v - 1.0 >= CAP_RELEASE or u**2 > threshold * (1.0 - v)) and v < 1.0 - _SEEN
-            for u, v in scores
+            variance * CAP_RELEASE <= 1.0 or u_data**2 > threshold * (1.0 + variance)
+            for u_data, variance in scores
         ):
             self.cones.cap_open = True
             return True
         return False
+
+    def _data_scores(self, fit: Fit) -> list[tuple[float, float]]:
+        """Per cap contact with a prior: the data-alone residual u_d and its variance V_d [-]."""
+        from .covariance import data_view  # (it imports this module)
+
+        points = fit.contact_positions()
+        view = data_view(fit)
+        if view is None or points is None:
+            return [
+                (u / (1.0 - v), v / (1.0 - v)) for u, v in self._cap_scores(fit) if v < 1.0 - _SEEN
+            ]
+        scores = []
+        k = 0
+        for c, s in enumerate(fit.arc_lengths):
+            if not self.applies(points[c], s):
+                continue
+            if self.cones.is_cap(s) and k < len(view.rows):
+                scores.append((float(view.data_residual[k]), float(view.data_variance[k])))
+            k += 1
+        return scores
 
     def close_cap(self) -> None:
         """Back to the first hypothesis at the cap: the body's cone and prior."""

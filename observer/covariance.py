@@ -48,6 +48,7 @@ pull (which lowers the lateral error where the hypothesis holds).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,7 +56,7 @@ from .axial_prior import AXIAL_PRIOR_FLOOR
 from .cones import Cones
 from .fit import Fit
 
-__all__ = ["prior_widths", "reported_covariance"]
+__all__ = ["DataView", "data_view", "prior_widths", "reported_covariance"]
 
 #: A prior row whose variance in the fit is within this of the prior's own (1) is not seen by
 #: the data [-] (their precision is below 1e-3 of the prior's): nothing measures its bias.
@@ -87,41 +88,59 @@ def reported_covariance(fit: Fit, cones: Cones, open_tip: Sequence[bool]) -> np.
     return covariance + (gain * (variance - 1.0)) @ gain.T
 
 
+class DataView(NamedTuple):
+    """What the data alone say about the axial prior's rows, in the rows' units [-]."""
+
+    rows: np.ndarray  #: the prior rows (k, p) [1/N per force column]
+    residual: np.ndarray  #: their residuals u at the estimate (k,)
+    data_residual: np.ndarray  #: the data-alone estimate u_d of the same (k,)
+    data_variance: np.ndarray  #: its variance from the data, the diagonal of V_d (k,)
+
+
+def data_view(fit: Fit) -> DataView | None:
+    r"""The data-alone view of ``fit``'s axial prior rows (see the module's docstring).
+
+    From the data's normal matrix :math:`N_d = N - R^T R` (the fit's without the prior rows):
+    :math:`u_d = u - R N_d^{-1} g_d`, :math:`V_d = R N_d^{-1} R^T`, with :math:`g_d` the
+    data's gradient at the estimate, which holds the pull of the prior and of any active
+    cone (a cone at its edge stops the estimate short of where the data want it). Rows the
+    data do not see at all (a singular :math:`N_d`) get :math:`V_d = 1 /` ``_UNSEEN`` and
+    :math:`u_d = u`. ``None`` where the fit has no prior rows or no linearization.
+    """
+    S, e0, data = fit.sensitivity, fit.augmented_residual, fit.residual
+    if S is None or e0 is None or data is None:
+        return None
+    first = len(data) + len(fit.tensions)  # the data and tension-prior rows come first
+    rows, u = S[first:], e0[first:]
+    if len(rows) == 0:
+        return None
+    gradient = S[:first].T @ e0[:first]  # of the data's half chi-square
+    normal = fit.normal_matrix - rows.T @ rows
+    try:
+        solved = np.linalg.solve(normal, np.column_stack([rows.T, gradient]))
+    except np.linalg.LinAlgError:
+        solved = None
+    if solved is None or not np.all(np.isfinite(solved)):
+        return DataView(rows, u, u.copy(), np.full(len(rows), 1.0 / _UNSEEN))
+    variance = np.einsum("kp,pk->k", rows, solved[:, :-1])
+    if np.any(variance <= 0.0):  # N_d not positive definite: a direction not seen
+        return DataView(rows, u, u.copy(), np.full(len(rows), 1.0 / _UNSEEN))
+    return DataView(rows, u, u - rows @ solved[:, -1], variance)
+
+
 def prior_widths(
     fit: Fit, cones: Cones, open_tip: Sequence[bool]
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The axial prior's rows (k, p) and their measured variances (k,) [-], if it has rows.
 
     See the module's docstring; ``open_tip`` as for :func:`reported_covariance`. ``None``
-    where the fit has no prior rows, no linearization, or a singular normal matrix.
+    where the fit has no prior rows or no linearization.
     """
-    S, e0, data = fit.sensitivity, fit.augmented_residual, fit.residual
-    if S is None or e0 is None or data is None or fit.tangents is None:
+    view = data_view(fit)
+    if view is None or fit.tangents is None:
         return None
-    first = len(data) + len(fit.tensions)  # the data and tension-prior rows come first
-    rows, u = S[first:], e0[first:]
-    if len(rows) == 0:
-        return None
-    covariance = fit.covariance_matrix()
-    if not np.all(np.isfinite(covariance)):
-        return None
-    gradient = S[:first].T @ e0[:first]  # of the data's half chi-square
-    V = rows @ covariance @ rows.T
-    seen = np.flatnonzero(1.0 - np.diag(V) >= _UNSEEN)
-    variance = np.ones(len(rows))
-    # The data's own variance of each row's residual (prior units); rows they do not see
-    # have at least 1 / _UNSEEN.
-    data_variance = np.full(len(rows), 1.0 / _UNSEEN)
-    if len(seen):
-        V_seen = V[np.ix_(seen, seen)]
-        try:
-            inverse = np.linalg.inv(np.eye(len(seen)) - V_seen)
-        except np.linalg.LinAlgError:
-            inverse = None
-        if inverse is not None:
-            u_data = u[seen] - inverse @ (rows[seen] @ (covariance @ gradient))
-            data_variance[seen] = np.diag(V_seen @ inverse)
-            variance[seen] = np.maximum(1.0, u_data**2 - data_variance[seen])
+    rows = view.rows
+    variance = np.maximum(1.0, view.data_residual**2 - view.data_variance)
     layout = fit.layout
     for k, row in enumerate(rows):
         c = _contact_of(row, layout.n_contacts, layout.force)
@@ -131,7 +150,7 @@ def prior_widths(
             # The body's hypothesis at the cap, not confirmed by the data (they would have
             # opened the cap): the tip may be pushed back by what they cannot see.
             learned = _learned_precision(row[layout.force(c)], fit, c, cones)
-            variance[k] = max(variance[k], 1.0 / (1.0 / data_variance[k] + learned))
+            variance[k] = max(variance[k], 1.0 / (1.0 / view.data_variance[k] + learned))
         else:
             bound = _cone_bound(row[layout.force(c)], fit, c, cones)
             variance[k] = min(variance[k], bound**2)

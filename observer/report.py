@@ -2,11 +2,11 @@
 
 The covariance of the parameters is the inverse of the Gauss-Newton normal matrix at the
 solution, widened where the axial prior pulled the estimate further than it says
-(:mod:`observer.covariance`); directions the data do not determine (the axial force of a nearly straight
-catheter, two contacts too close to separate) show up as large variances, and a normal matrix
-whose condition number exceeds ``max_condition`` sets the status ``ill_conditioned``. A
-residual that the contacts cannot explain (chi-square beyond its threshold with no further
-contact significant) sets ``poor_fit``.
+(:mod:`observer.covariance`); directions the data do not determine (the axial force of a
+nearly straight catheter, two contacts too close to separate) show up as large variances,
+and a normal matrix whose condition number exceeds ``max_condition`` sets the status
+``ill_conditioned``. A residual that the contacts cannot explain (chi-square beyond its
+threshold with no further contact significant) sets ``poor_fit``.
 """
 
 from __future__ import annotations

@@ -56,3 +56,22 @@ def test_nees_of_a_sideways_tip_contact_from_fbg():
     nees, dof = _mean_nees(observer, frames)
     low, high = _bounds(dof)
     assert low <= nees <= high, f"mean NEES {nees:.2f} outside [{low:.2f}, {high:.2f}]"
+
+
+@pytest.mark.slow
+def test_nees_of_tips_pushed_into_random_walls_from_positions_on_the_body_hypothesis():
+    # Positions only, tip_cap="auto": the data rarely see a head-on push well enough to open
+    # the cap, and the body's prior pulls the axial part toward the side-touching case. The
+    # inverse normal matrix claimed 1-2 mN axial sd for 7-10 mN errors there (mean NEES
+    # 5.4); the report widens it by what the data leave open (observer.covariance).
+    frames, _, _ = cap_scenarios.back_cap_frames(12, np.random.default_rng(23))
+    catheter = scenarios.frictionless(presets.back2016())
+    observer = ContactObserver(
+        catheter,
+        max_contacts=1,
+        contact_locations=[catheter.length],
+        friction_coefficient=cap_scenarios.WALL_FRICTION,
+    )
+    nees, dof = _mean_nees(observer, frames)
+    low, high = _bounds(dof)
+    assert low <= nees <= high, f"mean NEES {nees:.2f} outside [{low:.2f}, {high:.2f}]"

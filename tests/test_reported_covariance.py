@@ -24,26 +24,29 @@ def _linear_fit(
     Data: 12 observations of the force (3,) and the tension through a fixed random matrix,
     unit noise, the axial direction seen ``axial_scale`` times as well as the lateral ones;
     the tension prior; the body's axial prior about mean 0, spread over the cone
-    (sigma = mu |f_perp| / sqrt(3) at the true lateral force). The estimate is the exact
-    minimizer (what a converged Gauss-Newton fit of a linear model returns).
+    (sigma = mu |f_perp| / sqrt(3)). The estimate is the exact
+    minimizer (what a converged Gauss-Newton fit of a linear model returns), with the
+    prior's width at its own lateral force.
     """
     p = 5  # force (3), location (known: a placeholder), tension
     design = np.random.default_rng(0).normal(size=(12, p))
     design[:, 2] *= axial_scale
     design[:, 3] = 0.0  # the location is known: no sensitivity
     truth = np.array([3.0, -2.0, true_axial, 0.0, 0.5])
-    sigma = MU * np.hypot(3.0, 2.0) / np.sqrt(3.0)
     data = design @ truth + rng.normal(size=12)
     tension_measured = truth[4] + 0.1 * rng.normal()
-    prior_row = np.zeros(p)
-    prior_row[:3] = TANGENT / sigma
     tension_row = np.zeros(p)
     tension_row[4] = 1.0 / 0.1
-    S = np.vstack([design, tension_row, prior_row])
-    target = np.concatenate([data, [tension_measured / 0.1], [0.0]])
-    N = S.T @ S
-    N[3, 3] = 1.0  # the placeholder of a known location
-    x = np.linalg.solve(N, S.T @ target)
+    x = truth
+    for _ in range(20):  # the prior's width at the estimate's lateral force, as a fit has it
+        sigma = MU * np.hypot(x[0], x[1]) / np.sqrt(3.0)
+        prior_row = np.zeros(p)
+        prior_row[:3] = TANGENT / sigma
+        S = np.vstack([design, tension_row, prior_row])
+        target = np.concatenate([data, [tension_measured / 0.1], [0.0]])
+        N = S.T @ S
+        N[3, 3] = 1.0  # the placeholder of a known location
+        x = np.linalg.solve(N, S.T @ target)
     e0 = S @ x - target  # residuals at the estimate
     fit = Fit(
         q=np.zeros(1),

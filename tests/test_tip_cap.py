@@ -95,7 +95,7 @@ def test_back2016_sweep_of_a_mostly_axial_tip_load_is_exact():
     assert axial_parts[-1] < -0.7, "the sweep must end with a mostly axial load"
 
 
-def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
+def _weak_tip(axial_prior: bool, tip_cap: str = "auto") -> tuple[float, float, float]:
     """A nearly straight tip pushed sideways at the cap, seen by noisy positions."""
     catheter = presets.yaftian()
     chain = catheter.discretize(50)
@@ -111,7 +111,11 @@ def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
         position_std=1e-4,
     )
     observer = ContactObserver(
-        catheter, max_contacts=1, contact_locations=[length], axial_prior=axial_prior
+        catheter,
+        max_contacts=1,
+        contact_locations=[length],
+        axial_prior=axial_prior,
+        tip_cap=tip_cap,
     )
     estimate = observer.estimate([0.05, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
@@ -127,10 +131,20 @@ def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
 
 def test_cap_keeps_the_body_prior_where_the_data_do_not_see_the_axial_part():
     # Positions of a nearly straight catheter barely see the axial force: the cap keeps the
-    # body's hypothesis (its cone and prior), and the covariance says how wide that is.
+    # body's hypothesis (its cone and prior) for the estimate. The data do not confirm it,
+    # and the wall might push the tip back by any amount they cannot see: the covariance
+    # claims what the data leave open (observer.covariance), as without the prior, far
+    # wider than the cone.
     axial, axial_sd, lateral = _weak_tip(axial_prior=True)
     assert abs(axial) < 0.1 * lateral
-    assert 0.5 < axial_sd / (0.3 / np.sqrt(3) * lateral) <= 1.0 + 1e-9
+    _, open_sd, _ = _weak_tip(axial_prior=False)
+    assert axial_sd > 10 * 0.3 * lateral
+    assert 0.95 < axial_sd / open_sd < 1.05, f"claimed {axial_sd:.3f} N, the data's {open_sd:.3f}"
+    # Told that the side of the tip touches (tip_cap="body"), the cone is physics: the
+    # covariance says how wide the prior is, widened at most to the cone's edge.
+    axial, axial_sd, lateral = _weak_tip(axial_prior=True, tip_cap="body")
+    assert abs(axial) < 0.1 * lateral
+    assert 0.5 < axial_sd / (0.3 / np.sqrt(3) * lateral) <= np.sqrt(3) * (1.0 + 1e-9)
     # Without the prior the body's cone still bounds the axial part (the data never asked
     # for the cap), and its claimed spread is wider than the cone.
     axial, axial_sd, lateral = _weak_tip(axial_prior=False)
