@@ -22,6 +22,7 @@ from models import ModelError, PointLoad, StaticsSolver
 
 from .axial_memory import AxialMemory
 from .axial_prior import AxialPrior
+from .cones import Cones
 from .contact_observer import ContactObserver
 from .exceptions import InputError, ObserverError
 from .linearization import Linearizer
@@ -77,7 +78,14 @@ def cramer_rao_bound(
         raise ObserverError(
             f"cramer_rao_bound: no equilibrium at the true state: {error}"
         ) from error
-    no_prior = AxialPrior(False, observer._cones, AxialMemory(0.0, 1.0, 0.0))
+    # Its own cones: a prior opens and closes the cap of the cones it is given, and the
+    # observer's stream must go on with its own hypothesis at the tip.
+    cones = observer._cones
+    no_prior = AxialPrior(
+        False,
+        Cones(cones.friction_coefficient, cones.surfaces, cones.length),
+        AxialMemory(0.0, 1.0, 0.0),
+    )
     linearizer = Linearizer(chain, gravity, locations_known, no_prior)
     lin = linearizer.linearize(frame, equilibrium.q, frame.tensions, arc_lengths, forces)
     if lin is None:

@@ -280,3 +280,17 @@ def test_the_exact_cone_refinement_of_open_caps_does_not_fail_at_its_round_off()
         tension_std = np.maximum(0.01 * frame.tensions, 1e-4)  # [N] the data's noise
         estimate = observer.estimate(frame.tensions, frame.shape, tension_std)
         assert estimate.status is EstimateStatus.OK, f"frame {i}: {estimate.message}"
+
+
+def test_cramer_rao_bound_leaves_the_observers_tip_hypothesis_alone():
+    # The bound is computed beside a stream (the benchmark does so every frame): it must not
+    # close a cap the stream opened.
+    catheter = presets.back2016()
+    length = catheter.length
+    observer = ContactObserver(catheter, max_contacts=1, contact_locations=[length])
+    observer._cones.cap_open = True  # noqa: SLF001 (the state under test)
+    s = np.linspace(length / 32, length, 32)
+    eq = catheter.discretize(50).solve_statics([0.3, 0.0, 0.0, 0.0])
+    shape = ShapeMeasurement(arc_lengths=s, positions=eq.positions(s), position_std=1e-4)
+    cramer_rao_bound(observer, [0.3, 0.0, 0.0, 0.0], shape, [(length, [0.0, 0.0, -0.01])])
+    assert observer._cones.cap_open  # noqa: SLF001
