@@ -6,7 +6,9 @@ the observer's PRB chain) read through simulated sensors (``tests/scenarios.py``
 1 % relative. Lateral = perpendicular to the true backbone tangent; errors are vector norms,
 RMS over contacts and frames. NEES = normalized squared force error per degree of freedom.
 "lat sd" = the lateral standard deviation the estimate claims (RMS of its covariance across
-the tangent): where it exceeds the goal, the data cannot do better. The observer runs with
+the tangent): where it exceeds the goal, the data cannot do better, or (at a tip on the
+body's hypothesis, ``tip_cap="auto"``) the data cannot exclude a push back along the tangent
+that would move the lateral estimate that much (``docs/covariance.md``). The observer runs with
 its defaults (axial prior on, carried from frame to frame by ``axial_memory``); rows marked
 "no temporal prior" fit each frame on its own, rows marked "no axial prior" show plain
 constrained least squares, and the noise-free rows show the estimator exact without the prior
@@ -148,6 +150,12 @@ def accuracy(n_frames: int) -> None:
     row("  same, no temporal prior (axial_memory=0)", "lateral <= 3 mN", score(obs, frames))
     obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, axial_prior=False)
     row("  same, no axial prior", "lateral <= 3 mN", score(obs, frames))
+    # The default (tip_cap="auto") does not know that the side of the tip touches: where
+    # the data do not see the axial part, the covariance claims what they leave open (a
+    # push back along the tangent, which leaks into the lateral estimate). Told so, the
+    # body's cone bounds it.
+    obs = ContactObserver(yaftian, max_contacts=1, contact_locations=tip, tip_cap="body")
+    row('  same, side touching (tip_cap="body")', "lateral <= 3 mN", score(obs, frames))
     # The true axial part (-0.14 of the lateral above) decides how far the prior pulls: from
     # positions alone the axial force is barely observed, and its error leaks into the lateral.
     # (Their own noise draws: the rows below keep theirs.)
@@ -258,6 +266,78 @@ def cap_walls(n_frames: int, rng: np.random.Generator) -> None:
     row('  32 FBG, tip_cap="auto" (default)', "(hypotheses)", score(obs, fbg))
     obs = ContactObserver(back, max_contacts=1, contact_locations=tip, friction_coefficient=mu)
     row('  32 positions, tip_cap="auto" (default)', "(hypotheses)", score(obs, frames))
+
+
+def wall_press(n_frames: int, rng: np.random.Generator) -> None:
+    """The tip pressed into a still wall with friction, sliding on it (force regulation).
+
+    Yaftian's catheter bent by 0.6-1.2 N, the wall head-on (normal along -t) or oblique (60
+    deg), normal force 0.05-0.3 N, the friction force at the cone's edge against the tip's
+    sliding (``tests/cap_scenarios.py``). The wall is given as a ``Surface`` with its
+    friction coefficient (as the force regulation gives it), or not ("unknown wall": the
+    cap open with the wall's mu). "n err" is the error along the wall's normal (what force
+    regulation needs), "tot" the 3D error, each beside its Cramer-Rao bound (RMS over
+    frames; without the cone, which the bound leaves out: below the bound the cone's
+    information shows).
+    """
+    print("\nTip pressed into a still wall with friction, sliding (Yaftian, Cosserat data)")
+    print(
+        f"{'scenario':<44} {'n err':>8} {'n CRB':>8} {'tot':>8} {'tot CRB':>8} {'NEES':>6} "
+        f"{'st ok%':>6}  [mN]"
+    )
+    yaftian = presets.yaftian()
+    tip = [yaftian.length]
+    cases = [(mu, tilt) for mu in (0.0, 0.2) for tilt in (0.0, 60.0)]
+    for (mu, tilt), sensors in [
+        (case, sensors) for case in cases for sensors in ("32 positions", "32 FBG")
+    ]:
+        fbg = dict(positions=False, curvatures=True) if sensors == "32 FBG" else {}
+        frames, normals = cap_scenarios.wall_press_frames(
+            n_frames, rng, mu, np.deg2rad(tilt), **fbg
+        )
+        walls = [
+            ContactObserver(
+                yaftian,
+                max_contacts=1,
+                contact_locations=tip,
+                surfaces=[Surface(np.zeros(3), n, friction_coefficient=mu, capture_distance=1.0)],
+            )
+            for n in normals
+        ]
+        name = f"mu {mu:.1f}, {'head-on' if tilt == 0 else f'{tilt:.0f} deg'}, {sensors}"
+        _press_row(f"{name}, Surface", walls, frames, normals)
+        if mu > 0 and tilt > 0:
+            unknown = ContactObserver(
+                yaftian,
+                max_contacts=1,
+                contact_locations=tip,
+                friction_coefficient=mu,
+                tip_cap="open",
+            )
+            _press_row(f"{name}, unknown wall", [unknown] * n_frames, frames, normals)
+
+
+def _press_row(name: str, observers: list, frames: list, normals: list) -> None:
+    normal, total, nees, bound_n, bound, ok = [], [], [], [], [], 0
+    for observer, frame, n in zip(observers, frames, normals, strict=True):
+        crb = cramer_rao_bound(observer, frame.true_tensions, frame.shape, frame.contacts)[0]
+        bound_n.append(float(n @ crb @ n))
+        bound.append(float(np.trace(crb)))
+        estimate = observer.estimate(frame.tensions, frame.shape, tension_noise(frame.tensions))
+        ok += estimate.status.value == "ok"
+        true = frame.contacts[0][1]
+        found = estimate.contacts[0] if estimate.contacts else None
+        error = (found.force if found else np.zeros(3)) - true
+        normal.append(float(error @ n))
+        total.append(float(np.linalg.norm(error)))
+        if found is not None:
+            nees.append(float(error @ np.linalg.solve(found.force_covariance, error)) / 3)
+    rms = lambda x: 1e3 * float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    print(
+        f"{name:<44} {rms(normal):8.1f} {1e3 * np.sqrt(np.mean(bound_n)):8.1f} "
+        f"{rms(total):8.1f} {1e3 * np.sqrt(np.mean(bound)):8.1f} {np.mean(nees):6.2f} "
+        f"{100 * ok / len(frames):6.0f}"
+    )
 
 
 def free_space(n_frames: int, rng: np.random.Generator) -> None:
@@ -415,6 +495,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20)
     args = parser.parse_args()
     accuracy(args.frames)
+    wall_press(max(args.frames // 2, 4), np.random.default_rng(2029))
     exactness()
     streaming()
     floor()

@@ -71,3 +71,49 @@ def back_cap_frames(
         normals.append(rotation @ normal)
         points.append(loaded.tip_position.copy())
     return frames, normals, points
+
+
+def wall_press_frames(
+    n_frames: int,
+    rng: np.random.Generator,
+    friction_coefficient: float,
+    tilt: float,
+    **sensors,
+) -> tuple[list[scenarios.Frame], list[np.ndarray]]:
+    """Yaftian's tip pressed into a still wall with friction, the tip sliding on it.
+
+    The force regulation's case (:func:`observer.control.setups.force_regulation`): tension
+    0.6-1.2 N on the first tendon bends the catheter; the wall's normal is ``tilt`` [rad] from
+    head-on (``-t``, ``t`` the unloaded tip's tangent), turned about the bending plane's normal;
+    the normal force is 0.05-0.3 N and the friction force is at the cone's edge
+    (``friction_coefficient`` times the normal force), against the tip's sliding: along the
+    tangent's projection on the wall, backwards (a press by insertion pushes the tip along
+    it). Head-on (no projection) the tip slides in a random direction on the wall. The force
+    is fixed in the base frame (the wall does not turn with the tip).
+
+    Returns:
+        The frames and the walls' normals (base frame, toward the catheter).
+    """
+    catheter = presets.yaftian()
+    solver = scenarios.fine_solver(catheter)
+    frames, normals = [], []
+    for i in range(n_frames):
+        tensions = [0.6 + 0.6 * (0.5 - 0.5 * np.cos(2 * np.pi * i / n_frames)), 0.0]
+        unloaded = solver.solve(tensions)
+        tangent = unloaded.rotations([catheter.length])[0][:, 2]
+        axis = np.cross(tangent, unloaded.tip_position)  # normal of the bending plane
+        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-9 else np.eye(3)[1]
+        across = np.cross(axis, tangent)
+        normal = -np.cos(tilt) * tangent + np.sin(tilt) * across
+        along = tangent - (tangent @ normal) * normal
+        if np.linalg.norm(along) < 1e-6:
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            along = np.cos(angle) * axis + np.sin(angle) * across
+        slide = along / np.linalg.norm(along)
+        magnitude = rng.uniform(0.05, 0.3)  # [N] normal force
+        force = magnitude * (normal - friction_coefficient * slide)
+        frames.append(
+            scenarios.simulate(catheter, tensions, [(catheter.length, force)], rng, **sensors)
+        )
+        normals.append(normal)
+    return frames, normals
