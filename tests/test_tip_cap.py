@@ -95,7 +95,7 @@ def test_back2016_sweep_of_a_mostly_axial_tip_load_is_exact():
     assert axial_parts[-1] < -0.7, "the sweep must end with a mostly axial load"
 
 
-def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
+def _weak_tip(axial_prior: bool, tip_cap: str = "auto") -> tuple[float, float, float]:
     """A nearly straight tip pushed sideways at the cap, seen by noisy positions."""
     catheter = presets.yaftian()
     chain = catheter.discretize(50)
@@ -111,7 +111,11 @@ def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
         position_std=1e-4,
     )
     observer = ContactObserver(
-        catheter, max_contacts=1, contact_locations=[length], axial_prior=axial_prior
+        catheter,
+        max_contacts=1,
+        contact_locations=[length],
+        axial_prior=axial_prior,
+        tip_cap=tip_cap,
     )
     estimate = observer.estimate([0.05, 0.0], shape)
     assert estimate.status is EstimateStatus.OK, estimate.message
@@ -127,10 +131,20 @@ def _weak_tip(axial_prior: bool) -> tuple[float, float, float]:
 
 def test_cap_keeps_the_body_prior_where_the_data_do_not_see_the_axial_part():
     # Positions of a nearly straight catheter barely see the axial force: the cap keeps the
-    # body's hypothesis (its cone and prior), and the covariance says how wide that is.
+    # body's hypothesis (its cone and prior) for the estimate. The data do not confirm it,
+    # and the wall might push the tip back by any amount they cannot see: the covariance
+    # claims what the data leave open (observer.covariance), as without the prior, far
+    # wider than the cone.
     axial, axial_sd, lateral = _weak_tip(axial_prior=True)
     assert abs(axial) < 0.1 * lateral
-    assert 0.5 < axial_sd / (0.3 / np.sqrt(3) * lateral) <= 1.0 + 1e-9
+    _, open_sd, _ = _weak_tip(axial_prior=False)
+    assert axial_sd > 10 * 0.3 * lateral
+    assert 0.95 < axial_sd / open_sd < 1.05, f"claimed {axial_sd:.3f} N, the data's {open_sd:.3f}"
+    # Told that the side of the tip touches (tip_cap="body"), the cone is physics: the
+    # covariance says how wide the prior is, widened at most to the cone's edge.
+    axial, axial_sd, lateral = _weak_tip(axial_prior=True, tip_cap="body")
+    assert abs(axial) < 0.1 * lateral
+    assert 0.5 < axial_sd / (0.3 / np.sqrt(3) * lateral) <= np.sqrt(3) * (1.0 + 1e-9)
     # Without the prior the body's cone still bounds the axial part (the data never asked
     # for the cap), and its claimed spread is wider than the cone.
     axial, axial_sd, lateral = _weak_tip(axial_prior=False)
@@ -241,3 +255,42 @@ def test_tip_cap_modes_on_the_back2016_sweep(tip_cap):
         assert max(errors) < 1e-5, errors  # [N] Gauss-Newton's stopping test, as above
     else:
         assert errors[-1] > 1e-3, "the body's cone cannot hold a mostly axial load"
+
+
+@pytest.mark.slow
+def test_the_exact_cone_refinement_of_open_caps_does_not_fail_at_its_round_off():
+    # The benchmark's stream of tips pushed into random walls from 32 positions (its draws:
+    # 20 FBG frames first, then these), the cap open, the exact-cone NLP refinement. Its 20th
+    # frame converged to a scaled KKT error of 1.0e-10, where the gradient's round-off stops
+    # IPOPT short of its 1e-10 tolerance: it ended with Search_Direction_Becomes_Too_Small and
+    # the frame was reported solver_failed. Every frame of the stream is a solved NLP now.
+    rng = np.random.default_rng(2028)
+    cap_scenarios.back_cap_frames(20, rng, positions=False, curvatures=True)
+    frames, _, _ = cap_scenarios.back_cap_frames(20, rng)
+    catheter = scenarios.frictionless(presets.back2016())
+    observer = ContactObserver(
+        catheter,
+        max_contacts=1,
+        contact_locations=[catheter.length],
+        friction_coefficient=cap_scenarios.WALL_FRICTION,
+        tip_cap="open",
+        refinement="nlp",
+    )
+    for i, frame in enumerate(frames):
+        tension_std = np.maximum(0.01 * frame.tensions, 1e-4)  # [N] the data's noise
+        estimate = observer.estimate(frame.tensions, frame.shape, tension_std)
+        assert estimate.status is EstimateStatus.OK, f"frame {i}: {estimate.message}"
+
+
+def test_cramer_rao_bound_leaves_the_observers_tip_hypothesis_alone():
+    # The bound is computed beside a stream (the benchmark does so every frame): it must not
+    # close a cap the stream opened.
+    catheter = presets.back2016()
+    length = catheter.length
+    observer = ContactObserver(catheter, max_contacts=1, contact_locations=[length])
+    observer._cones.cap_open = True  # noqa: SLF001 (the state under test)
+    s = np.linspace(length / 32, length, 32)
+    eq = catheter.discretize(50).solve_statics([0.3, 0.0, 0.0, 0.0])
+    shape = ShapeMeasurement(arc_lengths=s, positions=eq.positions(s), position_std=1e-4)
+    cramer_rao_bound(observer, [0.3, 0.0, 0.0, 0.0], shape, [(length, [0.0, 0.0, -0.01])])
+    assert observer._cones.cap_open  # noqa: SLF001
