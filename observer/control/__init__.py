@@ -9,11 +9,14 @@ Example:
 
 from .actuators import ActuatorLayout
 from .command import ControlStatus, SteeringCommand
+from .contact_filter import ContactSmoothing, ContactTracker
 from .mpc import SteeringMPC, tip_measurement
 from .target import TipTarget
 
 __all__ = [
     "ActuatorLayout",
+    "ContactSmoothing",
+    "ContactTracker",
     "ControlStatus",
     "SteeringCommand",
     "SteeringMPC",

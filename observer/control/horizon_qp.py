@@ -23,7 +23,7 @@ tridiagonal.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -66,6 +66,10 @@ class QPData:
         force_limit: Largest normal force [N] (``inf``: none).
         move_weight: Weight of a full-rate move [-], (n_u,).
         tension_cost: Linear cost per newton of tension, (n_u,) (zero off the tensions).
+        body_forces0: Predicted normal force of each body contact at :math:`\bar u` [N], (m,).
+        body_gradients: Their :math:`d\lambda_i/du`, (m, n_u).
+        body_limits: Their largest normal forces [N], (m,): hard while feasible, on the
+            same slack as the force limit.
     """
 
     u_bar: np.ndarray
@@ -86,6 +90,19 @@ class QPData:
     force_limit: float
     move_weight: np.ndarray
     tension_cost: np.ndarray
+    body_forces0: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    body_gradients: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    body_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def limits_distal(self) -> bool:
+        """Whether the distal contact's force is bounded."""
+        return self.force0 is not None and bool(np.isfinite(self.force_limit))
+
+    @property
+    def force_groups(self) -> int:
+        """Force-limit constraints per step: the distal contact's, then the body's."""
+        return int(self.limits_distal) + len(self.body_forces0)
 
 
 @dataclass
@@ -143,7 +160,7 @@ class HorizonQP:
         self.solver = solver
         self._solve_qp = qpsolvers.solve_qp
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        self._osqp: dict[int, _PersistentOSQP] = {}  # one workspace per structure (slacks)
+        self._osqp: dict[int, _PersistentOSQP] = {}  # one workspace per force-limit count
         N, n = horizon, n_inputs
         # delta_i - delta_{i-1} for every step (the first against the fixed last command).
         self._difference = np.eye(N * n) - np.eye(N * n, k=-n)
@@ -159,14 +176,15 @@ class HorizonQP:
     def solve(self, data: QPData) -> QPSolution:
         """Solve one step's QP."""
         N, n = self.horizon, self.n_inputs
-        n_slack = N if data.force0 is not None and np.isfinite(data.force_limit) else 0
+        groups = data.force_groups
+        n_slack = N if groups else 0
         P, q, G, h, low, high = self._assemble(data, n_slack)
         initial = self._warm_start(data, n_slack)
         start = time.perf_counter()
         if self.solver == "osqp":
-            workspace = self._osqp.get(n_slack)
+            workspace = self._osqp.get(groups)
             if workspace is None:
-                workspace = self._osqp[n_slack] = _PersistentOSQP(N, n, n_slack)
+                workspace = self._osqp[groups] = _PersistentOSQP(N, n, groups)
             x = workspace.solve(P, q, G, h, low, high, initial)
         else:
             try:
@@ -236,11 +254,22 @@ class HorizonQP:
         if n_slack:
             weight = data.force_weight
             P[N * n :, N * n :] = np.eye(N) * 2.0 * _SLACK_QUADRATIC * weight
-            q[N * n :] = _SLACK_LINEAR * weight * max(1.0, data.force_limit)
-            force_rows = np.hstack([np.kron(np.eye(N), gs[None, :]), -np.eye(N)])
-            G = np.vstack([G, force_rows])
-            force0 = 0.0 if data.force0 is None else data.force0
-            h = np.concatenate([h, data.force_limit - force0 - data.force_offsets])
+            limits = [data.force_limit, *data.body_limits]
+            largest = max([1.0, *(float(x) for x in limits if np.isfinite(x))])
+            q[N * n :] = _SLACK_LINEAR * weight * largest
+            blocks, bounds = [], []
+            if data.limits_distal:
+                force0 = 0.0 if data.force0 is None else data.force0
+                blocks.append(gs)
+                bounds.append(data.force_limit - force0 - data.force_offsets)
+            for g_body, f_body, limit in zip(
+                data.body_gradients, data.body_forces0, data.body_limits, strict=True
+            ):
+                blocks.append(g_body * sigma)
+                bounds.append(np.full(N, limit - f_body))
+            rows = [np.hstack([np.kron(np.eye(N), b[None, :]), -np.eye(N)]) for b in blocks]
+            G = np.vstack([G, *rows])
+            h = np.concatenate([h, *bounds])
         low = np.tile(np.maximum((data.lower - data.u_bar) / sigma, -_BIG), N)
         high = np.tile(np.minimum((data.upper - data.u_bar) / sigma, _BIG), N)
         if n_slack:
@@ -271,11 +300,12 @@ class _PersistentOSQP:
     start the next solve.
     """
 
-    def __init__(self, horizon: int, n_inputs: int, n_slack: int) -> None:
+    def __init__(self, horizon: int, n_inputs: int, groups: int) -> None:
         import osqp
 
         self._osqp = osqp
         N, n = horizon, n_inputs
+        n_slack = N if groups else 0
         # Every entry that can be nonzero in this structure: dense blocks on the diagonal,
         # the move terms between neighbouring steps, the slacks' diagonal.
         steps = sp.kron(sp.eye(N), np.ones((n, n))) + sp.kron(
@@ -286,7 +316,7 @@ class _PersistentOSQP:
         difference = sp.eye(N * n) - sp.eye(N * n, k=-n)
         rates = sp.hstack([difference, sp.csc_matrix((N * n, n_slack))])
         rows = [rates, -rates]
-        if n_slack:
+        for _ in range(groups):  # the force limits: the distal contact's, the body's
             rows.append(sp.hstack([sp.kron(sp.eye(N), np.ones((1, n))), -sp.eye(N)]))
         rows.append(sp.eye(N * n + n_slack))
         self._A_pattern = sp.csc_matrix(sp.vstack(rows))

@@ -32,6 +32,7 @@ from ..exceptions import InputError
 from ..measurement import ShapeMeasurement
 from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
+from .contact_filter import ContactSmoothing, ContactTracker
 from .feedback import OutputDisturbance, WallMotion
 from .horizon_qp import HorizonQP, QPData
 from .nlp_mpc import NLPHorizon
@@ -113,6 +114,12 @@ class SteeringMPC:
         force_response_time: Time constant of the path along which the predicted force is
             asked to reach its target [s], > 0 (robustness to a force response that the model
             gets wrong, e.g. a wall stiffer than assumed).
+        position_response_time: Time constant of the path along which the predicted tip is
+            asked to remove its error to a position target [s], >= 0; 0 (default): the
+            target itself at every step. The target's own motion is followed at once
+            (feedforward); only the correction of the error is paced, which keeps the loop
+            stable when the model's tip response is off by a factor of a few (a body pressed
+            on a wall with friction).
         co_contraction_weight: Linear cost of the slacker tendon's tension in each antagonistic
             pair [1/N], relative to a ``position_scale`` error; > 0 keeps antagonistic
             tendons from pulling against each other.
@@ -134,11 +141,14 @@ class SteeringMPC:
             moves; sliding contacts only, and the most distal contact only: body contacts
             are not in the NLP's prediction, use ``"linear"`` among body contacts).
         nlp_options: IPOPT options for ``prediction="nlp"`` (e.g. ``{"max_iter": 50}``).
-        contact_hold: Steps for which the body contacts of the last used estimate stay in
-            the prediction while the observer's estimates are not used (not converged,
-            ill-conditioned) [-], >= 0. A body contact that blinks in and out of the
-            prediction moves the model's tip by its compliance every step, and the
-            output-disturbance filter cannot follow that; 0: no hold.
+        contact_smoothing: Filter the observer's contacts across frames
+            (:class:`observer.control.contact_filter.ContactTracker`: each contact a
+            low-passed, covariance-weighted track matched by arc length, held through the
+            frames that are not used, decaying), or ``None`` (default): each used frame's
+            contacts as they are. A body contact that blinks in and out of the prediction,
+            or whose estimated force jumps, moves the model's tip by its compliance every
+            step; the filter is for loops whose estimates scatter (a ``poor_fit`` model
+            among body contacts); it delays a force estimate by about its time constant.
         body_contacts: Predict with the body contacts (every estimated contact but the
             most distal) as loads holding their walls; ``False``: the most distal only (an
             ablation).
@@ -167,6 +177,7 @@ class SteeringMPC:
         force_scale: float = 2e-3,
         move_weight: float | np.ndarray = 1e-3,
         force_response_time: float = 0.03,
+        position_response_time: float = 0.0,
         co_contraction_weight: float = 1.0,
         disturbance_gain: float = 0.3,
         approach_speed: float = 2e-3,
@@ -176,7 +187,7 @@ class SteeringMPC:
         stick: bool = False,
         prediction: str = "linear",
         nlp_options: dict | None = None,
-        contact_hold: int = 0,
+        contact_smoothing: ContactSmoothing | None = None,
         body_contacts: bool = True,
     ) -> None:
         if not isinstance(catheter, Catheter):
@@ -215,6 +226,9 @@ class SteeringMPC:
         self.force_response_time = number(
             force_response_time, "force_response_time", low=0.0, low_open=True, unit="[s]"
         )
+        self.position_response_time = number(
+            position_response_time, "position_response_time", low=0.0, unit="[s]"
+        )
         self.co_contraction_weight = number(co_contraction_weight, "co_contraction_weight", low=0.0)
         gain = number(disturbance_gain, "disturbance_gain", low=0.0, high=1.0, low_open=True)
         self.approach_speed = number(
@@ -234,12 +248,17 @@ class SteeringMPC:
         self.accepted_estimates = {EstimateStatus.OK}
         if flag(accept_poor_fit, "accept_poor_fit"):
             self.accepted_estimates.add(EstimateStatus.POOR_FIT)
-        self.contact_hold = integer(contact_hold, "contact_hold", 0)
+        if contact_smoothing is not None and not isinstance(contact_smoothing, ContactSmoothing):
+            raise InputError(
+                "contact_smoothing: expected an observer.control.ContactSmoothing or None, got "
+                f"{type(contact_smoothing).__name__}"
+            )
+        self.contact_tracker = (
+            None if contact_smoothing is None else ContactTracker(contact_smoothing, self.dt)
+        )
         self.use_body_contacts = flag(body_contacts, "body_contacts")
         #: The linearization of the last step (``None`` before the first, or if it failed).
         self.last_linearization: Linearization | None = None
-        self._held: ContactEstimate | None = None
-        self._held_age = 0
         self._last: np.ndarray | None = None
         self._contact_force = np.zeros(3)
         # Times after the measurement at which each command of the horizon takes effect [s].
@@ -248,8 +267,9 @@ class SteeringMPC:
     def reset(self) -> None:
         """Forget the streaming state: last command, warm starts, disturbance, wall motion."""
         self._last = None
-        self._held = None
         self.last_linearization = None
+        if self.contact_tracker is not None:
+            self.contact_tracker.reset()
         self.model.reset()
         self.qp.reset()
         if self.nlp is not None:
@@ -365,29 +385,38 @@ class SteeringMPC:
         y = tip_measurement(shape, self.catheter.length + d if self.layout.use_insertion else None)
         return self.layout.stack(tension, d, phi), y
 
+    def frame_contacts(self, estimate: ContactEstimate | None) -> list[Contact] | None:
+        """The contacts this step predicts with, from the observer's estimate of the frame.
+
+        Only estimates of an accepted status are used (``ok``, and ``poor_fit`` unless
+        ``accept_poor_fit=False``). Without contact smoothing: the used estimate's contacts,
+        ``None`` if it is not used. With it: the filtered tracks (held through frames that
+        are not used), ``None`` while there are none.
+        """
+        used = estimate is not None and estimate.status in self.accepted_estimates
+        if self.contact_tracker is not None:
+            contacts = self.contact_tracker.update(estimate if used else None)
+            return contacts or None
+        if not used:
+            return None
+        assert estimate is not None  # used
+        return list(estimate.contacts) or None
+
     def body_contacts(
-        self, estimate: ContactEstimate | None, regulated: Contact | None
+        self, contacts: list[Contact] | None, regulated: Contact | None
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """The estimate's contacts other than ``regulated``: arc lengths [m], forces [N].
+        """The step's contacts other than ``regulated``: arc lengths [m], forces [N].
 
         Every contact the observer reports enters the prediction: the regulated one (the
         most distal) with its force response, the others as loads that hold their walls
         (:class:`observer.control.prediction.BodyConstraint`). Contacts below
-        :data:`_BODY_FORCE` carry no direction to hold (noise) and are left out. While the
-        observer's estimates are not used, those of the last used one stay for
-        ``contact_hold`` steps.
+        :data:`_BODY_FORCE` carry no direction to hold (noise) and are left out.
         """
-        if not self.use_body_contacts:
-            return None, None
-        if estimate is not None and estimate.status in self.accepted_estimates:
-            self._held, self._held_age = estimate, 0
-        elif self._held is not None and self._held_age < self.contact_hold:
-            estimate, self._held_age = self._held, self._held_age + 1
-        else:
+        if not self.use_body_contacts or not contacts:
             return None, None
         others = [
             c
-            for c in estimate.contacts
+            for c in contacts
             if c is not regulated and float(np.linalg.norm(c.force)) > _BODY_FORCE
         ]
         if not others:
@@ -397,16 +426,12 @@ class SteeringMPC:
             np.array([c.force for c in others], dtype=float),
         )
 
-    def _contact(self, estimate, target: TipTarget, tip: np.ndarray, free_length: float):  # noqa: ANN001, ANN202
+    def _contact(self, contacts, target: TipTarget, tip: np.ndarray, free_length: float):  # noqa: ANN001, ANN202
         """The contact to predict with, the regulated direction and the measured force along it."""
-        if (
-            estimate is None
-            or estimate.status not in self.accepted_estimates
-            or not estimate.contacts
-        ):
+        if not contacts:
             self._wall.reset()
             return None, None, None
-        contact: Contact = max(estimate.contacts, key=lambda c: c.arc_length)
+        contact: Contact = max(contacts, key=lambda c: c.arc_length)
         self._contact_force = np.array(contact.force, dtype=float)
         forces = target.forces(self.horizon)
         if forces is not None:
@@ -416,9 +441,12 @@ class SteeringMPC:
                 self._wall.reset()
                 return None, None, None
         else:
-            direction = contact.force / max(float(np.linalg.norm(contact.force)), 1e-12)
-            along = float(np.linalg.norm(contact.force))
-        # The wall's surface along the direction: the contact point plus the indentation.
+            norm = float(np.linalg.norm(contact.force))
+            if norm <= _BODY_FORCE:  # no direction to hold: noise of the estimate
+                self._wall.reset()
+                return None, None, None
+            direction = contact.force / norm
+            along = norm
         # The wall's surface along the direction: the contact point plus the indentation. At
         # the tip the measured tip is the better point (the fit's contact point carries the
         # model's errors; a constant offset, the radius, does not matter for the motion).
@@ -454,8 +482,9 @@ class SteeringMPC:
         free_length = self.catheter.length + (
             float(u_meas[self.layout.insertion]) if self.layout.insertion is not None else 0.0
         )
-        contact, direction, measured_force = self._contact(estimate, target, y_meas, free_length)
-        body_arcs, body_forces = self.body_contacts(estimate, contact)
+        contacts = self.frame_contacts(estimate)
+        contact, direction, measured_force = self._contact(contacts, target, y_meas, free_length)
+        body_arcs, body_forces = self.body_contacts(contacts, contact)
         try:
             lin = self.model.linearize(
                 u_last,
@@ -485,6 +514,10 @@ class SteeringMPC:
         y0 = lin.tip + disturbance
         status, message = ControlStatus.OK, ""
         targets = target.positions(N)
+        if targets is not None and self.position_response_time > 0:
+            # Remove the error along a first-order path; the target's motion as it is.
+            blend = np.exp(-self._times / self.position_response_time)
+            targets = targets + blend[:, None] * (y0 - targets[0])[None, :]
         weight = np.array(target.position_weight) / self.position_scale**2
         force0, gradient = None, np.zeros(layout.size)
         offsets, tip_offsets = np.zeros(N), np.zeros((N, 3))
@@ -547,8 +580,25 @@ class SteeringMPC:
             force_limit=limit,
             move_weight=self.move_weight,
             tension_cost=tension_cost,
+            **self._body_limits(lin, u_meas),
         )
         return data, status, message
+
+    def _body_limits(self, lin: Linearization, u_meas: np.ndarray) -> dict[str, np.ndarray]:
+        """The body contacts' normal forces at the linearization and their limit (QPData).
+
+        Each body contact's normal is its estimated force's direction, so its normal force
+        is the force's norm, bounded by ``force_limit`` like the distal contact's.
+        """
+        body = lin.body
+        if body is None or not np.isfinite(self.force_limit):
+            return {}
+        measured = np.einsum("ij,ij->i", body.forces, body.normals)
+        return {
+            "body_forces0": measured + body.gradient @ (lin.inputs - u_meas),
+            "body_gradients": body.gradient,
+            "body_limits": np.full(len(measured), self.force_limit),
+        }
 
     def _force_bound(self, direction: np.ndarray, along: float, force: np.ndarray) -> float:
         """The bound on the force along ``direction`` that keeps its norm below the limit.

@@ -27,6 +27,7 @@ from ..estimate import ContactEstimate
 from ..measurement import ShapeMeasurement
 from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
+from .contact_filter import ContactSmoothing
 from .mpc import SteeringMPC
 from .target import TipTarget
 
@@ -38,7 +39,7 @@ class ResolvedRateController:
 
     Args:
         catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
-            insertion_rate, roll_rate, force_limit, delay, contact_hold, body_contacts: As
+            insertion_rate, roll_rate, force_limit, delay, contact_smoothing, body_contacts: As
             :class:`observer.SteeringMPC`
             (``horizon`` only sets how many target rows are read).
         gain: Share of the position error corrected per step [-], in (0, 1].
@@ -65,7 +66,7 @@ class ResolvedRateController:
         damping: float = 1e-4,
         approach_speed: float = 2e-3,
         wall_stiffness: float = np.inf,
-        contact_hold: int = 0,
+        contact_smoothing: ContactSmoothing | None = None,
         body_contacts: bool = True,
     ) -> None:
         # The input checks, the model and the contact selection are the MPC's.
@@ -85,7 +86,7 @@ class ResolvedRateController:
             approach_speed=approach_speed,
             wall_stiffness=wall_stiffness,
             disturbance_gain=1.0,
-            contact_hold=contact_hold,
+            contact_smoothing=contact_smoothing,
             body_contacts=body_contacts,
         )
         self.horizon = integer(horizon, "horizon", 1)

@@ -37,6 +37,7 @@ from models import (
 
 from ..contact_observer import ContactObserver
 from ..surface import Surface
+from .contact_filter import ContactSmoothing
 from .loop import (
     LoopResult,
     PlantDifferences,
@@ -139,6 +140,7 @@ def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
             "force_response_time",
             "disturbance_gain",
             "co_contraction_weight",
+            "position_response_time",
         )
         return ResolvedRateController(
             catheter, **{k: v for k, v in settings.items() if k not in dropped}
@@ -383,10 +385,11 @@ def vessel_navigation(
     n_links: int = 50,
     qp_solver: str = "daqp",
     max_contacts: int = 3,
-    contact_hold: int = 0,
+    contact_smoothing: ContactSmoothing | None = ContactSmoothing(),  # noqa: B008 - frozen
     disturbance_gain: float = 1.0,
     body_contacts: bool = True,
     move_weight: float = 1e-3,
+    position_response_time: float = 0.0,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -418,10 +421,11 @@ def vessel_navigation(
         delay=differences.delay,
         force_limit=0.4,
         qp_solver=qp_solver,
-        contact_hold=contact_hold,
+        contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
         body_contacts=body_contacts,
         move_weight=move_weight,
+        position_response_time=position_response_time,
         # [1/N]: in the bend an antagonist's pull only presses the body on the wall.
         co_contraction_weight=10.0,
     )
