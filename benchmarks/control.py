@@ -98,21 +98,31 @@ def vessel_table(quick: bool) -> None:
     print("et al.'s catheter, a 12 mm bend, lumen 2.5 mm wider than the catheter, wall friction")
     print("0.1); the tip's target along the centreline at 5 mm/s while the controller inserts and")
     print("steers, contacts from the observer (Yu et al.: 1.909 mm RMSE in a simulated aorta);")
-    print("figures after 0.5 s; 'distal only': the body contacts left out of the prediction")
+    print("figures after 0.5 s; both controllers filter the observer's contacts across frames")
+    print("(ContactSmoothing); 'unfiltered': each frame's contacts as they are; 'distal only':")
+    print("the body contacts left out of the prediction")
     header = (
-        f"{'controller':>21} | {'RMSE [mm]':>9} {'max [mm]':>8} | {'force max [N]':>13} | "
-        f"{'body contacts':>13} | {'step med/p99 [ms]':>17} | {'plant':>16} | {'constraints':>12}"
+        f"{'controller':>21} | {'seed':>4} | {'RMSE [mm]':>9} {'max [mm]':>8} | "
+        f"{'force max [N]':>13} | {'body contacts':>13} | {'step med/p99 [ms]':>17} | "
+        f"{'plant':>16} | {'constraints':>12}"
     )
     print(header)
     print("-" * len(header))
     duration = 1.5 if quick else 5.0
-    cases = (("mpc", {}), ("jacobian", {}), ("mpc, distal only", {"body_contacts": False}))
-    for name, options in cases:
+    seeds = (0,) if quick else (0, 1, 2)
+    cases = [
+        *[("mpc", {}, seed) for seed in seeds],
+        *[("jacobian", {}, seed) for seed in seeds],
+        ("mpc, unfiltered", {"contact_smoothing": None}, 0),
+        ("jacobian, unfiltered", {"contact_smoothing": None}, 0),
+        ("mpc, distal only", {"body_contacts": False}, 0),
+    ]
+    for name, options, seed in cases:
         kind = name.split(",")[0]
         setup = setups.vessel_navigation(kind, duration=duration, **options)
         counter = BodyCount(setup.controller)
         setup.controller = counter  # type: ignore[assignment]  # duck-typed
-        result, times = run(setup)
+        result, times = run(setup, seed)
         ok, why = constraints_hold(setup, result)
         setup.controller = counter.controller
         counted = result.times >= setup.settle_time
@@ -120,7 +130,8 @@ def vessel_table(quick: bool) -> None:
         failure = result.plant_failure
         plant = "all steps" if failure is None else f"failed at {failure.time:.2f} s"
         print(
-            f"{name:>21} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} {1e3 * errors.max():8.3f} | "
+            f"{name:>21} | {seed:>4} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} "
+            f"{1e3 * errors.max():8.3f} | "
             f"{result.max_contact_forces.max():13.3f} | {np.mean(counter.counts):13.2f} | "
             f"{1e3 * np.median(times):7.2f} {1e3 * np.percentile(times, 99):9.2f} | "
             f"{plant:>16} | {why:>12}"

@@ -536,3 +536,34 @@ def test_a_failed_plant_step_ends_the_run_and_is_reported(catheter):
     assert failure.time == pytest.approx(0.04)
     complete = run_closed_loop(simulator, mpc, reference, 3)
     assert complete.completed and len(complete.times) == 3
+
+
+def test_body_contact_forces_are_bounded_in_the_plan(catheter):
+    """A body contact's predicted force stays below the limit in the plan.
+
+    The target presses the body on its wall: without a limit the same plan exceeds it.
+    """
+    from observer import Contact
+
+    body = Contact(
+        0.03, np.array([0.0, 0.0, 0.03]), np.array([0.3, 0.0, 0.0]), 1e-6 * np.eye(3), 1e-4
+    )
+    tip = Contact(
+        0.05, np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.02, 0.0]), 1e-6 * np.eye(3), 1e-4
+    )
+    target = TipTarget(position=[-15e-3, 0.0, 0.05])  # toward the wall: presses the body on it
+    peaks = {}
+    for limit in (0.4, np.inf):
+        mpc = SteeringMPC(catheter, n_links=20, horizon=10, qp_solver="daqp", force_limit=limit)
+        for _ in range(3):
+            command = mpc.step(
+                np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate=_estimate([body, tip])
+            )
+        lin = mpc.last_linearization
+        assert lin.body is not None and len(lin.body.normals) == 1
+        u_meas = mpc.layout.clip(np.zeros(4))
+        start = float(np.linalg.norm(body.force)) + lin.body.gradient @ (lin.inputs - u_meas)
+        predicted = start + (command.inputs_trajectory - lin.inputs) @ lin.body.gradient.T
+        peaks[limit] = float(predicted.max())
+    assert peaks[0.4] <= 0.4 + 1e-6, peaks
+    assert peaks[np.inf] > 0.45, f"the target must press the body beyond the limit: {peaks}"

@@ -95,7 +95,7 @@ def test_contacts_are_matched_by_arc_length_and_close_ones_merged():
     assert np.allclose(contacts[0].force, [0.1, 0, 0], atol=2e-3)
     assert np.allclose(contacts[1].force, [0, -0.05, 0], atol=2e-3)
     # Two 1 mm apart in one frame are one load: their forces summed (a pair that cancels).
-    merged = ContactTracker(ContactSmoothing(gate=4e-3, time_constant=0.01), DT)
+    merged = ContactTracker(ContactSmoothing(gate=4e-3, time_constant=0.01, report_force=0.0), DT)
     for _ in range(30):
         contacts = merged.update(
             _estimate([_contact(0.030, [0.2, 0, 0]), _contact(0.031, [-0.19, 0, 0])])
@@ -104,9 +104,23 @@ def test_contacts_are_matched_by_arc_length_and_close_ones_merged():
 
 
 def test_a_ghost_of_one_frame_barely_enters():
-    tracker = ContactTracker(ContactSmoothing(time_constant=0.05, force_std=0.02), DT)
-    contacts = tracker.update(_estimate([_contact(0.002, [0.05, 0.0, 0.0])]))
+    settings = ContactSmoothing(time_constant=0.05, force_std=0.02, report_force=0.0)
+    contacts = ContactTracker(settings, DT).update(_estimate([_contact(0.002, [0.05, 0, 0])]))
     assert np.linalg.norm(contacts[0].force) < 0.3 * 0.05
+
+
+def test_contacts_below_the_report_force_are_tracked_but_not_reported():
+    tracker = ContactTracker(ContactSmoothing(report_force=0.02), DT)
+    for _ in range(50):
+        contacts = tracker.update(
+            _estimate([_contact(0.02, [0.1, 0.0, 0.0]), _contact(0.04, [0.0, 0.008, 0.0])])
+        )
+    assert len(contacts) == 1 and contacts[0].arc_length == pytest.approx(0.02)
+    for _ in range(50):  # the small one grows: its track was kept, it is reported at once
+        contacts = tracker.update(
+            _estimate([_contact(0.02, [0.1, 0.0, 0.0]), _contact(0.04, [0.0, 0.03, 0.0])])
+        )
+    assert [round(c.arc_length, 3) for c in contacts] == [0.02, 0.04]
 
 
 def test_non_finite_estimates_are_ignored():
@@ -118,7 +132,13 @@ def test_non_finite_estimates_are_ignored():
 
 @pytest.mark.parametrize(
     "options",
-    [{"time_constant": 0.0}, {"force_std": -1.0}, {"gate": float("nan")}, {"hold_time": 0.0}],
+    [
+        {"time_constant": 0.0},
+        {"force_std": -1.0},
+        {"gate": float("nan")},
+        {"hold_time": 0.0},
+        {"report_force": -0.1},
+    ],
 )
 def test_bad_settings_are_refused(options):
     with pytest.raises(InputError, match=next(iter(options))):

@@ -53,18 +53,26 @@ class ContactSmoothing:
             are the same contact [m], > 0.
         hold_time: Time constant of the decay of the forces through frames that are not
             used [s], > 0.
+        report_force: Tracks whose force is below this are kept but not reported [N], >= 0
+            (once reported, until below half of it):
+            they cannot be told from the estimates' scatter, and a controller that held a
+            wall there would predict the catheter several times stiffer than it is (a ghost
+            contact of a few millinewtons near the tip, held, cut the tip's predicted
+            response to the bending tendon tenfold in the vessel benchmark).
     """
 
     time_constant: float = 0.05
     force_std: float = 0.02
     gate: float = 4e-3
     hold_time: float = 0.2
+    report_force: float = 0.02
 
     def __post_init__(self) -> None:
         number(self.time_constant, "time_constant", low=0.0, low_open=True, unit="[s]")
         number(self.force_std, "force_std", low=0.0, low_open=True, unit="[N]")
         number(self.gate, "gate", low=0.0, low_open=True, unit="[m]")
         number(self.hold_time, "hold_time", low=0.0, low_open=True, unit="[s]")
+        number(self.report_force, "report_force", low=0.0, unit="[N]")
 
 
 @dataclass
@@ -78,6 +86,7 @@ class _Track:
     covariance: np.ndarray
     surface: int | None = None
     matched: bool = field(default=False, repr=False)
+    reported: bool = field(default=False, repr=False)
 
 
 @dataclass
@@ -126,7 +135,7 @@ class ContactTracker:
         self._tracks = []
 
     def update(self, estimate: ContactEstimate | None) -> list[Contact]:
-        """Fold one frame in; the filtered contacts, most proximal first.
+        """Fold one frame in; the filtered contacts above ``report_force``, most proximal first.
 
         Args:
             estimate: The frame's estimate if it is used, ``None`` if not (not converged,
@@ -153,9 +162,20 @@ class ContactTracker:
                 surface=t.surface,
             )
             for t in self._tracks
+            if self._reported(t)
         ]
 
     # ----------------------------------------------------------------------- internals
+    def _reported(self, track: _Track) -> bool:
+        """Whether a track is reported: above ``report_force``, then until below half of it.
+
+        The hysteresis keeps a contact near the threshold from blinking in and out.
+        """
+        norm = float(np.linalg.norm(track.force))
+        threshold = self.settings.report_force * (0.5 if track.reported else 1.0)
+        track.reported = norm >= threshold
+        return track.reported
+
     def _measurements(self, estimate: ContactEstimate) -> list[_Measurement]:
         """The frame's contacts with effective covariances, those closer than the gate merged."""
         scale = max(1.0, estimate.residual / estimate.dof) if estimate.dof > 0 else 1.0

@@ -114,12 +114,6 @@ class SteeringMPC:
         force_response_time: Time constant of the path along which the predicted force is
             asked to reach its target [s], > 0 (robustness to a force response that the model
             gets wrong, e.g. a wall stiffer than assumed).
-        position_response_time: Time constant of the path along which the predicted tip is
-            asked to remove its error to a position target [s], >= 0; 0 (default): the
-            target itself at every step. The target's own motion is followed at once
-            (feedforward); only the correction of the error is paced, which keeps the loop
-            stable when the model's tip response is off by a factor of a few (a body pressed
-            on a wall with friction).
         co_contraction_weight: Linear cost of the slacker tendon's tension in each antagonistic
             pair [1/N], relative to a ``position_scale`` error; > 0 keeps antagonistic
             tendons from pulling against each other.
@@ -177,7 +171,6 @@ class SteeringMPC:
         force_scale: float = 2e-3,
         move_weight: float | np.ndarray = 1e-3,
         force_response_time: float = 0.03,
-        position_response_time: float = 0.0,
         co_contraction_weight: float = 1.0,
         disturbance_gain: float = 0.3,
         approach_speed: float = 2e-3,
@@ -225,9 +218,6 @@ class SteeringMPC:
         self.move_weight = np.broadcast_to(weights, (self.layout.size,)).copy()
         self.force_response_time = number(
             force_response_time, "force_response_time", low=0.0, low_open=True, unit="[s]"
-        )
-        self.position_response_time = number(
-            position_response_time, "position_response_time", low=0.0, unit="[s]"
         )
         self.co_contraction_weight = number(co_contraction_weight, "co_contraction_weight", low=0.0)
         gain = number(disturbance_gain, "disturbance_gain", low=0.0, high=1.0, low_open=True)
@@ -514,10 +504,6 @@ class SteeringMPC:
         y0 = lin.tip + disturbance
         status, message = ControlStatus.OK, ""
         targets = target.positions(N)
-        if targets is not None and self.position_response_time > 0:
-            # Remove the error along a first-order path; the target's motion as it is.
-            blend = np.exp(-self._times / self.position_response_time)
-            targets = targets + blend[:, None] * (y0 - targets[0])[None, :]
         weight = np.array(target.position_weight) / self.position_scale**2
         force0, gradient = None, np.zeros(layout.size)
         offsets, tip_offsets = np.zeros(N), np.zeros((N, 3))

@@ -140,7 +140,6 @@ def _controller(kind: str, catheter, settings: dict):  # noqa: ANN001, ANN202
             "force_response_time",
             "disturbance_gain",
             "co_contraction_weight",
-            "position_response_time",
         )
         return ResolvedRateController(
             catheter, **{k: v for k, v in settings.items() if k not in dropped}
@@ -385,11 +384,10 @@ def vessel_navigation(
     n_links: int = 50,
     qp_solver: str = "daqp",
     max_contacts: int = 3,
-    contact_smoothing: ContactSmoothing | None = ContactSmoothing(),  # noqa: B008 - frozen
+    contact_smoothing: ContactSmoothing | None = ContactSmoothing(),
     disturbance_gain: float = 1.0,
     body_contacts: bool = True,
-    move_weight: float = 1e-3,
-    position_response_time: float = 0.0,
+    move_weight: float = 30.0,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -400,7 +398,8 @@ def vessel_navigation(
     catheter starts straight; the controller inserts and steers with the four tendons. The
     body rests on the vessel's wall in the bend: the contact observer (no known surfaces,
     ``max_contacts`` point contacts, the insertion given) reports every contact, and the
-    controller predicts with all of them.
+    controller predicts with all of them, filtered across frames by ``contact_smoothing``
+    (the same for both controllers; ``None``: each frame's contacts as they are).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
@@ -424,8 +423,11 @@ def vessel_navigation(
         contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
         body_contacts=body_contacts,
+        # [-]: a full-rate move (0.2 N, 0.2 mm per step) costs as much as a 0.55 mm tip
+        # error. In the bend the plant's tip answers a tendon up to twice, or an eighth of,
+        # what the model says (perturbing the plant's tensions): a plan that moves at full
+        # rate on such a model swings from step to step.
         move_weight=move_weight,
-        position_response_time=position_response_time,
         # [1/N]: in the bend an antagonist's pull only presses the body on the wall.
         co_contraction_weight=10.0,
     )
