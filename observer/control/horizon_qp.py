@@ -164,6 +164,7 @@ class HorizonQP:
         N, n = horizon, n_inputs
         # delta_i - delta_{i-1} for every step (the first against the fixed last command).
         self._difference = np.eye(N * n) - np.eye(N * n, k=-n)
+        self._rates: dict[int, np.ndarray] = {}
         self._moves_key: bytes | None = None
         self._moves_matrix = np.zeros((N * n, N * n))
 
@@ -209,6 +210,14 @@ class HorizonQP:
         slack = float(np.max(x[N * n :])) if n_slack else 0.0
         return QPSolution(inputs, tips, forces, max(slack, 0.0), elapsed)
 
+    def _rate_rows(self, n_slack: int) -> np.ndarray:
+        """The rate-limit rows ``[D, 0; -D, 0]`` for ``n_slack`` slacks (cached per count)."""
+        rows = self._rates.get(n_slack)
+        if rows is None:
+            D = np.hstack([self._difference, np.zeros((len(self._difference), n_slack))])
+            rows = self._rates[n_slack] = np.vstack([D, -D])
+        return rows
+
     def _moves(self, weight: np.ndarray) -> np.ndarray:
         """Hessian of the move cost, :math:`2 D^T R D` (cached: the weights rarely change)."""
         key = weight.tobytes()
@@ -237,20 +246,16 @@ class HorizonQP:
             block += 2.0 * data.force_weight * np.outer(gs, gs)
             error = data.force0 + data.force_offsets - data.force_targets  # (N,)
             q[: N * n] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
-        D = self._difference
         P = np.zeros((size, size))
         P[: N * n, : N * n] = self._moves(data.move_weight)
         for i in range(N):  # the step blocks on the diagonal
             P[i * n : (i + 1) * n, i * n : (i + 1) * n] += block
         q[:n] += -2.0 * data.move_weight * delta0
         q[: N * n] += np.tile(data.tension_cost * sigma, N)
-        rows = [np.hstack([D, np.zeros((N * n, n_slack))])]
-        h_rate = np.ones(N * n)
-        h_rate[:n] += delta0
-        low_rate = -np.ones(N * n)
-        low_rate[:n] += delta0
-        G = np.vstack([rows[0], -rows[0]])
-        h = np.concatenate([h_rate, -low_rate])
+        G = self._rate_rows(n_slack)
+        h = np.ones(2 * N * n)  # |delta_i - delta_{i-1}| <= 1, the first from the last command
+        h[:n] += delta0
+        h[N * n : N * n + n] -= delta0
         if n_slack:
             weight = data.force_weight
             P[N * n :, N * n :] = np.eye(N) * 2.0 * _SLACK_QUADRATIC * weight

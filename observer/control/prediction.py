@@ -60,6 +60,18 @@ __all__ = [
 _RTI_STEP = 2e-3
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for (3,) vectors or rows of (k, 3) arrays (``np.cross`` costs ~20 us a call)."""
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
 def rotation_z(angle: float) -> np.ndarray:
     """Rotation about the base axis by ``angle`` [rad]."""
     c, s = np.cos(angle), np.sin(angle)
@@ -287,15 +299,15 @@ class PRBPrediction:
         omega = frames.rotations[0] @ (strain / chain.segment_lengths[0])
         e_z = np.array([0.0, 0.0, 1.0])
         # Points after the extrapolation by the rest of the insertion (model frame).
-        moved = points + rest * (e_z + np.cross(omega, points))
+        moved = points + rest * (e_z + _cross(omega, points))
 
         def response(index: int) -> np.ndarray:
             """(3, n_u) free response of point ``index`` in the base frame."""
             columns = [rotation @ (jacobians[index] @ dq_dt)]
             if layout.use_insertion:
-                columns.append((rotation @ (e_z + np.cross(omega, points[index])))[:, None])
+                columns.append((rotation @ (e_z + _cross(omega, points[index])))[:, None])
             if layout.use_roll:
-                columns.append(np.cross(e_z, rotation @ moved[index])[:, None])
+                columns.append(_cross(e_z, rotation @ moved[index])[:, None])
             return np.hstack(columns)
 
         tip = rotation @ moved[0]

@@ -339,6 +339,9 @@ def force_regulation(
         qp_solver=qp_solver,
         wall_window=14,
         wall_stiffness=np.inf if assumed is None else assumed,
+        # [s]: force RMSE over seeds 0/1/2 on the rigid wall 0.015/0.017/0.018 N (0.03 s:
+        # 0.017/0.019/0.020); a wall assumed half as stiff as it is: 0.018 N (0.012).
+        force_response_time=0.02,
     )
     surface = Surface(
         origin, normal, friction_coefficient=friction_coefficient, capture_distance=0.05
