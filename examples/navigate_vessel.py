@@ -5,8 +5,9 @@ Back et al.'s catheter is pushed out of an introducer into an aortic-arch-like v
 catheter, wall friction 0.1). The tip's target moves along the vessel's centreline at
 5 mm/s; the steering MPC inserts and pulls the tendons so that the tip follows it, while the
 body rests on the wall in the bend. The contact observer estimates every contact from
-simulated shape sensing and tensions (the insertion given), and each one enters the
-controller's prediction as a load that holds its wall. The plant differs from the
+simulated shape sensing and tensions (the insertion given); the controller filters them
+across frames (``ContactSmoothing``) and each filtered one enters its prediction as a load
+that holds its wall, its force bounded by the limit. The plant differs from the
 controller's model (4x the links, stiffness +20 %, tendon friction unknown, noise, one step
 of delay). A table prints the tip error, the contacts (true and estimated), the insertion
 and the status.
