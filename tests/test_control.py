@@ -567,3 +567,43 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
         peaks[limit] = float(predicted.max())
     assert peaks[0.4] <= 0.4 + 1e-6, peaks
     assert peaks[np.inf] > 0.45, f"the target must press the body beyond the limit: {peaks}"
+
+
+def test_a_distal_contact_below_the_noise_floor_is_not_held(catheter):
+    """Under a position target a distal contact of a few millinewtons is noise: no wall held."""
+    from observer import Contact
+
+    def contact(force):
+        return Contact(0.05, np.array([0.0, 0.0, 0.05]), np.array(force), 1e-6 * np.eye(3), 1e-4)
+
+    target = TipTarget(position=[1e-3, 0.0, 0.0555])
+    mpc = SteeringMPC(catheter, n_links=20, horizon=5, qp_solver="daqp")
+    mpc.step(
+        np.zeros(4),
+        _shape(STRAIGHT_TIP),
+        target=target,
+        estimate=_estimate([contact([3e-3, 0, 0])]),
+    )
+    assert mpc.last_linearization.contact is None
+    mpc.step(
+        np.zeros(4),
+        _shape(STRAIGHT_TIP),
+        target=target,
+        estimate=_estimate([contact([0.03, 0, 0])]),
+    )
+    assert mpc.last_linearization.contact is not None
+
+
+@pytest.mark.slow
+def test_vessel_navigation_mpc_beats_the_resolved_rate_baseline():
+    """The same vessel, feedback and contact filter for both: the MPC's tip RMSE is lower."""
+    from observer.control import setups
+
+    rmse = {}
+    for kind in setups.CONTROLLERS:
+        setup = setups.vessel_navigation(kind, duration=5.0)
+        result = setup.run()
+        assert result.completed, (kind, result.plant_failure)
+        errors = result.tip_errors()[result.times >= setup.settle_time]
+        rmse[kind] = float(np.sqrt(np.mean(errors**2)))
+    assert rmse["mpc"] < rmse["jacobian"], rmse
