@@ -177,3 +177,13 @@ def test_the_mpc_refuses_a_wrong_smoothing_and_uses_the_filtered_contacts():
     mpc.reset()
     mpc.step(np.zeros(4), shape, target=target, estimate=rejected)
     assert mpc.last_linearization.body is None
+
+
+def test_an_estimate_without_a_finite_misfit_is_held_like_a_rejected_frame():
+    tracker = ContactTracker(ContactSmoothing(hold_time=0.2, report_force=0.0), DT)
+    for _ in range(50):
+        before = tracker.update(_estimate([_contact(0.02, [0.1, 0.0, 0.0])]))[0].force
+    broken = _estimate([_contact(0.02, [5.0, 0.0, 0.0])])
+    broken.residual = np.inf
+    held = tracker.update(broken)
+    assert np.allclose(held[0].force, before * np.exp(-DT / 0.2))

@@ -141,6 +141,8 @@ class ContactTracker:
             estimate: The frame's estimate if it is used, ``None`` if not (not converged,
                 ill-conditioned, no observer this frame): the tracks are held and decay.
         """
+        if estimate is not None and not np.isfinite(_misfit(estimate)):
+            estimate = None  # no usable covariance: held like a frame that is not used
         if estimate is None:
             for track in self._tracks:
                 track.matched = False
@@ -178,7 +180,7 @@ class ContactTracker:
 
     def _measurements(self, estimate: ContactEstimate) -> list[_Measurement]:
         """The frame's contacts with effective covariances, those closer than the gate merged."""
-        scale = max(1.0, estimate.residual / estimate.dof) if estimate.dof > 0 else 1.0
+        scale = _misfit(estimate)
         found: list[_Measurement] = []
         for contact in sorted(estimate.contacts, key=lambda c: c.arc_length):
             force = np.asarray(contact.force, dtype=float)
@@ -259,6 +261,14 @@ class ContactTracker:
         covariance = (np.eye(3) - gain) @ prior
         track.covariance = 0.5 * (covariance + covariance.T)
         return gain
+
+
+def _misfit(estimate: ContactEstimate) -> float:
+    """The factor on an estimate's covariance: its chi-square per degree of freedom, >= 1."""
+    if estimate.dof <= 0:
+        return 1.0
+    ratio = float(estimate.residual) / estimate.dof
+    return max(1.0, ratio) if not np.isnan(ratio) else np.inf
 
 
 def _merged(a: _Measurement, b: _Measurement) -> _Measurement:
