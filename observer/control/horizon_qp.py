@@ -23,7 +23,7 @@ tridiagonal.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -66,6 +66,10 @@ class QPData:
         force_limit: Largest normal force [N] (``inf``: none).
         move_weight: Weight of a full-rate move [-], (n_u,).
         tension_cost: Linear cost per newton of tension, (n_u,) (zero off the tensions).
+        body_forces0: Predicted normal force of each body contact at :math:`\bar u` [N], (m,).
+        body_gradients: Their :math:`d\lambda_i/du`, (m, n_u).
+        body_limits: Their largest normal forces [N], (m,): hard while feasible, on the
+            same slack as the force limit.
     """
 
     u_bar: np.ndarray
@@ -86,6 +90,19 @@ class QPData:
     force_limit: float
     move_weight: np.ndarray
     tension_cost: np.ndarray
+    body_forces0: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    body_gradients: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    body_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def limits_distal(self) -> bool:
+        """Whether the distal contact's force is bounded."""
+        return self.force0 is not None and bool(np.isfinite(self.force_limit))
+
+    @property
+    def force_groups(self) -> int:
+        """Force-limit constraints per step: the distal contact's, then the body's."""
+        return int(self.limits_distal) + len(self.body_forces0)
 
 
 @dataclass
@@ -143,10 +160,11 @@ class HorizonQP:
         self.solver = solver
         self._solve_qp = qpsolvers.solve_qp
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        self._osqp: dict[int, _PersistentOSQP] = {}  # one workspace per structure (slacks)
+        self._osqp: dict[int, _PersistentOSQP] = {}  # one workspace per force-limit count
         N, n = horizon, n_inputs
         # delta_i - delta_{i-1} for every step (the first against the fixed last command).
         self._difference = np.eye(N * n) - np.eye(N * n, k=-n)
+        self._rates: dict[int, np.ndarray] = {}
         self._moves_key: bytes | None = None
         self._moves_matrix = np.zeros((N * n, N * n))
 
@@ -159,14 +177,15 @@ class HorizonQP:
     def solve(self, data: QPData) -> QPSolution:
         """Solve one step's QP."""
         N, n = self.horizon, self.n_inputs
-        n_slack = N if data.force0 is not None and np.isfinite(data.force_limit) else 0
+        groups = data.force_groups
+        n_slack = N if groups else 0
         P, q, G, h, low, high = self._assemble(data, n_slack)
         initial = self._warm_start(data, n_slack)
         start = time.perf_counter()
         if self.solver == "osqp":
-            workspace = self._osqp.get(n_slack)
+            workspace = self._osqp.get(groups)
             if workspace is None:
-                workspace = self._osqp[n_slack] = _PersistentOSQP(N, n, n_slack)
+                workspace = self._osqp[groups] = _PersistentOSQP(N, n, groups)
             x = workspace.solve(P, q, G, h, low, high, initial)
         else:
             try:
@@ -190,6 +209,14 @@ class HorizonQP:
             forces = data.force0 + data.force_offsets + delta @ (data.force_gradient * sigma)
         slack = float(np.max(x[N * n :])) if n_slack else 0.0
         return QPSolution(inputs, tips, forces, max(slack, 0.0), elapsed)
+
+    def _rate_rows(self, n_slack: int) -> np.ndarray:
+        """The rate-limit rows ``[D, 0; -D, 0]`` for ``n_slack`` slacks (cached per count)."""
+        rows = self._rates.get(n_slack)
+        if rows is None:
+            D = np.hstack([self._difference, np.zeros((len(self._difference), n_slack))])
+            rows = self._rates[n_slack] = np.vstack([D, -D])
+        return rows
 
     def _moves(self, weight: np.ndarray) -> np.ndarray:
         """Hessian of the move cost, :math:`2 D^T R D` (cached: the weights rarely change)."""
@@ -219,28 +246,35 @@ class HorizonQP:
             block += 2.0 * data.force_weight * np.outer(gs, gs)
             error = data.force0 + data.force_offsets - data.force_targets  # (N,)
             q[: N * n] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
-        D = self._difference
         P = np.zeros((size, size))
         P[: N * n, : N * n] = self._moves(data.move_weight)
         for i in range(N):  # the step blocks on the diagonal
             P[i * n : (i + 1) * n, i * n : (i + 1) * n] += block
         q[:n] += -2.0 * data.move_weight * delta0
         q[: N * n] += np.tile(data.tension_cost * sigma, N)
-        rows = [np.hstack([D, np.zeros((N * n, n_slack))])]
-        h_rate = np.ones(N * n)
-        h_rate[:n] += delta0
-        low_rate = -np.ones(N * n)
-        low_rate[:n] += delta0
-        G = np.vstack([rows[0], -rows[0]])
-        h = np.concatenate([h_rate, -low_rate])
+        G = self._rate_rows(n_slack)
+        h = np.ones(2 * N * n)  # |delta_i - delta_{i-1}| <= 1, the first from the last command
+        h[:n] += delta0
+        h[N * n : N * n + n] -= delta0
         if n_slack:
             weight = data.force_weight
             P[N * n :, N * n :] = np.eye(N) * 2.0 * _SLACK_QUADRATIC * weight
-            q[N * n :] = _SLACK_LINEAR * weight * max(1.0, data.force_limit)
-            force_rows = np.hstack([np.kron(np.eye(N), gs[None, :]), -np.eye(N)])
-            G = np.vstack([G, force_rows])
-            force0 = 0.0 if data.force0 is None else data.force0
-            h = np.concatenate([h, data.force_limit - force0 - data.force_offsets])
+            limits = [data.force_limit, *data.body_limits]
+            largest = max([1.0, *(float(x) for x in limits if np.isfinite(x))])
+            q[N * n :] = _SLACK_LINEAR * weight * largest
+            blocks, bounds = [], []
+            if data.limits_distal:
+                force0 = 0.0 if data.force0 is None else data.force0
+                blocks.append(gs)
+                bounds.append(data.force_limit - force0 - data.force_offsets)
+            for g_body, f_body, limit in zip(
+                data.body_gradients, data.body_forces0, data.body_limits, strict=True
+            ):
+                blocks.append(g_body * sigma)
+                bounds.append(np.full(N, limit - f_body))
+            rows = [np.hstack([np.kron(np.eye(N), b[None, :]), -np.eye(N)]) for b in blocks]
+            G = np.vstack([G, *rows])
+            h = np.concatenate([h, *bounds])
         low = np.tile(np.maximum((data.lower - data.u_bar) / sigma, -_BIG), N)
         high = np.tile(np.minimum((data.upper - data.u_bar) / sigma, _BIG), N)
         if n_slack:
@@ -271,11 +305,12 @@ class _PersistentOSQP:
     start the next solve.
     """
 
-    def __init__(self, horizon: int, n_inputs: int, n_slack: int) -> None:
+    def __init__(self, horizon: int, n_inputs: int, groups: int) -> None:
         import osqp
 
         self._osqp = osqp
         N, n = horizon, n_inputs
+        n_slack = N if groups else 0
         # Every entry that can be nonzero in this structure: dense blocks on the diagonal,
         # the move terms between neighbouring steps, the slacks' diagonal.
         steps = sp.kron(sp.eye(N), np.ones((n, n))) + sp.kron(
@@ -286,7 +321,7 @@ class _PersistentOSQP:
         difference = sp.eye(N * n) - sp.eye(N * n, k=-n)
         rates = sp.hstack([difference, sp.csc_matrix((N * n, n_slack))])
         rows = [rates, -rates]
-        if n_slack:
+        for _ in range(groups):  # the force limits: the distal contact's, the body's
             rows.append(sp.hstack([sp.kron(sp.eye(N), np.ones((1, n))), -sp.eye(N)]))
         rows.append(sp.eye(N * n + n_slack))
         self._A_pattern = sp.csc_matrix(sp.vstack(rows))

@@ -37,6 +37,7 @@ from models import (
 
 from ..contact_observer import ContactObserver
 from ..surface import Surface
+from .contact_filter import ContactSmoothing
 from .loop import (
     LoopResult,
     PlantDifferences,
@@ -338,6 +339,9 @@ def force_regulation(
         qp_solver=qp_solver,
         wall_window=14,
         wall_stiffness=np.inf if assumed is None else assumed,
+        # [s]: force RMSE over seeds 0/1/2 on the rigid wall 0.015/0.017/0.018 N (0.03 s:
+        # 0.017/0.019/0.020); a wall assumed half as stiff as it is: 0.018 N (0.012).
+        force_response_time=0.02,
     )
     surface = Surface(
         origin, normal, friction_coefficient=friction_coefficient, capture_distance=0.05
@@ -383,10 +387,10 @@ def vessel_navigation(
     n_links: int = 50,
     qp_solver: str = "daqp",
     max_contacts: int = 3,
-    contact_hold: int = 0,
+    contact_smoothing: ContactSmoothing | None = ContactSmoothing(),
     disturbance_gain: float = 1.0,
     body_contacts: bool = True,
-    move_weight: float = 1e-3,
+    move_weight: float = 30.0,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -397,7 +401,8 @@ def vessel_navigation(
     catheter starts straight; the controller inserts and steers with the four tendons. The
     body rests on the vessel's wall in the bend: the contact observer (no known surfaces,
     ``max_contacts`` point contacts, the insertion given) reports every contact, and the
-    controller predicts with all of them.
+    controller predicts with all of them, filtered across frames by ``contact_smoothing``
+    (the same for both controllers; ``None``: each frame's contacts as they are).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
@@ -418,9 +423,13 @@ def vessel_navigation(
         delay=differences.delay,
         force_limit=0.4,
         qp_solver=qp_solver,
-        contact_hold=contact_hold,
+        contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
         body_contacts=body_contacts,
+        # [-]: a full-rate move (0.2 N, 0.2 mm per step) costs as much as a 0.55 mm tip
+        # error. In the bend the plant's tip answers a tendon up to twice, or an eighth of,
+        # what the model says (perturbing the plant's tensions): a plan that moves at full
+        # rate on such a model swings from step to step.
         move_weight=move_weight,
         # [1/N]: in the bend an antagonist's pull only presses the body on the wall.
         co_contraction_weight=10.0,
