@@ -39,7 +39,7 @@ from .kinematics import LinkFrames, chain_frames, cross, hat
 from .loads import PointLoad
 from .strain import joint_strain
 from .tangent import StructuredTangent
-from .tendons import tendon_state
+from .tendons import TendonRouting
 
 __all__ = ["Assembler", "Evaluation", "Problem"]
 
@@ -131,6 +131,7 @@ class Assembler:
 
     def __init__(self, chain: PRBChain) -> None:
         self.chain = chain
+        self._routing = TendonRouting(chain)
 
     def evaluate(
         self,
@@ -148,7 +149,7 @@ class Assembler:
         n, d = chain.n_links, chain.dof_per_joint
         psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
         assert dpsi is not None  # order >= 1
-        tendons = tendon_state(chain, psi, second_order=tangent)
+        tendons = self._routing.state(psi, second_order=tangent)
         tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
         clearance = _tendon_clearance(chain, tendons.axial)
         stiffness = (

@@ -38,7 +38,7 @@ import numpy as np
 if TYPE_CHECKING:
     from .chain import PRBChain
 
-__all__ = ["TendonState", "tendon_lengths", "tendon_state"]
+__all__ = ["TendonRouting", "TendonState", "tendon_lengths", "tendon_state"]
 
 #: Smoothing of |psi| in the friction wrap angle [rad]: keeps the tangent defined at a straight
 #: joint; 1e-9 rad changes the wrap angle of a 50-joint chain by < 1e-7 rad.
@@ -71,6 +71,72 @@ class TendonState:
     axial: np.ndarray | None = None
 
 
+class TendonRouting:
+    """What the tendon state needs of a chain that does not depend on the configuration.
+
+    Built once per chain (the statics assembler keeps one): the channel offsets rotated by a
+    quarter turn, their squares and products, the helix terms and the mask.
+
+    Args:
+        chain: The PRB chain (routing tables).
+    """
+
+    def __init__(self, chain: PRBChain) -> None:
+        h = chain.segment_lengths
+        offsets = chain.tendon_offsets
+        self.segment_lengths = h
+        self.rho_x, self.rho_y = offsets[..., 1], -offsets[..., 0]
+        self.offset_squares = chain.tendon_offset_squares
+        self.helix = chain.tendon_angle_rates * h
+        self.mask = chain.tendon_mask
+        #: (rho rho^T + |r|^2 e3 e3^T), the constant part of the length Hessian times l,
+        #: (n_tendons, n_links, 3, 3) [m^2].
+        self.outer = np.zeros((*self.mask.shape, 3, 3))
+        self.outer[..., 0, 0] = self.rho_x * self.rho_x
+        self.outer[..., 0, 1] = self.outer[..., 1, 0] = self.rho_x * self.rho_y
+        self.outer[..., 1, 1] = self.rho_y * self.rho_y
+        self.outer[..., 2, 2] = self.offset_squares
+        self.friction = chain.tendon_friction
+        self.has_friction = bool(np.any(self.friction > 0.0))
+        # Curvature of a helical channel on a straight catheter, times h: its own turning.
+        helix_bend = h * np.sqrt(self.offset_squares) * chain.tendon_angle_rates**2
+        self.helix_bend_squares = helix_bend**2  # [rad^2]
+
+    def state(self, psi: np.ndarray, second_order: bool = True) -> TendonState:
+        """The tendon state at the joint strains ``psi`` (:func:`tendon_state`)."""
+        rho_x, rho_y, r_sq, mask = self.rho_x, self.rho_y, self.offset_squares, self.mask
+        psi_x, psi_y = psi[:, 0], psi[:, 1]
+        beta = self.segment_lengths + rho_x * psi_x + rho_y * psi_y  # (nt, n)
+        tau = psi[:, 2] + self.helix
+        length = np.sqrt(beta * beta + tau * tau * r_sq)
+        inv = mask / length
+        gradients = np.empty((*length.shape, 3))
+        beta_inv = beta * inv
+        np.multiply(beta_inv, rho_x, out=gradients[..., 0])
+        np.multiply(beta_inv, rho_y, out=gradients[..., 1])
+        np.multiply(tau * inv, r_sq, out=gradients[..., 2])
+        hessians = None
+        if second_order:
+            # (rho rho^T + |r|^2 e3 e3^T) / l - g g^T / l with g the gradient.
+            inv_blocks = inv[..., None, None]
+            hessians = self.outer * inv_blocks
+            products = gradients[..., :, None] * gradients[..., None, :]
+            products *= inv_blocks
+            hessians -= products
+        wrap_gradients = None
+        if self.has_friction:
+            wrap_norm = np.sqrt(psi_x**2 + psi_y**2 + self.helix_bend_squares + _WRAP_EPS**2)
+            wrap = (wrap_norm - _WRAP_EPS) * mask
+            wrap_gradients = np.zeros_like(gradients)
+            np.multiply(psi_x / wrap_norm, mask, out=wrap_gradients[..., 0])
+            np.multiply(psi_y / wrap_norm, mask, out=wrap_gradients[..., 1])
+            accumulated = np.cumsum(wrap, axis=1) - 0.5 * wrap
+            attenuation = np.exp(-self.friction[:, None] * accumulated) * mask
+        else:
+            attenuation = mask
+        return TendonState(length * mask, gradients, hessians, attenuation, wrap_gradients, beta)
+
+
 def tendon_state(chain: PRBChain, psi: np.ndarray, second_order: bool = True) -> TendonState:
     r"""Evaluate tendon path lengths, their derivatives and the friction attenuation.
 
@@ -84,44 +150,7 @@ def tendon_state(chain: PRBChain, psi: np.ndarray, second_order: bool = True) ->
         psi: Joint strains, shape (n_links, 3) [rad].
         second_order: Also compute the Hessians of the path lengths.
     """
-    h = chain.segment_lengths
-    rho_x, rho_y = chain.tendon_offsets[..., 1], -chain.tendon_offsets[..., 0]
-    r_sq = chain.tendon_offset_squares
-    helix = chain.tendon_angle_rates * h
-    mask = chain.tendon_mask
-    beta = h + rho_x * psi[:, 0] + rho_y * psi[:, 1]  # (nt, n)
-    tau = psi[:, 2] + helix
-    length = np.sqrt(beta * beta + tau * tau * r_sq)
-    inv = mask / length
-    gradients = np.empty((*length.shape, 3))
-    beta_inv = beta * inv
-    np.multiply(beta_inv, rho_x, out=gradients[..., 0])
-    np.multiply(beta_inv, rho_y, out=gradients[..., 1])
-    np.multiply(tau * inv, r_sq, out=gradients[..., 2])
-    hessians = None
-    if second_order:
-        # (rho rho^T + |r|^2 e3 e3^T) / l - g g^T / l with g the gradient.
-        hessians = -gradients[..., :, None] * gradients[..., None, :] * inv[..., None, None]
-        hessians[..., 0, 0] += rho_x * rho_x * inv
-        hessians[..., 0, 1] += rho_x * rho_y * inv
-        hessians[..., 1, 0] += rho_x * rho_y * inv
-        hessians[..., 1, 1] += rho_y * rho_y * inv
-        hessians[..., 2, 2] += r_sq * inv
-    mu = chain.tendon_friction
-    wrap_gradients = None
-    if np.any(mu > 0.0):
-        # Curvature of a helical channel on a straight catheter, times h: its own turning.
-        helix_bend = h * np.sqrt(r_sq) * chain.tendon_angle_rates**2
-        wrap_norm = np.sqrt(psi[:, 0] ** 2 + psi[:, 1] ** 2 + helix_bend**2 + _WRAP_EPS**2)
-        wrap = (wrap_norm - _WRAP_EPS) * mask
-        wrap_gradients = np.zeros_like(gradients)
-        wrap_gradients[..., 0] = psi[:, 0] / wrap_norm * mask
-        wrap_gradients[..., 1] = psi[:, 1] / wrap_norm * mask
-        accumulated = np.cumsum(wrap, axis=1) - 0.5 * wrap
-        attenuation = np.exp(-mu[:, None] * accumulated) * mask
-    else:
-        attenuation = mask
-    return TendonState(length * mask, gradients, hessians, attenuation, wrap_gradients, beta)
+    return TendonRouting(chain).state(psi, second_order)
 
 
 def tendon_lengths(chain: PRBChain, psi: np.ndarray) -> np.ndarray:
