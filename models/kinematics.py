@@ -61,6 +61,9 @@ class LinkFrames:
     def points(self, chain: PRBChain, arc_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World positions of backbone points and the index of their link (-1 = base stub)."""
         link = chain.link_index(arc_lengths)
+        if len(link) and link.min() >= 0:  # no point on the base stub: no masking needed
+            along = arc_lengths - chain.joint_arc_lengths[link]
+            return self.origins[link] + along[:, None] * self.rotations[link, :, 2], link
         along = arc_lengths - np.where(link >= 0, chain.joint_arc_lengths[link], 0.0)
         safe = np.maximum(link, 0)
         origin = np.where((link >= 0)[:, None], self.origins[safe], 0.0)

@@ -100,3 +100,21 @@ def test_tendon_state_as_before(name, second_order, two_section_catheter):
                 else:
                     # The same operations in the same order: equal to the bit.
                     np.testing.assert_array_equal(actual, value, err_msg=f"{name}: {field}")
+
+
+def test_link_points_without_the_base_stub_as_with_it():
+    # LinkFrames.points skips the masking when no point lies on the base stub; with one
+    # stub point among them the masked path gives every other row the same bits.
+    from models import Configuration
+
+    chain = presets.yaftian().discretize(40)
+    rng = np.random.default_rng(5)
+    frames = Configuration(chain, rng.normal(scale=0.05, size=chain.nv)).frames
+    s = np.sort(rng.uniform(chain.joint_arc_lengths[0], chain.catheter.length, 30))
+    fast, link = frames.points(chain, s)
+    assert link.min() >= 0
+    masked, masked_link = frames.points(chain, np.append(0.0, s))
+    assert masked_link[0] == -1
+    np.testing.assert_array_equal(masked[1:], fast)
+    np.testing.assert_array_equal(masked_link[1:], link)
+    np.testing.assert_array_equal(masked[0], [0.0, 0.0, 0.0])
