@@ -77,11 +77,11 @@ class Problem:
             -links[self.order], -np.arange(self.n_links), side="right"
         )
         follower = self.follower[self.order]
-        self.has_follower = bool(np.any(follower))
+        self.has_follower = bool(follower.any())
         #: Whether the loads derive from a potential (then the tangent is symmetric): dead
         #: forces do; follower loads and dead couples (a fixed world moment does no
         #: path-independent work under finite rotations) do not.
-        self.has_couples = bool(np.any(self.couples[self.order]))
+        self.has_couples = bool(self.couples[self.order].any())
         self.conservative = not self.has_follower and not self.has_couples
 
     def scaled(self, factor: float) -> Problem:

@@ -62,6 +62,11 @@ class CallSetup:
     loads: tuple  # user loads, chain frame and arc lengths
     active: np.ndarray  # indices of the sample points out of the introducer
     user_arrays: tuple  # the user loads as arrays: arc lengths, forces, moments, follower
+    #: The loads every iterate of the call has, around its contact forces (those come between
+    #: the user's loads and the links' weights, as :meth:`models.StaticsSolver.problem` orders
+    #: them): the gravity (chain frame, None if none) [m/s^2], link and distance along it [m]
+    #: of the user's loads, and the weights (forces [N], links, distances [m]) or None.
+    fixed_loads: tuple
 
 
 class _FreeLength:
@@ -143,6 +148,20 @@ def call_setup(  # noqa: PLR0913
         np.array([load.moment for load in user]).reshape(-1, 3),
         np.array([load.follower for load in user], dtype=bool),
     )
+    # Finite (checked by the simulator); none at all is no gravity, as for the statics.
+    gravity_checked = (
+        gravity_in_chain if gravity_in_chain is not None and np.any(gravity_in_chain) else None
+    )
+    link = chain.link_index(user_arrays[0])
+    along = user_arrays[0] - np.where(link >= 0, chain.joint_arc_lengths[np.maximum(link, 0)], 0.0)
+    weights = None
+    if gravity_checked is not None:
+        # As StaticsSolver's problem: each link's weight at its centre.
+        weights = (
+            chain.link_masses[:, None] * gravity_checked,
+            np.arange(chain.n_links),
+            0.5 * chain.link_lengths,
+        )
     return CallSetup(
         tension,
         insertion,
@@ -155,6 +174,7 @@ def call_setup(  # noqa: PLR0913
         tuple(user),
         active,
         user_arrays,
+        (gravity_checked, link, along, weights),
     )
 
 

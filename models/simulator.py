@@ -91,6 +91,7 @@ from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad
 from .newton_matrix import NewtonMatrix
+from .residual import Problem
 from .simulation_memory import (
     Memory,
     StickPoints,
@@ -187,6 +188,13 @@ class ContactSimulator:
         fractions = np.arange(samples_per_link) / samples_per_link
         samples = chain.joint_arc_lengths[:, None] + chain.link_lengths[:, None] * fractions
         self._samples = np.append(samples.ravel(), chain.catheter.length)  # chain arc lengths
+        # Each sample's link and distance from the link's origin, for the contact loads.
+        self._sample_links = chain.link_index(self._samples)
+        self._sample_along = self._samples - np.where(
+            self._sample_links >= 0,
+            chain.joint_arc_lengths[np.maximum(self._sample_links, 0)],
+            0.0,
+        )
         self.radius = 0.5 * catheter.outer_diameter
         #: Force that bends the stiffest section by about a radian over the length [N]: the
         #: scale below which a contact force is rounding (1e-12 of it) and against which
@@ -463,21 +471,46 @@ class ContactSimulator:
         state.converged = True
         return state
 
-    def _problem(self, forces: dict, setup: CallSetup):  # noqa: ANN202
-        """The statics problem with the current contact forces as dead point loads."""
+    def _problem(self, forces: dict, setup: CallSetup) -> Problem:
+        """The statics problem with the current contact forces as dead point loads.
+
+        The arrays of :meth:`models.StaticsSolver.point_force_problem` with the user's loads,
+        laid out as it does (user loads, contact forces, link weights), built from the call's
+        fixed part and the sample points' links (no validation per iterate).
+        """
         user = setup.user_arrays
-        s = np.array([self._samples[k[0]] for k in forces])
+        gravity, user_link, user_along, weights = setup.fixed_loads
+        index = [k[0] for k in forces]
         f = np.array([forces[k] for k in forces]).reshape(-1, 3) @ setup.rotation  # R^T f
-        problem = self._statics._assemble(
+        none = np.zeros(len(index), dtype=bool)
+        zero = np.zeros_like(f)
+        arc_lengths = np.concatenate([user[0], self._samples[index]])
+        parts = [
+            [user[1], f],
+            [user[2], zero],
+            [user[3], none],
+            [user_link, self._sample_links[index]],
+            [user_along, self._sample_along[index]],
+        ]
+        if weights is not None:
+            parts[0].append(weights[0])
+            parts[1].append(np.zeros((self.chain.n_links, 3)))
+            parts[2].append(np.zeros(self.chain.n_links, dtype=bool))
+            parts[3].append(weights[1])
+            parts[4].append(weights[2])
+        forces_all, couples, follower, links, along = (np.concatenate(p) for p in parts)
+        problem = Problem(
             setup.tensions,
             setup.loads,
-            np.concatenate([user[0], s]),
-            np.vstack([user[1], f]),
-            np.vstack([user[2], np.zeros_like(f)]),
-            np.concatenate([user[3], np.zeros(len(s), dtype=bool)]),
-            setup.gravity,
+            arc_lengths,
+            gravity,
+            forces_all,
+            couples,
+            follower,
+            links,
+            along,
+            self.chain.n_links,
         )
-        # Set on the fresh problem, not dataclasses.replace: that would validate it again.
         problem.joint_stiffness = setup.stiffness
         return problem
 

@@ -481,3 +481,43 @@ def test_closest_centerline_point_is_the_general_maximizer() -> None:
     to_circle = np.hypot(np.hypot(points[:, 0], points[:, 1]) - bend, points[:, 2])
     distance = vessel.query(points).distance
     np.testing.assert_allclose(distance[on_arc], radius - to_circle[on_arc], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("gravity", [None, [0.0, -9.81, 0.0]])
+def test_iterate_problem_as_the_statics_builds_it(gravity) -> None:
+    # The simulator lays out each iterate's loads from the call's fixed part; the statics
+    # builds the same problem from arrays after validating them: every field must agree.
+    catheter = Catheter(
+        length=0.1,
+        outer_diameter=2e-3,
+        sections=(Section(length=0.1, bending_stiffness=4e-4, torsional_stiffness=3e-4),),
+        tendons=(Tendon(0.7e-3, 0.0),),
+    )
+    simulator = ContactSimulator(catheter, [], 30, insertion_range=(0.0, 0.02), gravity=gravity)
+    loads = [PointLoad(0.03, force=[0.01, 0.0, -0.02], moment=[0.0, 1e-4, 0.0], follower=True)]
+    setup = simulator._setup([0.4], 0.013, 0.3, loads)
+    forces = {(40, 0): np.array([0.01, 0.0, 0.02]), (7, 1): np.array([0.0, -0.01, 0.003])}
+    problem = simulator._problem(forces, setup)
+    user = setup.user_arrays
+    samples = simulator._samples[[40, 7]]
+    f = np.array(list(forces.values())) @ setup.rotation
+    expected = simulator._statics._assemble(
+        setup.tensions,
+        setup.loads,
+        np.concatenate([user[0], samples]),
+        np.vstack([user[1], f]),
+        np.vstack([user[2], np.zeros((2, 3))]),
+        np.concatenate([user[3], [False, False]]),
+        setup.gravity,
+    )
+    for field in ("load_arc_lengths", "forces", "couples", "follower", "load_links", "load_along"):
+        np.testing.assert_array_equal(getattr(problem, field), getattr(expected, field), field)
+    for field in ("order", "count_distal", "tensions"):
+        np.testing.assert_array_equal(getattr(problem, field), getattr(expected, field), field)
+    if gravity is None:
+        assert problem.gravity is None and expected.gravity is None
+    else:
+        np.testing.assert_array_equal(problem.gravity, expected.gravity)
+    assert (problem.has_follower, problem.has_couples) == (True, True)
+    assert problem.loads == expected.loads
+    np.testing.assert_array_equal(problem.joint_stiffness, setup.stiffness)
