@@ -21,6 +21,7 @@ from ._vectors import norm3 as _norm
 from .chain import PRBChain
 from .contact_stability import instability
 from .environment import Environment
+from .kinematics import hat
 from .normal_gradients import NormalGradients
 
 __all__ = ["ContactStep"]
@@ -155,9 +156,7 @@ class ContactStep:
         m = len(keys)
         if m == 0:
             return -factor.solve(residual), {}
-        s = np.array([self.samples[k[0]] for k in keys])
-        jac = configuration.position_jacobians(s)[:, :, free:]  # chain frame
-        jac = setup.rotation @ jac  # world
+        jac = setup.rotation @ self.free_jacobians(configuration, keys, free)  # world
         states = directions.setdefault("states", {})
         # A candidate without a state yet (new near an obstacle) is tried as off: the answer
         # is checked against closing on the obstacle like any other off contact.
@@ -178,6 +177,20 @@ class ContactStep:
             keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
         )
         return step if exact is None else exact
+
+    def free_jacobians(self, configuration, keys, free: int) -> np.ndarray:  # noqa: ANN001
+        """Position Jacobians of the keys' sample points by the free coordinates, chain frame.
+
+        :func:`models.kinematics.point_jacobians` on the columns from ``free`` on only (the
+        same entries), (m, 3, nv - free) [m/rad].
+        """
+        chain = self.chain
+        points, link = configuration.frames.points(chain, self.samples[[k[0] for k in keys]])
+        J = configuration.joint_jacobian[:, free:]
+        columns = J[:3][None] - hat(points) @ J[3:]  # a_j x p + m_j
+        last = (link + 1) * chain.dof_per_joint  # one past each point's link's last coordinate
+        columns *= (np.arange(free, chain.nv)[None, :] < last[:, None])[:, None, :]
+        return columns
 
     def refined_step(  # noqa: PLR0913
         self, keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
@@ -449,7 +462,7 @@ class ContactStep:
         """
         sliding, states = directions["sliding"], directions["states"]
         new = {}
-        floor = 1e-12 * max(float(np.max(solution[0::3], initial=0.0)), self.force_scale)
+        floor = 1e-12 * max(float(solution[0::3].max(initial=0.0)), self.force_scale)
         for j, key in enumerate(keys):
             local = solution[3 * j : 3 * j + 3]
             # A normal force at rounding level (of the QP) is no contact.
@@ -513,7 +526,7 @@ class ContactStep:
         except np.linalg.LinAlgError:
             return None
         w = A @ f + linear
-        scale = max(float(np.max(np.abs(f[0::3]), initial=0.0)), self.force_scale)
+        scale = max(float(np.abs(f[0::3]).max(initial=0.0)), self.force_scale)
         for j, key in enumerate(keys):
             mu = self.environment.obstacles[key[1]].friction_coefficient
             normal, t1, t2 = f[3 * j : 3 * j + 3]

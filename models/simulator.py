@@ -361,7 +361,7 @@ class ContactSimulator:
             elif points is None:
                 points = configuration.positions(self._samples[setup.active])
             moved = (
-                0.0 if previous_points is None else float(np.max(np.abs(points - previous_points)))
+                0.0 if previous_points is None else float(np.abs(points - previous_points).max())
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
@@ -377,7 +377,7 @@ class ContactSimulator:
             residual = evaluation.residual[free:]
             limit = self._statics.tolerance * evaluation.scale + self._statics._floor
             metrics = self._contact.metrics(keys, geometry, forces)
-            r_norm = float(np.max(np.abs(residual), initial=0.0))
+            r_norm = float(np.abs(residual).max(initial=0.0))
             feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
             if maybe_done and r_norm <= limit and feasible:
                 accepted = self._accept(
@@ -443,14 +443,14 @@ class ContactSimulator:
                 accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
                 return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
-            alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+            alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.abs(dq).max(initial=0.0)), 1e-300))
             alpha, configuration, points = self._candidates.penetration_search(
                 q, dq, alpha, geometry, points, setup, seen
             )
             q = q.copy()
             q[free:] += alpha * dq
             last_step, forces = _step_size(alpha, dq, forces, new_forces)
-            if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+            if float(np.abs(q).max(initial=0.0)) > JOINT_RANGE:
                 message = "a joint left its range"
                 break
         state = self._state(Configuration(chain, q), keys, geometry, forces, setup, iteration)
@@ -581,17 +581,19 @@ def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> 
         the largest force after the step [-], and the forces after the step (a new dict).
     """
     after = dict(forces)
+    keys = list(set(forces) | set(new_forces))  # the order of the dict the forces are kept in
     change = 0.0
-    zero = np.zeros(3)
-    for key in set(forces) | set(new_forces):
-        old = forces.get(key, zero)
-        new = old + alpha * (new_forces.get(key, zero) - old)
-        change = max(change, float(np.max(np.abs(new - old))))
-        if np.any(new):
-            after[key] = new
-        else:
-            after.pop(key, None)
+    if keys:
+        zero = np.zeros(3)
+        old = np.array([forces.get(key, zero) for key in keys])
+        new = old + alpha * (np.array([new_forces.get(key, zero) for key in keys]) - old)
+        change = float(np.abs(new - old).max())
+        for key, force, loaded in zip(keys, new, new.any(axis=1).tolist(), strict=True):
+            if loaded:
+                after[key] = force
+            else:
+                after.pop(key, None)
     scale = max((_norm(f) for f in after.values()), default=0.0)
     # Converged when neither the shape [rad] nor the forces (relative) still move.
-    size = max(alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12))
+    size = max(alpha * float(np.abs(dq).max(initial=0.0)), change / max(scale, 1e-12))
     return size, after

@@ -17,6 +17,7 @@ import pytest
 
 from models import (
     Catheter,
+    Configuration,
     PointLoad,
     Section,
     StaticsSolver,
@@ -521,3 +522,19 @@ def test_iterate_problem_as_the_statics_builds_it(gravity) -> None:
     assert (problem.has_follower, problem.has_couples) == (True, True)
     assert problem.loads == expected.loads
     np.testing.assert_array_equal(problem.joint_stiffness, setup.stiffness)
+
+
+def test_free_jacobians_are_the_position_jacobians_columns() -> None:
+    # The contact step's Jacobians by the free coordinates only: the same entries as the
+    # configuration's full position Jacobians, to the bit.
+    scenario = scenarios.vessel_insertion(steps=4)
+    simulator = scenario.simulator()
+    chain = simulator.chain
+    rng = np.random.default_rng(3)
+    configuration = Configuration(chain, rng.normal(scale=0.03, size=chain.nv))
+    keys = [(0, 0), (17, 0), (len(simulator._samples) - 1, 0), (60, 0)]
+    s = simulator._samples[[k[0] for k in keys]]
+    for free in (0, 3, 27):
+        fast = simulator._contact.free_jacobians(configuration, keys, free)
+        full = configuration.position_jacobians(s)[:, :, free:]
+        np.testing.assert_array_equal(fast, full, err_msg=f"free from {free}")
