@@ -122,8 +122,8 @@ def _tendon_clearance(chain: PRBChain, axial: np.ndarray | None) -> float:
     """
     if axial is None or not axial.size:
         return 1.0
-    ratio = np.where(chain.tendon_crosses, axial / chain.segment_lengths, np.inf)
-    return min(float(ratio.min()), 1.0)
+    ratio = axial / chain.segment_lengths
+    return min(float(ratio.min(where=chain.tendon_crosses, initial=np.inf)), 1.0)
 
 
 class Assembler:
@@ -166,7 +166,7 @@ class Assembler:
         if tangent:
             assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
             h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
-            h_psi[:, [0, 1, 2], [0, 1, 2]] += stiffness
+            h_psi.reshape(n, 9)[:, ::4] += stiffness  # the diagonals (a view)
             blocks = dpsi.transpose(0, 2, 1) @ h_psi @ dpsi
             blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
             if tendons.wrap_gradients is not None:
@@ -268,7 +268,7 @@ class Assembler:
         # v @ ((o . F) I - F o^T) and v x c is v @ hat(c). Built per block (n of them), then
         # one product with the axes, instead of per-coordinate cross products.
         dead = outer_all.transpose(0, 2, 1) - force_sum[:, :, None] * origins[:, None, :]
-        diagonal = np.einsum("kc,kc->k", origins, force_sum) - np.trace(outer_all, axis1=1, axis2=2)
+        diagonal = np.einsum("kc,kc->k", origins, force_sum) - sums[:, 6:15:4].sum(axis=1)
         dead.reshape(n, 9)[:, ::4] += diagonal[:, None]
         if problem.has_follower:
             outer_follow = sums[:, 18:27].reshape(n, 3, 3)
