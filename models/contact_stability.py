@@ -13,6 +13,7 @@ import numpy as np
 import scipy.linalg.lapack
 
 from ._vectors import cross3, norm3
+from .contact_solves import curvature_stiffness
 from .tangent import DENSE_LIMIT
 
 __all__ = ["instability"]
@@ -61,7 +62,7 @@ def instability(  # noqa: PLR0913
     # concave ones: lambda dn/dx negative semidefinite), a positive definite free stiffness
     # stays so with the contacts (tissue springs and held points only add stiffness).
     lam = np.array([geometry[k][2] @ forces[k] for k in pushing])
-    M = step.curvature_stiffness(pushing, geometry, lam, gradients)
+    M = curvature_stiffness(step, pushing, geometry, lam, gradients)
     if M is None or float(np.linalg.eigvalsh(M)[-1]) <= 0.0:
         if newton is not None and newton.definite_with_margin is not None:
             definite = newton.definite_with_margin  # this very Cholesky, done already
