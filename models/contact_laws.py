@@ -66,11 +66,12 @@ def state_solution(step: ContactStep, keys, states, A, linear, compliance, offse
         f = np.linalg.solve(E, h)
     except np.linalg.LinAlgError:
         return None
-    w = A @ f + linear
+    w = (A @ f + linear).tolist()
+    values = f.tolist()  # Python floats: the same numbers, cheaper to compare one by one
     scale = max(float(np.abs(f[0::3]).max(initial=0.0)), step.force_scale)
     for j, key in enumerate(keys):
         mu = step.environment.obstacles[key[1]].friction_coefficient
-        normal, t1, t2 = f[3 * j : 3 * j + 3]
+        normal, t1, t2 = values[3 * j : 3 * j + 3]
         if states[key] == "off":
             if w[3 * j] < -1e-12 * step.catheter.length:
                 return None  # it would close on the wall

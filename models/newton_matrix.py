@@ -48,7 +48,9 @@ class NewtonMatrix:
         """:math:`(H + H^T) / 2`, dense (kept)."""
         assert self.dense is not None
         if self._symmetric_part is None:
-            self._symmetric_part = 0.5 * (self.dense + self.dense.T)
+            symmetric = self.dense + self.dense.T
+            symmetric *= 0.5  # in place: the same numbers as 0.5 * (H + H^T), one array fewer
+            self._symmetric_part = symmetric
         return self._symmetric_part
 
     def factor(self, shift: float = 0.0, symmetric_part: bool = False) -> TangentFactor:
