@@ -199,6 +199,9 @@ class Assembler:
         assert blocks is not None
 
         def stack(parts: list[np.ndarray]) -> np.ndarray:
+            # One part is used as it is (the tangent's generators are never written to).
+            if len(parts) == 1:
+                return parts[0]
             return np.concatenate(parts, axis=2) if parts else np.zeros((n, d, 0))
 
         structured = StructuredTangent(
