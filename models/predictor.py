@@ -40,8 +40,8 @@ def _along(change: np.ndarray, direction: np.ndarray) -> float | None:
     if squared == 0.0:
         return None
     ratio = float(change @ direction) / squared
-    off = float(np.max(np.abs(change - ratio * direction), initial=0.0))
-    if off > _COLLINEAR * float(np.max(np.abs(change), initial=0.0)):
+    off = float(np.abs(change - ratio * direction).max(initial=0.0))
+    if off > _COLLINEAR * float(np.abs(change).max(initial=0.0)):
         return None
     return ratio
 

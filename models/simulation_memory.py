@@ -218,7 +218,7 @@ def predicted_start(
     )
     assert isinstance(q, np.ndarray)
     q[:first_coordinate] = 0.0
-    if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+    if float(np.abs(q).max(initial=0.0)) > JOINT_RANGE:
         return None
     # Each force from the states that carry it (the latest ones in a row).
     by_count: dict[int, np.ndarray | None] = {1: None, len(states): weights}
