@@ -122,7 +122,9 @@ class ContactStep:
         m = len(keys)
         if m == 0:
             return -factor.solve(residual), {}
-        jac = setup.rotation @ self.free_jacobians(configuration, keys, free)  # world
+        jac = self.free_jacobians(configuration, keys, free)  # chain frame
+        if setup.roll != 0.0:  # without roll the chain frame is the world's (R = I exactly)
+            jac = setup.rotation @ jac  # world
         states = directions.setdefault("states", {})
         # A candidate without a state yet (new near an obstacle) is tried as off: the answer
         # is checked against closing on the obstacle like any other off contact.

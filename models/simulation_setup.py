@@ -181,4 +181,5 @@ def call_setup(  # noqa: PLR0913
 def to_world(points: np.ndarray, setup: CallSetup) -> np.ndarray:
     """Points in the chain frame [m] in the base frame (the introducer's exit, rolled)."""
     shifted = points - np.array([0.0, 0.0, setup.exit_arc_length])
-    return shifted @ setup.rotation.T
+    # Without roll the rotation is the identity exactly: the product would change no bit.
+    return shifted if setup.roll == 0.0 else shifted @ setup.rotation.T

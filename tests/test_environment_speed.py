@@ -538,3 +538,26 @@ def test_free_jacobians_are_the_position_jacobians_columns() -> None:
         fast = simulator._contact.free_jacobians(configuration, keys, free)
         full = configuration.position_jacobians(s)[:, :, free:]
         np.testing.assert_array_equal(fast, full, err_msg=f"free from {free}")
+
+
+def test_no_roll_skips_an_identity_rotation() -> None:
+    # Without roll the chain frame is the base frame: skipping the product with the (exact)
+    # identity changes no bit of the points or the contact Jacobians.
+    from models.simulation_setup import to_world
+
+    scenario = scenarios.vessel_insertion(steps=4)
+    simulator = scenario.simulator()
+    rng = np.random.default_rng(8)
+    points = rng.normal(scale=0.05, size=(30, 3))
+    tensions = np.zeros(simulator.catheter.n_tendons)
+    setup = simulator._setup(tensions, -0.01, 0.0, ())
+    np.testing.assert_array_equal(setup.rotation, np.eye(3))
+    shifted = points - [0.0, 0.0, setup.exit_arc_length]
+    np.testing.assert_array_equal(to_world(points, setup), shifted @ setup.rotation.T)
+    configuration = Configuration(simulator.chain, rng.normal(scale=0.03, size=simulator.chain.nv))
+    jac = simulator._contact.free_jacobians(configuration, [(40, 0), (70, 0)], 6)
+    np.testing.assert_array_equal(setup.rotation @ jac, jac)
+    rolled = simulator._setup(tensions, -0.01, 0.4, ())
+    np.testing.assert_allclose(
+        to_world(points, rolled), shifted @ rolled.rotation.T, rtol=0, atol=1e-17
+    )
