@@ -39,7 +39,7 @@ from .kinematics import LinkFrames, chain_frames, cross, hat
 from .loads import PointLoad
 from .strain import joint_strain
 from .tangent import StructuredTangent
-from .tendons import tendon_state
+from .tendons import TendonRouting
 
 __all__ = ["Assembler", "Evaluation", "Problem"]
 
@@ -77,11 +77,11 @@ class Problem:
             -links[self.order], -np.arange(self.n_links), side="right"
         )
         follower = self.follower[self.order]
-        self.has_follower = bool(np.any(follower))
+        self.has_follower = bool(follower.any())
         #: Whether the loads derive from a potential (then the tangent is symmetric): dead
         #: forces do; follower loads and dead couples (a fixed world moment does no
         #: path-independent work under finite rotations) do not.
-        self.has_couples = bool(np.any(self.couples[self.order]))
+        self.has_couples = bool(self.couples[self.order].any())
         self.conservative = not self.has_follower and not self.has_couples
 
     def scaled(self, factor: float) -> Problem:
@@ -122,8 +122,8 @@ def _tendon_clearance(chain: PRBChain, axial: np.ndarray | None) -> float:
     """
     if axial is None or not axial.size:
         return 1.0
-    ratio = np.where(chain.tendon_crosses, axial / chain.segment_lengths, np.inf)
-    return min(float(ratio.min()), 1.0)
+    ratio = axial / chain.segment_lengths
+    return min(float(ratio.min(where=chain.tendon_crosses, initial=np.inf)), 1.0)
 
 
 class Assembler:
@@ -131,6 +131,7 @@ class Assembler:
 
     def __init__(self, chain: PRBChain) -> None:
         self.chain = chain
+        self._routing = TendonRouting(chain)
 
     def evaluate(
         self,
@@ -148,7 +149,7 @@ class Assembler:
         n, d = chain.n_links, chain.dof_per_joint
         psi, dpsi, d2psi = joint_strain(q.reshape(n, d), order=2 if tangent else 1)
         assert dpsi is not None  # order >= 1
-        tendons = tendon_state(chain, psi, second_order=tangent)
+        tendons = self._routing.state(psi, second_order=tangent)
         tension = problem.tensions[:, None] * tendons.attenuation  # (nt, n)
         clearance = _tendon_clearance(chain, tendons.axial)
         stiffness = (
@@ -165,7 +166,7 @@ class Assembler:
         if tangent:
             assert tendons.hessians is not None and d2psi is not None  # order 2 asked for
             h_psi = np.einsum("jk,jkab->kab", tension, tendons.hessians)
-            h_psi[:, [0, 1, 2], [0, 1, 2]] += stiffness
+            h_psi.reshape(n, 9)[:, ::4] += stiffness  # the diagonals (a view)
             blocks = dpsi.transpose(0, 2, 1) @ h_psi @ dpsi
             blocks += np.einsum("kc,kcij->kij", g_psi, d2psi)
             if tendons.wrap_gradients is not None:
@@ -198,6 +199,9 @@ class Assembler:
         assert blocks is not None
 
         def stack(parts: list[np.ndarray]) -> np.ndarray:
+            # One part is used as it is (the tangent's generators are never written to).
+            if len(parts) == 1:
+                return parts[0]
             return np.concatenate(parts, axis=2) if parts else np.zeros((n, d, 0))
 
         structured = StructuredTangent(
@@ -267,7 +271,7 @@ class Assembler:
         # v @ ((o . F) I - F o^T) and v x c is v @ hat(c). Built per block (n of them), then
         # one product with the axes, instead of per-coordinate cross products.
         dead = outer_all.transpose(0, 2, 1) - force_sum[:, :, None] * origins[:, None, :]
-        diagonal = np.einsum("kc,kc->k", origins, force_sum) - np.trace(outer_all, axis1=1, axis2=2)
+        diagonal = np.einsum("kc,kc->k", origins, force_sum) - sums[:, 6:15:4].sum(axis=1)
         dead.reshape(n, 9)[:, ::4] += diagonal[:, None]
         if problem.has_follower:
             outer_follow = sums[:, 18:27].reshape(n, 3, 3)

@@ -91,6 +91,7 @@ from .environment import Environment
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad
 from .newton_matrix import NewtonMatrix
+from .residual import Problem
 from .simulation_memory import (
     Memory,
     StickPoints,
@@ -187,6 +188,13 @@ class ContactSimulator:
         fractions = np.arange(samples_per_link) / samples_per_link
         samples = chain.joint_arc_lengths[:, None] + chain.link_lengths[:, None] * fractions
         self._samples = np.append(samples.ravel(), chain.catheter.length)  # chain arc lengths
+        # Each sample's link and distance from the link's origin, for the contact loads.
+        self._sample_links = chain.link_index(self._samples)
+        self._sample_along = self._samples - np.where(
+            self._sample_links >= 0,
+            chain.joint_arc_lengths[np.maximum(self._sample_links, 0)],
+            0.0,
+        )
         self.radius = 0.5 * catheter.outer_diameter
         #: Force that bends the stiffest section by about a radian over the length [N]: the
         #: scale below which a contact force is rounding (1e-12 of it) and against which
@@ -353,7 +361,7 @@ class ContactSimulator:
             elif points is None:
                 points = configuration.positions(self._samples[setup.active])
             moved = (
-                0.0 if previous_points is None else float(np.max(np.abs(points - previous_points)))
+                0.0 if previous_points is None else float(np.abs(points - previous_points).max())
             )
             previous_points = points
             reach = max(margin, min(2.0 * moved, 8.0 * margin))
@@ -369,7 +377,7 @@ class ContactSimulator:
             residual = evaluation.residual[free:]
             limit = self._statics.tolerance * evaluation.scale + self._statics._floor
             metrics = self._contact.metrics(keys, geometry, forces)
-            r_norm = float(np.max(np.abs(residual), initial=0.0))
+            r_norm = float(np.abs(residual).max(initial=0.0))
             feasible = metrics[0] <= _GAP_TOLERANCE and metrics[1] <= _CONE_TOLERANCE
             if maybe_done and r_norm <= limit and feasible:
                 accepted = self._accept(
@@ -435,14 +443,14 @@ class ContactSimulator:
                 accepted.residual, accepted.complementarity, accepted.cone = r_norm, *metrics
                 return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
-            alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+            alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.abs(dq).max(initial=0.0)), 1e-300))
             alpha, configuration, points = self._candidates.penetration_search(
                 q, dq, alpha, geometry, points, setup, seen
             )
             q = q.copy()
             q[free:] += alpha * dq
             last_step, forces = _step_size(alpha, dq, forces, new_forces)
-            if float(np.max(np.abs(q), initial=0.0)) > JOINT_RANGE:
+            if float(np.abs(q).max(initial=0.0)) > JOINT_RANGE:
                 message = "a joint left its range"
                 break
         state = self._state(Configuration(chain, q), keys, geometry, forces, setup, iteration)
@@ -463,21 +471,46 @@ class ContactSimulator:
         state.converged = True
         return state
 
-    def _problem(self, forces: dict, setup: CallSetup):  # noqa: ANN202
-        """The statics problem with the current contact forces as dead point loads."""
+    def _problem(self, forces: dict, setup: CallSetup) -> Problem:
+        """The statics problem with the current contact forces as dead point loads.
+
+        The arrays of :meth:`models.StaticsSolver.point_force_problem` with the user's loads,
+        laid out as it does (user loads, contact forces, link weights), built from the call's
+        fixed part and the sample points' links (no validation per iterate).
+        """
         user = setup.user_arrays
-        s = np.array([self._samples[k[0]] for k in forces])
+        gravity, user_link, user_along, weights = setup.fixed_loads
+        index = [k[0] for k in forces]
         f = np.array([forces[k] for k in forces]).reshape(-1, 3) @ setup.rotation  # R^T f
-        problem = self._statics._assemble(
+        none = np.zeros(len(index), dtype=bool)
+        zero = np.zeros_like(f)
+        arc_lengths = np.concatenate([user[0], self._samples[index]])
+        parts = [
+            [user[1], f],
+            [user[2], zero],
+            [user[3], none],
+            [user_link, self._sample_links[index]],
+            [user_along, self._sample_along[index]],
+        ]
+        if weights is not None:
+            parts[0].append(weights[0])
+            parts[1].append(np.zeros((self.chain.n_links, 3)))
+            parts[2].append(np.zeros(self.chain.n_links, dtype=bool))
+            parts[3].append(weights[1])
+            parts[4].append(weights[2])
+        forces_all, couples, follower, links, along = (np.concatenate(p) for p in parts)
+        problem = Problem(
             setup.tensions,
             setup.loads,
-            np.concatenate([user[0], s]),
-            np.vstack([user[1], f]),
-            np.vstack([user[2], np.zeros_like(f)]),
-            np.concatenate([user[3], np.zeros(len(s), dtype=bool)]),
-            setup.gravity,
+            arc_lengths,
+            gravity,
+            forces_all,
+            couples,
+            follower,
+            links,
+            along,
+            self.chain.n_links,
         )
-        # Set on the fresh problem, not dataclasses.replace: that would validate it again.
         problem.joint_stiffness = setup.stiffness
         return problem
 
@@ -548,17 +581,19 @@ def _step_size(alpha: float, dq: np.ndarray, forces: dict, new_forces: dict) -> 
         the largest force after the step [-], and the forces after the step (a new dict).
     """
     after = dict(forces)
+    keys = list(set(forces) | set(new_forces))  # the order of the dict the forces are kept in
     change = 0.0
-    zero = np.zeros(3)
-    for key in set(forces) | set(new_forces):
-        old = forces.get(key, zero)
-        new = old + alpha * (new_forces.get(key, zero) - old)
-        change = max(change, float(np.max(np.abs(new - old))))
-        if np.any(new):
-            after[key] = new
-        else:
-            after.pop(key, None)
+    if keys:
+        zero = np.zeros(3)
+        old = np.array([forces.get(key, zero) for key in keys])
+        new = old + alpha * (np.array([new_forces.get(key, zero) for key in keys]) - old)
+        change = float(np.abs(new - old).max())
+        for key, force, loaded in zip(keys, new, new.any(axis=1).tolist(), strict=True):
+            if loaded:
+                after[key] = force
+            else:
+                after.pop(key, None)
     scale = max((_norm(f) for f in after.values()), default=0.0)
     # Converged when neither the shape [rad] nor the forces (relative) still move.
-    size = max(alpha * float(np.max(np.abs(dq), initial=0.0)), change / max(scale, 1e-12))
+    size = max(alpha * float(np.abs(dq).max(initial=0.0)), change / max(scale, 1e-12))
     return size, after
