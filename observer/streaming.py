@@ -115,8 +115,7 @@ class LinearizationReuse:
         if accepted:
             self.anchors.keep(anchor)
             return (fit, 0) if self.search.holds(frame, fit) else None
-        n_c = len(anchor.arc_lengths)
-        if truth is not None and loads_close(truth.theta, anchor.sensitivity_theta, n_c):
+        if truth is not None:  # (the loads are close: a truth was evaluated)
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
             # linearization, and the frame's problem only changes its data residual.
@@ -185,9 +184,13 @@ class LinearizationReuse:
         a minimum of the true model if its slopes have changed since (a frame far from the
         last). The fit then reports the corrected joint angles and the true chi^2.
 
+        The loads are compared first: a fit whose loads moved too far from the anchor's
+        sensitivities fails whatever the true model says, and needs no evaluation of it (the
+        usual case after a jump of the tensions or forces).
+
         Returns:
             Whether it holds, and the true model at the fit, or ``None`` where it could not
-            be evaluated.
+            be evaluated or was not needed (the loads moved too far).
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False, None
@@ -196,13 +199,14 @@ class LinearizationReuse:
         assert fit.augmented_residual is not None
         model = frame.model
         theta = fit.theta
+        if not loads_close(theta, anchor.sensitivity_theta, len(anchor.arc_lengths)):
+            return False, None
         truth = self.check.truth(model, anchor, theta, fit.q)
         if truth is None:
             return False, None
         h = truth.h + anchor.C @ truth.dq
         shift = _shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
-        n_c = len(anchor.arc_lengths)
-        if not shift <= self.tolerance or not loads_close(theta, anchor.sensitivity_theta, n_c):
+        if not shift <= self.tolerance:
             return False, truth
         n_t = self.chain.catheter.n_tendons
         prior = fit.augmented_residual[model.size : model.size + n_t]
