@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 
 from models import Configuration, PRBChain
-from models.kinematics import hat
 
 from .budget import FrameBudget
 from .chi_square import ChiSquareTests
@@ -275,8 +274,8 @@ class ContactSearch:
             residual = residual - Q @ (Q.T @ residual)
             S_candidates = S_candidates - Q @ (Q.T @ S_candidates)
         blocks = S_candidates.reshape(-1, K, 3).transpose(1, 0, 2)  # (K, rows, 3)
-        A = np.einsum("kri,krj->kij", blocks, blocks) + 1e-12 * np.eye(3)
-        b = np.einsum("kri,r->ki", blocks, residual)
+        A = blocks.transpose(0, 2, 1) @ blocks + 1e-12 * np.eye(3)
+        b = (residual @ S_candidates).reshape(K, 3)
         try:
             best_force = -np.linalg.solve(A, b[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -300,20 +299,30 @@ def _point_sensitivities(
 
     A point :math:`p` on link :math:`j` has Jacobian columns :math:`m_i - \hat p\, a_i` for
     the coordinates :math:`i` proximal to it (:func:`models.kinematics.point_jacobians`),
-    so :math:`J(s) X = M_j - \hat p\, A_j` with the prefix sums
+    so :math:`J(s) X = M_j - \hat p\, A_j = M_j - p \times A_j` with the prefix sums
     :math:`M_j = \sum_{i \le j} m_i X_i^T` and :math:`A_j = \sum_{i \le j} a_i X_i^T` over
-    the rows :math:`X_i` of ``X`` (nv, m). One pass over the coordinates serves every
-    candidate: O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows as
-    the square of the links (K is about the number of links).
+    the rows :math:`X_i` of ``X`` (nv, m). One pass over the links serves every candidate:
+    each link's coordinates are summed by one batched product, then the links' sums are
+    accumulated, O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows
+    as the square of the links (K is about the number of links).
     """
-    J = configuration.joint_jacobian  # (6, nv): axis moments, then axes
+    n, d = chain.n_links, chain.dof_per_joint
     m = X.shape[1]
-    moments = np.cumsum(J[:3, :, None] * X[None], axis=1)  # (3, nv, m)
-    axes = np.cumsum(J[3:, :, None] * X[None], axis=1)
+    # (n, 6, d) @ (n, d, m): per link, the moments' and axes' products with its rows of X.
+    J = configuration.joint_jacobian.reshape(6, n, d).transpose(1, 0, 2)
+    per_link = J @ X.reshape(n, d, m)
+    prefix = np.cumsum(per_link, axis=0)  # (n, 6, m): over the links up to each one
     points, link = configuration.frames.points(chain, chain.check_arc_lengths(arc_lengths))
-    last = (link + 1) * chain.dof_per_joint - 1  # the last coordinate moving each point
-    inside = last >= 0  # a point on the base stub does not move
-    M = np.where(inside[None, :, None], moments[:, np.maximum(last, 0)], 0.0)  # (3, K, m)
-    A = np.where(inside[None, :, None], axes[:, np.maximum(last, 0)], 0.0)
-    product = M - np.einsum("kij,jkm->ikm", hat(points), A)  # (3, K, m)
-    return product.transpose(2, 1, 0).reshape(m, 3 * len(arc_lengths))
+    inside = link >= 0  # a point on the base stub does not move
+    sums = np.where(inside[:, None, None], prefix[np.maximum(link, 0)], 0.0)  # (K, 6, m)
+    M, A = sums[:, :3], sums[:, 3:]
+    p = points[:, :, None]  # (K, 3, 1)
+    p_cross_A = np.stack(
+        [
+            p[:, 1] * A[:, 2] - p[:, 2] * A[:, 1],
+            p[:, 2] * A[:, 0] - p[:, 0] * A[:, 2],
+            p[:, 0] * A[:, 1] - p[:, 1] * A[:, 0],
+        ],
+        axis=1,
+    )
+    return (M - p_cross_A).transpose(2, 0, 1).reshape(m, 3 * len(arc_lengths))
