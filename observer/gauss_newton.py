@@ -157,7 +157,7 @@ class GaussNewton:
                 stopped = budget.cut = True
                 iteration -= 1
                 break
-            budget.take()
+            self._take(budget, frame, q, tensions, s, f)
             lin = self.linearizer.linearize(frame, q, tensions, s, f)
             if lin is None:
                 return Fit.failure(q, tensions, s, f, iteration)
@@ -183,13 +183,26 @@ class GaussNewton:
             self._adapt_trust(trust, ds, last_ds, travel)
             last_ds = ds
             tensions = self._apply(layout, step, s, f, tensions, low)
-        budget.take()
+        self._take(budget, frame, q, tensions, s, f)
         final = self.linearizer.linearize(frame, q, tensions, s, f)
         if final is None:
             return Fit.failure(q, tensions, s, f, iteration)
         fit = fit_from_linearization(final, q, tensions, s, f, False, iteration)
         fit.stopped = stopped
         return fit
+
+    def _take(
+        self,
+        budget: FrameBudget,
+        frame: FrameData,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: list[float],
+        forces: list[np.ndarray],
+    ) -> None:
+        """Count the linearization at this point against the budget, unless it is cached."""
+        if not self.linearizer.cached(frame, q, tensions, arc_lengths, forces):
+            budget.take()
 
     def _damped(self, N: np.ndarray, layout: ParameterLayout) -> np.ndarray:
         """The QP's Hessian: the normal matrix, damped.

@@ -156,14 +156,7 @@ class Linearizer:
         joints are not unknowns (their rows of the sensitivities are 0).
         """
         clamp = introducer if introducer is not None and introducer.clamps else None
-        key = (
-            q.tobytes(),
-            tensions.tobytes(),
-            np.array(arc_lengths).tobytes(),
-            np.array(forces).tobytes(),
-            model.layout,
-            0.0 if clamp is None else clamp.exit_arc_length,
-        )
+        key = _point_key(q, tensions, arc_lengths, forces, model, clamp)
         cached = self._cache
         if cached is not None and cached[0] == key:
             return cached[1]
@@ -171,6 +164,32 @@ class Linearizer:
         if geometry is not None:
             self._cache = (key, geometry)
         return geometry
+
+    def cached(
+        self,
+        frame: FrameData,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: Sequence[float],
+        forces: Sequence[np.ndarray],
+    ) -> bool:
+        """Whether the geometry at this point is cached (its linearization costs no evaluation).
+
+        A frame's budget counts only the linearizations that evaluate the equilibrium: a fit
+        that starts where the previous stage ended (the streaming shortcut's relinearization,
+        the previous fit) gets its first one for free.
+        """
+        introducer = frame.introducer
+        clamp = introducer if introducer is not None and introducer.clamps else None
+        key = _point_key(
+            np.asarray(q, dtype=float),
+            np.asarray(tensions, dtype=float),
+            arc_lengths,
+            forces,
+            frame.model,
+            clamp,
+        )
+        return self._cache is not None and self._cache[0] == key
 
     def _evaluate(
         self,
@@ -299,3 +318,22 @@ class Linearizer:
             chi2=float(e @ e + prior @ prior + values @ values),  # the objective
             chi2_data=float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
         )
+
+
+def _point_key(
+    q: np.ndarray,
+    tensions: np.ndarray,
+    arc_lengths: Sequence[float],
+    forces: Sequence[np.ndarray],
+    model: MeasurementModel,
+    clamp: Introducer | None,
+) -> tuple:
+    """What a geometry depends on, as a key of the cache."""
+    return (
+        q.tobytes(),
+        tensions.tobytes(),
+        np.array(arc_lengths).tobytes(),
+        np.array(forces).tobytes(),
+        model.layout,
+        0.0 if clamp is None else clamp.exit_arc_length,
+    )

@@ -178,3 +178,95 @@ def test_candidate_sensitivities_are_the_jacobians_times_x(torsion):
     expected = (configuration.position_jacobians(s).reshape(3 * len(s), chain.nv) @ X).T
     found = _point_sensitivities(chain, configuration, s, X)
     np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12 * np.max(np.abs(expected)))
+
+
+def test_the_budget_counts_evaluated_linearizations_only():
+    # A fit that starts where the linearizer's cache stands (the previous stage's last
+    # point) gets that linearization free: the budget spent must equal the equilibrium
+    # evaluations done, cache hits excluded, on every frame of a jumping stream.
+    from observer.budget import FrameBudget
+
+    rng = np.random.default_rng(36)
+    frames, _ = _jumping_stream(rng, n_frames=10)
+    observer = ContactObserver(long_catheter(), max_contacts=3)
+    linearizer, solver = observer._linearizer, observer._solver
+    evaluated = []
+    evaluate = linearizer._evaluate
+
+    def counted(*args, **kwargs):
+        evaluated.append(1)
+        return evaluate(*args, **kwargs)
+
+    linearizer._evaluate = counted  # type: ignore[method-assign]
+    q, tensions = observer.chain.neutral(), np.array(frames[0][0], dtype=float)
+    for i, (measured, shape) in enumerate(frames):
+        frame = observer._frame(measured, shape, None)
+        linearizer.linearize(frame, q, tensions, [], [])  # the point is cached now
+        evaluated.clear()
+        budget = FrameBudget(4)
+        fit = solver.fit(frame, q, tensions, [], [], budget=budget)
+        assert budget.spent == len(evaluated), (
+            f"frame {i}: {budget.spent} counted, {len(evaluated)} evaluated"
+        )
+        assert len(evaluated) <= 4, f"frame {i}: {len(evaluated)} evaluations, budget 4"
+        q, tensions = fit.q, fit.tensions
+
+
+def test_skipping_the_true_model_for_far_loads_changes_no_estimate(monkeypatch):
+    # The streaming shortcut compares the loads with the anchor's before it evaluates the
+    # true model (a fit whose loads moved too far fails either way). Evaluating the true
+    # model first, as before, must give the same estimates on a jumping stream, bit for bit,
+    # with more evaluations of the true model.
+    from observer import streaming
+    from observer.model_check import ModelCheck
+
+    def truth_first(self, frame, anchor, fit):
+        if fit.search_incomplete:
+            return False, None
+        model = frame.model
+        theta = fit.theta
+        truth = self.check.truth(model, anchor, theta, fit.q)
+        if truth is None:
+            return False, None
+        h = truth.h + anchor.C @ truth.dq
+        shift = streaming._shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
+        close = streaming.loads_close(theta, anchor.sensitivity_theta, len(anchor.arc_lengths))
+        if not shift <= self.tolerance or not close:
+            # (The caller made a secant of a truth only where the loads were close.)
+            return False, truth if close else None
+        n_t = self.chain.catheter.n_tendons
+        prior = fit.augmented_residual[model.size : model.size + n_t]
+        error = model.weights * (h - model.targets)
+        fit.q = fit.q + truth.dq
+        fit.chi_square = float(error @ error + prior @ prior)
+        fit.predictions = fit.sensitivity = fit.augmented_residual = None
+        return True, truth
+
+    rng = np.random.default_rng(37)
+    frames, _ = _jumping_stream(rng, n_frames=16)
+    truths = []
+    truth = ModelCheck.truth
+
+    def counted(self, *args, **kwargs):
+        truths.append(1)
+        return truth(self, *args, **kwargs)
+
+    monkeypatch.setattr(ModelCheck, "truth", counted)
+    runs = []
+    for reference in (False, True):
+        if reference:
+            monkeypatch.setattr(streaming.LinearizationReuse, "_check_affine", truth_first)
+        observer = ContactObserver(long_catheter(), max_contacts=3)
+        observer.prepare(frames[0][1])
+        truths.clear()
+        runs.append(([observer.estimate(t, shape) for t, shape in frames], len(truths)))
+    (fast, n_fast), (reference_run, n_reference) = runs
+    for i, (a, b) in enumerate(zip(fast, reference_run, strict=True)):
+        assert a.status is b.status, f"frame {i}: {a.status} vs {b.status}"
+        assert a.linearized == b.linearized, f"frame {i}"
+        np.testing.assert_array_equal(a.tensions, b.tensions, err_msg=f"frame {i}")
+        assert len(a.contacts) == len(b.contacts), f"frame {i}"
+        for c, d in zip(a.contacts, b.contacts, strict=True):
+            np.testing.assert_array_equal(c.force, d.force, err_msg=f"frame {i}")
+            assert c.arc_length == d.arc_length, f"frame {i}"
+    assert n_fast < n_reference, f"{n_fast} evaluations of the true model, before {n_reference}"
