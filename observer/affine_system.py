@@ -133,7 +133,11 @@ class AffineSystems:
         return System(theta, h, S, e0, N, G, g, lb, ub, low, high)
 
     def consistent_fit(
-        self, frame: FrameData, anchor: Anchor, warm: WarmStart
+        self,
+        frame: FrameData,
+        anchor: Anchor,
+        warm: WarmStart,
+        first: tuple[Fit, System] | None = None,
     ) -> tuple[Fit, System] | None:
         """The frame's affine fit, with the axial prior and the cones at its own forces.
 
@@ -142,10 +146,15 @@ class AffineSystems:
         prior would be three times too tight, in the fit and in its covariance). While a
         contact's lateral force at the fit differs from the warm start's by more than
         ``_PRIOR_TOLERANCE``, the system is expanded about the fit and solved again.
+
+        ``first``: the fit of :meth:`build` about ``warm`` by :meth:`linear_fit` and its
+        system, if the caller has it already (the first of the repeats).
         """
-        system = self.build(frame, anchor, warm)
-        for _ in range(_PRIOR_REPEATS):
-            fit = self.linear_fit(frame, anchor, system)
+        system = self.build(frame, anchor, warm) if first is None else first[1]
+        for repeat in range(_PRIOR_REPEATS):
+            fit = first[0] if repeat == 0 and first is not None else None
+            if fit is None:
+                fit = self.linear_fit(frame, anchor, system)
             if fit is None:
                 return None
             before, _, _ = fit.layout.unpack(system.theta)

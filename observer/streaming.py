@@ -65,6 +65,10 @@ class LinearizationReuse:
         self.anchors = RecentAnchors(merge_distance)
         self.tolerance = tolerance
         self.fixed_locations = fixed_locations
+        #: Whether a first affine fit whose loads are beyond the anchor's sensitivities is
+        #: relinearized at directly, without its consistent axial prior (``False``: as before,
+        #: for tests that compare).
+        self.predictor_only_far = True
         #: Where the last :meth:`fit` relinearized, if it then gave up: a start for the full
         #: fit closer to this frame's data than the previous frame's fit (its linearization
         #: is the linearizer's cached one).
@@ -93,7 +97,10 @@ class LinearizationReuse:
         fails, the frame is refitted on a secant model through the true predictions at the
         fit, then relinearized at the fit (one equilibrium linearization, no iterations; a
         location stopped at a joint goes onto the link beyond it, and one stopped there from
-        both sides is at its optimum), each fit checked again. ``None``: the full fit.
+        both sides is at its optimum), each fit checked again. ``None``: the full fit. A
+        first fit whose loads moved beyond the anchor's sensitivities (a jump) cannot pass
+        the check: it is relinearized at as it is, without repeating it for an axial prior
+        consistent with its forces.
 
         With a frame ``budget``, the relinearization takes one of its linearizations (and is
         skipped if fewer than three are left: the full fit needs two), and a check function
@@ -107,14 +114,28 @@ class LinearizationReuse:
             return None
         if budget is not None and budget.limited and not self.check.built(frame.model, len(s)):
             return None
-        fitted = self.systems.consistent_fit(frame, anchor, warm)
-        if fitted is None:
+        system = self.systems.build(frame, anchor, warm)
+        first = self.systems.linear_fit(frame, anchor, system)
+        if first is None:
             return None
-        fit, system = fitted
-        accepted, truth = self._check_affine(frame, anchor, fit)
-        if accepted:
-            self.anchors.keep(anchor)
-            return (fit, 0) if self.search.holds(frame, fit) else None
+        if (
+            self.predictor_only_far
+            and not first.search_incomplete
+            and not loads_close(first.theta, anchor.sensitivity_theta, len(s))
+        ):
+            # The loads jumped beyond the anchor's sensitivities: this fit cannot be accepted,
+            # it only says where to relinearize, and needs no axial prior consistent with
+            # its own forces (the refit on the new linearization gets one).
+            fit, truth = first, None
+        else:
+            fitted = self.systems.consistent_fit(frame, anchor, warm, (first, system))
+            if fitted is None:
+                return None
+            fit, system = fitted
+            accepted, truth = self._check_affine(frame, anchor, fit)
+            if accepted:
+                self.anchors.keep(anchor)
+                return (fit, 0) if self.search.holds(frame, fit) else None
         if truth is not None:  # (the loads are close: a truth was evaluated)
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no

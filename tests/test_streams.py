@@ -270,3 +270,29 @@ def test_skipping_the_true_model_for_far_loads_changes_no_estimate(monkeypatch):
             np.testing.assert_array_equal(c.force, d.force, err_msg=f"frame {i}")
             assert c.arc_length == d.arc_length, f"frame {i}"
     assert n_fast < n_reference, f"{n_fast} evaluations of the true model, before {n_reference}"
+
+
+def test_relinearizing_at_a_far_predictor_agrees_with_a_consistent_one():
+    # After a jump, the shortcut's first affine fit only says where to relinearize: it is
+    # no longer repeated for an axial prior consistent with its forces. The estimates must
+    # agree with those of the consistent predictor (the switch off): the same statuses and
+    # contacts, forces within 0.3 of their reported standard deviations (each verified fit
+    # lies within 0.1 of the model's optimum: linearization_tolerance), on a jumping stream.
+    rng = np.random.default_rng(38)
+    frames, _ = _jumping_stream(rng, n_frames=20)
+    runs = []
+    for far in (True, False):
+        observer = ContactObserver(long_catheter(), max_contacts=3)
+        observer._reuse.predictor_only_far = far
+        observer.prepare(frames[0][1])
+        runs.append([observer.estimate(t, shape) for t, shape in frames])
+    compared = 0
+    for i, (a, b) in enumerate(zip(*runs, strict=True)):
+        assert a.status is b.status, f"frame {i}: {a.status} vs {b.status}"
+        assert len(a.contacts) == len(b.contacts), f"frame {i}"
+        for c, d in zip(a.contacts, b.contacts, strict=True):
+            difference = c.force - d.force
+            distance = np.sqrt(difference @ np.linalg.solve(d.force_covariance, difference))
+            assert distance < 0.3, f"frame {i}: forces {distance:.3f} std apart"
+            compared += 1
+    assert compared >= 8, f"only {compared} contacts compared"
