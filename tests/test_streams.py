@@ -257,6 +257,8 @@ def test_skipping_the_true_model_for_far_loads_changes_no_estimate(monkeypatch):
         if reference:
             monkeypatch.setattr(streaming.LinearizationReuse, "_check_affine", truth_first)
         observer = ContactObserver(long_catheter(), max_contacts=3)
+        # (Every first fit checked: the far predictor would skip the check of a jump's.)
+        observer._reuse.predictor_only_far = False
         observer.prepare(frames[0][1])
         truths.clear()
         runs.append(([observer.estimate(t, shape) for t, shape in frames], len(truths)))
