@@ -120,7 +120,7 @@ def make_anchor(
     layout = lin.layout
     n_c = layout.n_contacts
     C, ZG = geometry.C, geometry.ZG
-    D = -C @ ZG
+    D = -geometry.CZ[:, 1:]  # -C ZG, made with the geometry
     dq = -ZG
     if fixed_locations:
         D[:, layout.locations] = 0.0
@@ -138,7 +138,7 @@ def make_anchor(
         q=fit.q - geometry.Zr,
         dq=dq,
         h=geometry.h,
-        correction=-C @ geometry.Zr,
+        correction=-geometry.CZ[:, 0],
         D=D,
         tip_rotation=geometry.configuration.tip_rotation,
         tangents=np.array(geometry.tangents).reshape(n_c, 3),

@@ -10,7 +10,8 @@ affine in the step: :math:`e_0 + S \Delta\theta`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -51,6 +52,9 @@ class Geometry:
         configuration: The chain at q.
         exit_arc_length: Chain arc length of the introducer's exit [m]; ``points`` are in the
             base frame at the exit (0: the chain's base).
+        CZ: C @ [Zr, ZG], unweighted (m, 1 + p): the predictions' equilibrium correction and
+            sensitivities, made once per point (every frame's linearization there weights
+            them, an O(m p) product instead of O(m nv p)).
     """
 
     h: np.ndarray
@@ -64,6 +68,7 @@ class Geometry:
     contact_jacobians: np.ndarray
     configuration: Configuration
     exit_arc_length: float = 0.0
+    CZ: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
 
 
 class _ClampedFactor(TangentFactor):
@@ -94,7 +99,7 @@ class Linearization:
             axial prior (k).
         e0: Weighted residual of the same rows, equilibrium correction included.
         e: Weighted data residual at the point itself (m,).
-        C_weighted: Weighted measurement Jacobian (m, nv).
+        weights: The measurement's weights (m,) [1/unit of each component].
         N: Normal matrix S^T S (p, p); unit placeholder curvature for known locations.
         chi2: The objective: data, tension prior and axial prior [-].
         chi2_data: The tests' chi^2: data and tension prior [-].
@@ -105,10 +110,15 @@ class Linearization:
     S: np.ndarray
     e0: np.ndarray
     e: np.ndarray
-    C_weighted: np.ndarray
+    weights: np.ndarray
     N: np.ndarray
     chi2: float
     chi2_data: float
+
+    @cached_property
+    def C_weighted(self) -> np.ndarray:
+        """Weighted measurement Jacobian (m, nv), made when asked (the contact proposal)."""
+        return self.weights[:, None] * self.geometry.C
 
 
 class Linearizer:
@@ -253,6 +263,7 @@ class Linearizer:
             return None
         if not np.all(np.isfinite(Z)):
             return None
+        CZ = C @ Z
         return Geometry(
             h=h,
             C=C,
@@ -269,6 +280,7 @@ class Linearizer:
             contact_jacobians=jac,
             configuration=configuration,
             exit_arc_length=0.0 if clamp is None else clamp.exit_arc_length,
+            CZ=CZ,
         )
 
     def linearize(
@@ -286,14 +298,14 @@ class Linearizer:
         n_c, n_t = len(arc_lengths), self.chain.catheter.n_tendons
         layout = ParameterLayout(n_c, n_t)
         model = frame.model
-        e = model.weights * (geometry.h - model.targets)
-        C = model.weights[:, None] * geometry.C
-        Zr, ZG = geometry.Zr, geometry.ZG
+        w = model.weights
+        e = w * (geometry.h - model.targets)
+        CZ = geometry.CZ
         prior = (tensions - frame.tensions) / frame.tension_std
         S = np.zeros((model.size + n_t, layout.size))
-        S[: model.size] = -C @ ZG
+        S[: model.size] = -w[:, None] * CZ[:, 1:]
         S[model.size :, layout.tensions] = np.diag(1.0 / frame.tension_std)
-        e0 = np.concatenate([e - C @ Zr, prior])
+        e0 = np.concatenate([e - w * CZ[:, 0], prior])
         rows, values = self.prior.rows(
             layout, forces, geometry.tangents, geometry.points, arc_lengths
         )
@@ -313,7 +325,7 @@ class Linearizer:
             S=S,
             e0=e0,
             e=e,
-            C_weighted=C,
+            weights=w,
             N=N,
             chi2=float(e @ e + prior @ prior + values @ values),  # the objective
             chi2_data=float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
