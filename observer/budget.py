@@ -70,10 +70,30 @@ class FrameBudget:
         """Count one linearization (and, with a deadline, time the iteration it ends)."""
         self.spent += 1
         if self.deadline < math.inf:
-            now = time.perf_counter()
-            if self._last is not None:
-                measured = now - self._last
-                if self.iteration_cost > 0.0:
-                    measured = (1 - _COST_WEIGHT) * self.iteration_cost + _COST_WEIGHT * measured
-                self.iteration_cost = measured
-            self._last = now
+            self._last = self._measure()
+
+    def skip(self) -> None:
+        """A linearization that costs no evaluation (cached): not counted.
+
+        With a deadline, the iteration it ends is timed, the one it starts is not (it is
+        not a linearization's cost).
+        """
+        if self.deadline < math.inf:
+            self._measure()
+            self._last = None
+
+    def finish(self) -> None:
+        """The frame's work ends: time its last iteration (with a deadline), if it is open."""
+        if self.deadline < math.inf and self._last is not None:
+            self._measure()
+            self._last = None
+
+    def _measure(self) -> float:
+        """Time the iteration that ends now into ``iteration_cost``; return now [s]."""
+        now = time.perf_counter()
+        if self._last is not None:
+            measured = now - self._last
+            if self.iteration_cost > 0.0:
+                measured = (1 - _COST_WEIGHT) * self.iteration_cost + _COST_WEIGHT * measured
+            self.iteration_cost = measured
+        return now

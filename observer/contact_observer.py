@@ -482,6 +482,7 @@ class ContactObserver:
                 fit, linearized = refit, False
             else:
                 self._prior.close_cap()
+        budget.finish()
         self._iteration_cost = budget.iteration_cost
         estimate = self._reporter.report(frame, fit, iterations, time.perf_counter() - start)
         estimate.linearized = linearized

@@ -201,7 +201,9 @@ class GaussNewton:
         forces: list[np.ndarray],
     ) -> None:
         """Count the linearization at this point against the budget, unless it is cached."""
-        if not self.linearizer.cached(frame, q, tensions, arc_lengths, forces):
+        if self.linearizer.cached(frame, q, tensions, arc_lengths, forces):
+            budget.skip()
+        else:
             budget.take()
 
     def _damped(self, N: np.ndarray, layout: ParameterLayout) -> np.ndarray:

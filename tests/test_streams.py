@@ -298,3 +298,35 @@ def test_relinearizing_at_a_far_predictor_agrees_with_a_consistent_one():
             assert distance < 0.3, f"frame {i}: forces {distance:.3f} std apart"
             compared += 1
     assert compared >= 8, f"only {compared} contacts compared"
+
+
+def test_a_time_budget_times_evaluated_iterations_only(monkeypatch):
+    # With frame_time, the cost of an iteration is timed between linearizations; a cached
+    # linearization (skip) ends the iteration before it but starts none, and the frame's
+    # end (finish) times its last one. A fake clock makes the durations exact.
+    from observer import budget as budget_module
+
+    clock = [0.0]
+    monkeypatch.setattr(budget_module.time, "perf_counter", lambda: clock[0])
+    budget = budget_module.FrameBudget(None, seconds=1.0)
+    budget.take()  # iteration 1 starts
+    clock[0] += 0.004
+    budget.take()  # iteration 1 took 4 ms; iteration 2 starts
+    assert budget.iteration_cost == pytest.approx(0.004)
+    clock[0] += 0.006
+    budget.skip()  # iteration 2 took 6 ms; a cached one starts (not timed)
+    expected = 0.7 * 0.004 + 0.3 * 0.006  # the running estimate's weights
+    assert budget.iteration_cost == pytest.approx(expected)
+    clock[0] += 0.0001
+    budget.take()  # the cached iteration's 0.1 ms is not an iteration's cost
+    assert budget.iteration_cost == pytest.approx(expected)
+    assert budget.spent == 3 - 1, "a cached linearization was counted"
+    clock[0] += 0.005
+    budget.finish()
+    assert budget.iteration_cost == pytest.approx(0.7 * expected + 0.3 * 0.005)
+    # Without a deadline nothing is timed.
+    plain = budget_module.FrameBudget(4)
+    plain.take()
+    plain.skip()
+    plain.finish()
+    assert plain.iteration_cost == 0.0 and plain.spent == 1
