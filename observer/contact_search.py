@@ -209,6 +209,11 @@ class ContactSearch:
             scores.append(score if np.isfinite(score) else 0.0)
         return scores
 
+    def explains(self, frame: FrameData, fit: Fit) -> bool:
+        """Whether the fit's chi-square lies within its threshold (the data are explained)."""
+        n_c = len(fit.arc_lengths)
+        return fit.chi_square <= self.tests.threshold(self.tests.dof(frame, n_c))
+
     def holds(self, frame: FrameData, fit: Fit) -> bool:
         """Would the full search keep this contact set? (chi-square, Wald and merge tests).
 
@@ -217,7 +222,7 @@ class ContactSearch:
         of an earlier frame are no guide to where its minimum lies.
         """
         n_c = len(fit.arc_lengths)
-        if fit.chi_square > self.tests.threshold(self.tests.dof(frame, n_c)):
+        if not self.explains(frame, fit):
             return False
         if self.keep_all:
             return n_c == len(self.sites.candidates)

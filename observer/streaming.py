@@ -28,6 +28,12 @@ from .model_check import ModelCheck
 
 __all__ = ["LinearizationReuse"]
 
+#: Relinearizations of a frame's shortcut before the full fit takes over [-]: after a jump of
+#: the loads the first refit may move them beyond its sensitivities, or a location onto the
+#: next link; a Gauss-Newton step or two more, each checked, usually settle it (the full fit
+#: costs its contact search on top).
+_RELINEARIZATIONS = 3
+
 
 class LinearizationReuse:
     """Fits streaming frames on recent linearizations, checked against the true model.
@@ -65,6 +71,9 @@ class LinearizationReuse:
         self.anchors = RecentAnchors(merge_distance)
         self.tolerance = tolerance
         self.fixed_locations = fixed_locations
+        #: Relinearizations one frame's shortcut may do before it gives up for the full fit
+        #: (1: as before, for tests that compare).
+        self.relinearizations = _RELINEARIZATIONS
         #: Whether a first affine fit whose loads are beyond the anchor's sensitivities is
         #: relinearized at directly, without its consistent axial prior (``False``: as before,
         #: for tests that compare).
@@ -150,47 +159,66 @@ class LinearizationReuse:
             if not budget.allows(3):
                 return None
             budget.take()
-        return self._relinearized(frame, warm, fit, system)
+        return self._relinearized(frame, warm, fit, system, budget)
 
     def _relinearized(
-        self, frame: FrameData, warm: WarmStart, fit: Fit, system: System
+        self,
+        frame: FrameData,
+        warm: WarmStart,
+        fit: Fit,
+        system: System,
+        budget: FrameBudget | None,
     ) -> tuple[Fit, int] | None:
         """Relinearize at ``fit`` and fit the frame again on that, checked; or ``None``.
 
         A location that stopped at a joint goes onto the link beyond it (a point exactly at a
-        joint belongs to the distal link).
+        joint belongs to the distal link). A refit that fails its check (a location stopped
+        at a joint again, the loads moved beyond the new sensitivities, or the affine model's
+        error too large) is relinearized at in turn, up to :attr:`relinearizations` times in
+        all: Gauss-Newton steps, each checked against the true model, with the locations
+        kept on their links. With a ``budget``, each round after the first takes one of its
+        linearizations and needs three left. A refit that does not explain the data (its
+        chi-square beyond the threshold: the contact set must change) ends the rounds.
+        Returns the fit and its linearizations.
         """
-        first = self.systems.stops(system, fit.arc_lengths)
-        at = [
-            float(np.nextafter(s, -np.inf)) if stop < 0 else s
-            for s, stop in zip(fit.arc_lengths, first, strict=True)
-        ]
-        fit.arc_lengths = at
-        lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
-        if lin is None:
-            return None
-        self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
-        renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
-        self.anchors.keep(renewed)
-        fitted = self.systems.consistent_fit(frame, renewed, warm)
-        if fitted is None:
-            return None
-        fit, system = fitted
-        if fit.search_incomplete:
-            # A location that stopped at a joint from one side and stops there again from the
-            # other sits at a kink of the backbone: both links push it into the joint, which
-            # is a local optimum. It is taken only in a smooth stream (loads close to the
-            # warm start's): after a jump, a better place may lie links away (positions
-            # alone leave a body contact's location with several local optima), and the full
-            # fit, whose locations travel, decides.
-            second = self.systems.stops(system, fit.arc_lengths)
-            kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
-            if not loads_close(fit.theta, warm.theta, len(fit.arc_lengths)):
-                kinks[:] = False
-            fit.search_incomplete = bool(np.any(second[~kinks]))
-        if not self._check_affine(frame, renewed, fit)[0]:
-            return None
-        return (fit, 1) if self.search.holds(frame, fit) else None
+        for done in range(self.relinearizations):
+            if done and budget is not None:
+                if not budget.allows(3):
+                    return None
+                budget.take()
+            first = self.systems.stops(system, fit.arc_lengths)
+            at = [
+                float(np.nextafter(s, -np.inf)) if stop < 0 else s
+                for s, stop in zip(fit.arc_lengths, first, strict=True)
+            ]
+            fit.arc_lengths = at
+            lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
+            if lin is None:
+                return None
+            self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
+            renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
+            self.anchors.keep(renewed)
+            fitted = self.systems.consistent_fit(frame, renewed, warm)
+            if fitted is None:
+                return None
+            fit, system = fitted
+            if fit.search_incomplete:
+                # A location that stopped at a joint from one side and stops there again from
+                # the other sits at a kink of the backbone: both links push it into the
+                # joint, which is a local optimum. It is taken only in a smooth stream (loads
+                # close to the warm start's): after a jump, a better place may lie links away
+                # (positions alone leave a body contact's location with several local
+                # optima), and the full fit, whose locations travel, decides.
+                second = self.systems.stops(system, fit.arc_lengths)
+                kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
+                if not loads_close(fit.theta, warm.theta, len(fit.arc_lengths)):
+                    kinks[:] = False
+                fit.search_incomplete = bool(np.any(second[~kinks]))
+            if self._check_affine(frame, renewed, fit)[0]:
+                return (fit, done + 1) if self.search.holds(frame, fit) else None
+            if not self.search.explains(frame, fit):
+                return None  # the contact set must change: the full fit's search decides
+        return None
 
     def _check_affine(
         self, frame: FrameData, anchor: Anchor, fit: Fit

@@ -330,3 +330,30 @@ def test_a_time_budget_times_evaluated_iterations_only(monkeypatch):
     plain.skip()
     plain.finish()
     assert plain.iteration_cost == 0.0 and plain.spent == 1
+
+
+def test_further_relinearizations_agree_with_the_full_fit():
+    # A shortcut refit that fails its check is relinearized at again (up to three rounds)
+    # before the full Gauss-Newton fit takes over. Where that saves the full fit, the
+    # estimate must agree with it (one round only, the switch off): the same statuses and
+    # contacts, forces within 0.3 of their reported standard deviations (both within 0.1
+    # of the optimum: linearization_tolerance and Gauss-Newton's convergence), on a jumping
+    # stream where at least one frame takes the further rounds.
+    rng = np.random.default_rng(38)
+    frames, _ = _jumping_stream(rng, n_frames=24)
+    runs = []
+    for rounds in (3, 1):
+        observer = ContactObserver(long_catheter(), max_contacts=3)
+        observer._reuse.relinearizations = rounds
+        observer.prepare(frames[0][1])
+        runs.append([observer.estimate(t, shape) for t, shape in frames])
+    saved = 0
+    for i, (a, b) in enumerate(zip(*runs, strict=True)):
+        assert a.status is b.status, f"frame {i}: {a.status} vs {b.status}"
+        assert len(a.contacts) == len(b.contacts), f"frame {i}"
+        saved += a.linearized and not b.linearized
+        for c, d in zip(a.contacts, b.contacts, strict=True):
+            difference = c.force - d.force
+            distance = np.sqrt(difference @ np.linalg.solve(d.force_covariance, difference))
+            assert distance < 0.3, f"frame {i}: forces {distance:.3f} std apart"
+    assert saved >= 1, "no frame took the further relinearizations"
