@@ -16,7 +16,7 @@ from models import TangentFactor
 
 from .fit import Fit
 from .layout import ParameterLayout
-from .linearization import Linearization
+from .linearization import Geometry, Linearization
 from .measurement import MeasurementModel
 
 __all__ = ["Anchor", "RecentAnchors", "Truth", "loads_close", "make_anchor", "secant_anchor"]
@@ -53,7 +53,7 @@ class Anchor:
         tangents: Contact tangents at the point (n_c, 3) [-].
         points: Contact positions at the point (n_c, 3) [m].
         point_rates: Their derivatives with respect to theta (n_c, 3, p).
-        C: dh/dq at q_b, unweighted (size, nv).
+        geometry: The linearization's geometry at q_b (its C = dh/dq: :meth:`C_times`).
         factor: Factorization of the tangent H at q_b.
         sensitivity_theta: Parameters where D, dq, C and H were evaluated (p,).
     """
@@ -70,9 +70,13 @@ class Anchor:
     tangents: np.ndarray
     points: np.ndarray
     point_rates: np.ndarray
-    C: np.ndarray
+    geometry: Geometry
     factor: TangentFactor
     sensitivity_theta: np.ndarray
+
+    def C_times(self, v: np.ndarray) -> np.ndarray:
+        """dh/dq at q_b times a vector v (nv,) [rad], unweighted (size,)."""
+        return self.geometry.C_times(v)
 
     @property
     def layout(self) -> ParameterLayout:
@@ -119,7 +123,7 @@ def make_anchor(
     geometry = lin.geometry
     layout = lin.layout
     n_c = layout.n_contacts
-    C, ZG = geometry.C, geometry.ZG
+    ZG = geometry.ZG
     D = -geometry.CZ[:, 1:]  # -C ZG, made with the geometry
     dq = -ZG
     if fixed_locations:
@@ -144,7 +148,7 @@ def make_anchor(
         tangents=np.array(geometry.tangents).reshape(n_c, 3),
         points=np.array(geometry.points).reshape(n_c, 3),
         point_rates=rates,
-        C=C,
+        geometry=geometry,
         factor=geometry.factor,
         sensitivity_theta=theta,
     )
@@ -162,7 +166,7 @@ def secant_anchor(anchor: Anchor, truth: Truth) -> Anchor:
         arc_lengths=truth.theta[anchor.layout.locations].copy(),
         q=truth.q + truth.dq,
         h=truth.h,
-        correction=anchor.C @ truth.dq,
+        correction=anchor.C_times(truth.dq),
         tip_rotation=truth.tip_rotation,
         tangents=np.array(truth.tangents),
         points=truth.points,

@@ -20,6 +20,7 @@ from .budget import FrameBudget
 from .chi_square import ChiSquareTests
 from .fit import Fit, FrameData
 from .gauss_newton import GaussNewton
+from .jacobian_products import point_jacobian_products
 from .sites import ContactSites
 
 __all__ = ["ContactSearch"]
@@ -302,32 +303,9 @@ def _point_sensitivities(
 ) -> np.ndarray:
     r"""The products :math:`(J(s_k) X)^T` for every candidate point at once, (m, 3K).
 
-    A point :math:`p` on link :math:`j` has Jacobian columns :math:`m_i - \hat p\, a_i` for
-    the coordinates :math:`i` proximal to it (:func:`models.kinematics.point_jacobians`),
-    so :math:`J(s) X = M_j - \hat p\, A_j = M_j - p \times A_j` with the prefix sums
-    :math:`M_j = \sum_{i \le j} m_i X_i^T` and :math:`A_j = \sum_{i \le j} a_i X_i^T` over
-    the rows :math:`X_i` of ``X`` (nv, m). One pass over the links serves every candidate:
-    each link's coordinates are summed by one batched product, then the links' sums are
-    accumulated, O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows
-    as the square of the links (K is about the number of links).
+    By prefix sums over the links (:func:`observer.jacobian_products.point_jacobian_products`):
+    O(nv m) instead of the O(K nv m) of the Jacobians times ``X`` (nv, m), which grows as the
+    square of the links (K is about the number of links).
     """
-    n, d = chain.n_links, chain.dof_per_joint
-    m = X.shape[1]
-    # (n, 6, d) @ (n, d, m): per link, the moments' and axes' products with its rows of X.
-    J = configuration.joint_jacobian.reshape(6, n, d).transpose(1, 0, 2)
-    per_link = J @ X.reshape(n, d, m)
-    prefix = np.cumsum(per_link, axis=0)  # (n, 6, m): over the links up to each one
-    points, link = configuration.frames.points(chain, chain.check_arc_lengths(arc_lengths))
-    inside = link >= 0  # a point on the base stub does not move
-    sums = np.where(inside[:, None, None], prefix[np.maximum(link, 0)], 0.0)  # (K, 6, m)
-    M, A = sums[:, :3], sums[:, 3:]
-    p = points[:, :, None]  # (K, 3, 1)
-    p_cross_A = np.stack(
-        [
-            p[:, 1] * A[:, 2] - p[:, 2] * A[:, 1],
-            p[:, 2] * A[:, 0] - p[:, 0] * A[:, 2],
-            p[:, 0] * A[:, 1] - p[:, 1] * A[:, 0],
-        ],
-        axis=1,
-    )
-    return (M - p_cross_A).transpose(2, 0, 1).reshape(m, 3 * len(arc_lengths))
+    products = point_jacobian_products(chain, configuration, arc_lengths, X)  # (K, 3, m)
+    return products.transpose(2, 0, 1).reshape(X.shape[1], 3 * len(arc_lengths))

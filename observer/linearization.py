@@ -10,7 +10,7 @@ affine in the step: :math:`e_0 + S \Delta\theta`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -40,7 +40,6 @@ class Geometry:
 
     Attributes:
         h: Unweighted predictions of the measurements (m,).
-        C: Their Jacobian dh/dq, unweighted (m, nv).
         Zr: Equilibrium correction H^-1 r (nv,) [rad].
         ZG: Equilibrium sensitivities H^-1 dr/dtheta (nv, p).
         factor: Factorization of the tangent H.
@@ -52,13 +51,14 @@ class Geometry:
         configuration: The chain at q.
         exit_arc_length: Chain arc length of the introducer's exit [m]; ``points`` are in the
             base frame at the exit (0: the chain's base).
-        CZ: C @ [Zr, ZG], unweighted (m, 1 + p): the predictions' equilibrium correction and
-            sensitivities, made once per point (every frame's linearization there weights
-            them, an O(m p) product instead of O(m nv p)).
+        model: The measurement model of the predictions (its sensor layout).
+        CZ: C @ [Zr, ZG] with C = dh/dq, unweighted (m, 1 + p): the predictions' equilibrium
+            correction and sensitivities, made once per point without forming C
+            (:meth:`MeasurementModel.jacobian_product`); every frame's linearization there
+            weights them, an O(m p) product.
     """
 
     h: np.ndarray
-    C: np.ndarray
     Zr: np.ndarray
     ZG: np.ndarray
     factor: TangentFactor
@@ -67,8 +67,18 @@ class Geometry:
     points: np.ndarray
     contact_jacobians: np.ndarray
     configuration: Configuration
+    model: MeasurementModel
+    CZ: np.ndarray
     exit_arc_length: float = 0.0
-    CZ: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
+
+    @cached_property
+    def C(self) -> np.ndarray:
+        """The predictions' Jacobian dh/dq, unweighted (m, nv), made when asked."""
+        return self.model.predict(self.configuration)[1]
+
+    def C_times(self, v: np.ndarray) -> np.ndarray:
+        """C @ v for a vector v (nv,), without forming C (m,)."""
+        return self.model.jacobian_product(self.configuration, v[:, None])[:, 0]
 
 
 class _ClampedFactor(TangentFactor):
@@ -241,7 +251,7 @@ class Linearizer:
             return None
         if not np.all(np.isfinite(r)):
             return None
-        h, C = model.predict(configuration)
+        h = model.values(configuration)
         G = np.empty((chain.nv, layout.size))
         tangents, points = np.zeros((0, 3)), np.zeros((0, 3))
         jac = np.zeros((0, 3, chain.nv))
@@ -263,10 +273,8 @@ class Linearizer:
             return None
         if not np.all(np.isfinite(Z)):
             return None
-        CZ = C @ Z
         return Geometry(
             h=h,
-            C=C,
             Zr=Z[:, 0],
             ZG=Z[:, 1:],
             factor=factor,
@@ -279,8 +287,9 @@ class Linearizer:
             points=points,
             contact_jacobians=jac,
             configuration=configuration,
+            model=model,
+            CZ=model.jacobian_product(configuration, Z),
             exit_arc_length=0.0 if clamp is None else clamp.exit_arc_length,
-            CZ=CZ,
         )
 
     def linearize(

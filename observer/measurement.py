@@ -19,6 +19,7 @@ from models import Configuration, PRBChain, SymbolicChain
 
 from ._checks import float_array, numbers
 from .exceptions import InputError
+from .jacobian_products import curvature_jacobian_products, point_jacobian_products
 
 __all__ = ["ShapeMeasurement"]
 
@@ -330,6 +331,43 @@ class MeasurementModel:
         rotation = raw[-9:].reshape(3, 3, order="F")
         error = _rotation_log(rotation @ self.measurement.tip_rotation.T)
         return np.concatenate([raw[:-9], error])[self._keep]
+
+    def values(self, configuration: Configuration) -> np.ndarray:
+        """Predicted observed components (size,), unweighted: :meth:`predict` without C."""
+        m = self.measurement
+        values = []
+        if m.arc_lengths is not None:
+            values.append(configuration.positions(m.arc_lengths).ravel())
+        if m.curvature_arc_lengths is not None:
+            values.append(configuration.curvatures(m.curvature_arc_lengths)[:, :2].ravel())
+        if m.tip_position is not None:
+            values.append(configuration.tip_position)
+        if m.tip_rotation is not None:
+            values.append(_rotation_log(configuration.tip_rotation @ m.tip_rotation.T))
+        return np.concatenate(values)[self._keep]
+
+    def jacobian_product(self, configuration: Configuration, X: np.ndarray) -> np.ndarray:
+        """The Jacobian of :meth:`predict` times ``X`` (nv, k): (size, k), unweighted.
+
+        Without forming the Jacobian (:mod:`observer.jacobian_products`): O(nv k) instead of
+        O(size nv k), the same numbers to rounding.
+        """
+        m = self.measurement
+        chain = self.chain
+        k = X.shape[1]
+        parts = []
+        if m.arc_lengths is not None:
+            products = point_jacobian_products(chain, configuration, m.arc_lengths, X)
+            parts.append(products.reshape(-1, k))
+        if m.curvature_arc_lengths is not None:
+            products = curvature_jacobian_products(chain, configuration, m.curvature_arc_lengths, X)
+            parts.append(products[:, :2].reshape(-1, k))
+        length = np.array([chain.catheter.length])
+        if m.tip_position is not None:
+            parts.append(point_jacobian_products(chain, configuration, length, X)[0])
+        if m.tip_rotation is not None:  # every coordinate turns the tip: the axes
+            parts.append(configuration.joint_jacobian[3:] @ X)
+        return np.concatenate(parts)[self._keep]
 
     def predict(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Predicted observed components (size,) and their Jacobian (size, nv), unweighted.

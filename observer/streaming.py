@@ -253,7 +253,7 @@ class LinearizationReuse:
         truth = self.check.truth(model, anchor, theta, fit.q)
         if truth is None:
             return False, None
-        h = truth.h + anchor.C @ truth.dq
+        h = truth.h + anchor.C_times(truth.dq)
         shift = _shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
         if not shift <= self.tolerance:
             return False, truth

@@ -228,7 +228,7 @@ def test_skipping_the_true_model_for_far_loads_changes_no_estimate(monkeypatch):
         truth = self.check.truth(model, anchor, theta, fit.q)
         if truth is None:
             return False, None
-        h = truth.h + anchor.C @ truth.dq
+        h = truth.h + anchor.C_times(truth.dq)
         shift = streaming._shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
         close = streaming.loads_close(theta, anchor.sensitivity_theta, len(anchor.arc_lengths))
         if not shift <= self.tolerance or not close:
