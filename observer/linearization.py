@@ -258,14 +258,18 @@ class Linearizer:
         if n_c:
             s = np.array(arc_lengths)
             jac = configuration.position_jacobians(s)  # (C, 3, nv)
-            rate = configuration.position_jacobian_rates(s)
             tangents = configuration.tangents(s)
             points = configuration.positions(s)
             if clamp is not None:
                 points[:, 2] -= clamp.exit_arc_length  # the base frame at the exit
             for c in range(n_c):
                 G[:, layout.force(c)] = -jac[c].T
-                G[:, layout.location(c)] = -rate[c].T @ forces[c]
+            if self.fixed_locations:
+                G[:, layout.locations] = 0.0  # known locations are not parameters
+            else:
+                rate = configuration.position_jacobian_rates(s)
+                for c in range(n_c):
+                    G[:, layout.location(c)] = -rate[c].T @ forces[c]
         G[:, layout.tensions] = tension_jacobian(chain, q)
         try:
             Z = factor.solve(np.column_stack([r, G]))
