@@ -19,12 +19,16 @@ with a frame budget of linearizations (``frame_budget``) or of wall time (``fram
 
 Printed per stream: the distribution of the observer's time per frame (median, p90, p99,
 max) as CPU time of the calling thread (``time.thread_time``: the machine may be shared; the
-wall time is printed beside it), the statuses, how many frames a contact that appears takes
-to be reported (a contact within 5 mm, or at the tip), and the accuracy of the frames whose
-status is ``ok``: force error RMS over contacts and frames (lateral = perpendicular to the
-true tangent), and the share of frames with the right number of contacts. The per-frame
-floor: one kinematics pass with the measurement Jacobian, one equilibrium evaluation with
-its tangent factorized, and one QP of the frame's size.
+wall time is printed beside it), the linearizations per frame as the estimate reports them
+("lin": mean and max of ``ContactEstimate.iterations``; each is an equilibrium evaluation
+with its tangent factorized, its sensitivities and predictions: the floor of a frame whose
+data jumped is one), the statuses,
+how many frames a contact that appears takes to be reported (a contact within 5 mm, or at
+the tip), and the accuracy of the frames whose status is ``ok``: force error RMS over
+contacts and frames (lateral = perpendicular to the true tangent), and the share of frames
+with the right number of contacts. The per-frame floor: one kinematics pass with the
+measurement Jacobian, one equilibrium evaluation with its tangent factorized, and one QP of
+the frame's size.
 
 Run: ``python benchmarks/observer_streams.py [--frames N] [--links 50 100 200 400]``.
 """
@@ -184,7 +188,7 @@ def multi_stream(n_frames: int, rng: np.random.Generator, fine_links: int = 128)
 
 def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
     """Run the observer over a stream; times, statuses, detection delays and errors."""
-    cpu, wall, statuses, reused = [], [], [], 0
+    cpu, wall, statuses, reused, iterations = [], [], [], 0, []
     lateral, total, right, ok_frames = [], [], 0, 0
     delays: list[int] = []
     pending: dict[float, int] = {}  # true place -> frame it appeared
@@ -195,6 +199,7 @@ def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
         cpu.append(time.thread_time() - start_cpu)
         wall.append(time.perf_counter() - start_wall)
         statuses.append(estimate.status.value)
+        iterations.append(estimate.iterations)
         reused += estimate.linearized
         places = {s for s, _ in frame.contacts}
         for s in places - previous:
@@ -230,15 +235,17 @@ def run(observer: ContactObserver, frames: list, known_tip: bool) -> dict:
         "right": right / max(ok_frames, 1),
         "ok_share": ok_frames / len(frames),
         "reused": reused / len(frames),
+        "iterations": np.array(iterations),
     }
 
 
 def _print_times(name: str, result: dict, target: str, skip: int = 5) -> None:
     cpu, wall = 1e3 * result["cpu"][skip:], 1e3 * result["wall"][skip:]
+    iterations = result["iterations"][skip:]
     print(
         f"  {name:<52} {np.median(cpu):7.2f} {np.percentile(cpu, 90):7.2f} "
         f"{np.percentile(cpu, 99):7.2f} {np.max(cpu):7.2f} | {np.median(wall):7.2f} "
-        f"{np.max(wall):7.2f} | {target}"
+        f"{np.max(wall):7.2f} | {np.mean(iterations):4.1f} {np.max(iterations):4d} | {target}"
     )
 
 
@@ -291,6 +298,7 @@ def floor(observer: ContactObserver, frame: StreamFrame, n_contacts: int) -> dic
 SETUPS = (
     ("defaults", {}, False),
     ("prepare()", {}, True),
+    ("prepare(), frame_budget=3", {"frame_budget": 3}, True),
     ("prepare(), frame_budget=4", {"frame_budget": 4}, True),
     ("prepare(), frame_budget=6", {"frame_budget": 6}, True),
     ("prepare(), frame_time=10 ms", {"frame_time": 0.01}, True),
@@ -321,7 +329,7 @@ def main() -> None:
     targets = {"tip": "0.5 / p99 3", "multi": "2 / p99 10 / max 20"}
     header = (
         f"  {'stream, observer':<52} {'median':>7} {'p90':>7} {'p99':>7} {'max':>7} | "
-        f"{'wall med':>7} {'max':>7} | target [ms]"
+        f"{'wall med':>7} {'max':>7} | {'lin':>4} {'max':>4} | target [ms]"
     )
     print(
         f"\nTime per frame [ms], {args.frames} jumping frames per stream, 50 links, 1 core "
