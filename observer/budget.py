@@ -3,7 +3,9 @@
 The cost of a frame is its linearizations (one equilibrium evaluation with its tangent
 factorized, the kinematics and the measurement Jacobian, then a small QP): about 1-1.5 ms each
 at 50 links, the rest of a frame is small beside them. A :class:`FrameBudget` counts them, so
-that every frame returns after a bounded amount of work. What does not fit is carried: the
+that every frame returns after a bounded amount of work; a linearization at a point whose
+geometry is cached (where the previous stage, or the previous frame, ended) costs a QP and is
+not counted. What does not fit is carried: the
 observer keeps the unfinished fit (its contacts, the proposal under test) as the next frame's
 warm start and reports the frame as ``searching``. Counting linearizations instead of
 seconds keeps the estimate deterministic (the same data give the same answer on a loaded

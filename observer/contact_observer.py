@@ -160,7 +160,8 @@ class ContactObserver:
             Not with ``refinement="nlp"``.
         frame_budget: Linearizations of the fit one frame may do (each about 1-1.5 ms at 50
             links: an equilibrium evaluation, its tangent factorized, the kinematics and a
-            small QP), >= 2; ``None``: every frame finishes its fit and its contact search.
+            small QP; one at the point where the previous stage or frame ended is cached and
+            not counted), >= 2; ``None``: every frame finishes its fit and its contact search.
             With a budget, a frame whose fit or search is not done when it runs out returns
             on time with status ``searching`` (the current iterate's numbers) and the next
             frame goes on from there: a new contact takes a few frames to be confirmed.
