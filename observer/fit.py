@@ -103,7 +103,6 @@ class Fit:
             (:func:`observer.gauss_newton.fit`, with a frame budget): not an anchor for
             reuse.
         factor: Factorization of the tangent at ``q`` (for contact proposals).
-        jacobian: Weighted measurement Jacobian C (m, nv).
         residual: Weighted measurement residual (m,).
         sensitivity: Weighted sensitivities S of the residual rows to the parameters: data,
             tension prior, axial prior rows.
@@ -136,7 +135,6 @@ class Fit:
     restart: bool = False
     next_contacts: tuple[list[float], list[np.ndarray]] | None = None
     factor: TangentFactor | None = None
-    jacobian: np.ndarray | None = None
     residual: np.ndarray | None = None
     sensitivity: np.ndarray | None = None
     augmented_residual: np.ndarray | None = None
@@ -165,6 +163,11 @@ class Fit:
         return cls(
             q, tensions, arc_lengths, forces, chi_square, normal, False, iterations, failed=True
         )
+
+    @property
+    def jacobian(self) -> np.ndarray | None:
+        """Weighted measurement Jacobian C (m, nv) of the linearization, made when asked."""
+        return None if self.linearization is None else self.linearization.C_weighted
 
     @property
     def layout(self) -> ParameterLayout:

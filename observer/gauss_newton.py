@@ -71,7 +71,6 @@ def fit_from_linearization(
         converged,
         iterations,
         factor=lin.geometry.factor,
-        jacobian=lin.C_weighted,
         residual=lin.e,
         sensitivity=lin.S,
         augmented_residual=lin.e0,
