@@ -112,7 +112,8 @@ class LinearizationReuse:
         consistent with its forces.
 
         With a frame ``budget``, the relinearization takes one of its linearizations (and is
-        skipped if fewer than three are left: the full fit needs two), and a check function
+        skipped if fewer than two are left: a full fit from there gets its first one free,
+        cached, and one more), and a check function
         that is not built yet is not built in the frame (the shortcut is skipped; see
         :meth:`prepare`).
         """
@@ -156,7 +157,7 @@ class LinearizationReuse:
             if refit is not None and self._check_affine(frame, secant, refit)[0]:
                 return (refit, 0) if self.search.holds(frame, refit) else None
         if budget is not None:
-            if not budget.allows(3):
+            if not budget.allows(2):
                 return None
             budget.take()
         return self._relinearized(frame, warm, fit, system, budget)

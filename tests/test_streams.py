@@ -45,7 +45,7 @@ def _jumping_stream(rng, n_frames=24):
     return prb_stream(long_catheter(), tensions, contacts, rng, curvatures=True), contacts
 
 
-@pytest.mark.parametrize("budget", [3, 5])
+@pytest.mark.parametrize("budget", [2, 3, 5])
 def test_no_frame_exceeds_its_budget(count_linearizations, budget):
     rng = np.random.default_rng(31)
     frames, _ = _jumping_stream(rng)
@@ -82,12 +82,13 @@ def test_a_time_limit_cuts_frames_to_two_linearizations(count_linearizations):
         ), f"frame {i}: {estimate.status} {estimate.message}"
 
 
-def test_a_new_contact_is_confirmed_within_five_frames():
+@pytest.mark.parametrize("budget", [2, 4])
+def test_a_new_contact_is_confirmed_within_five_frames(budget):
     # A small budget makes the new contact's search span frames (status searching), and it
     # is confirmed (status ok, the force right) within five frames of its appearance.
     rng = np.random.default_rng(32)
     frames, contacts = _jumping_stream(rng)
-    observer = ContactObserver(long_catheter(), max_contacts=3, frame_budget=4)
+    observer = ContactObserver(long_catheter(), max_contacts=3, frame_budget=budget)
     observer.prepare(frames[0][1])
     statuses, confirmed = [], None
     for i, (tensions, shape) in enumerate(frames):
