@@ -10,7 +10,7 @@ affine in the step: :math:`e_0 + S \Delta\theta`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -70,6 +70,7 @@ class Geometry:
     model: MeasurementModel
     CZ: np.ndarray
     exit_arc_length: float = 0.0
+    _products: int = field(default=0, init=False, repr=False, compare=False)
 
     @cached_property
     def C(self) -> np.ndarray:
@@ -77,7 +78,14 @@ class Geometry:
         return self.model.predict(self.configuration)[1]
 
     def C_times(self, v: np.ndarray) -> np.ndarray:
-        """C @ v for a vector v (nv,), without forming C (m,)."""
+        """C @ v for a vector v (nv,) (m,).
+
+        The first product goes without forming C (prefix sums); a point asked again (an
+        anchor reused frame after frame in a smooth stream) forms C once and multiplies.
+        """
+        if "C" in self.__dict__ or self._products:
+            return self.C @ v
+        self._products += 1
         return self.model.jacobian_product(self.configuration, v[:, None])[:, 0]
 
 
