@@ -28,10 +28,10 @@ from .model_check import ModelCheck
 
 __all__ = ["LinearizationReuse"]
 
-#: Relinearizations of a frame's shortcut before the full fit takes over [-]: after a jump of
-#: the loads the first refit may move them beyond its sensitivities, or a location onto the
-#: next link; a Gauss-Newton step or two more, each checked, usually settle it (the full fit
-#: costs its contact search on top).
+#: Relinearizations of a frame's shortcut before the full fit takes over, for contacts of
+#: unknown place [-]: after a jump of the loads the first refit may move them beyond its
+#: sensitivities, or a location onto the next link; a Gauss-Newton step or two more, each
+#: checked, usually settle it (the full fit costs its contact search on top).
 _RELINEARIZATIONS = 3
 
 
@@ -72,8 +72,10 @@ class LinearizationReuse:
         self.tolerance = tolerance
         self.fixed_locations = fixed_locations
         #: Relinearizations one frame's shortcut may do before it gives up for the full fit
-        #: (1: as before, for tests that compare).
-        self.relinearizations = _RELINEARIZATIONS
+        #: (1: as before, for tests that compare). Known locations take one: the further
+        #: rounds are for locations that reached a joint, and a refit at a known place that
+        #: fails its check moved far, which the full fit's hypotheses (the tip's cap) decide.
+        self.relinearizations = 1 if fixed_locations else _RELINEARIZATIONS
         #: Whether a first affine fit whose loads are beyond the anchor's sensitivities is
         #: relinearized at directly, without its consistent axial prior (``False``: as before,
         #: for tests that compare).
