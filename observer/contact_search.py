@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 
 from models import Configuration, PRBChain
-from models.kinematics import hat
 
 from .budget import FrameBudget
 from .chi_square import ChiSquareTests
 from .fit import Fit, FrameData
 from .gauss_newton import GaussNewton
+from .jacobian_products import point_jacobian_products
 from .sites import ContactSites
 
 __all__ = ["ContactSearch"]
@@ -210,6 +210,11 @@ class ContactSearch:
             scores.append(score if np.isfinite(score) else 0.0)
         return scores
 
+    def explains(self, frame: FrameData, fit: Fit) -> bool:
+        """Whether the fit's chi-square lies within its threshold (the data are explained)."""
+        n_c = len(fit.arc_lengths)
+        return fit.chi_square <= self.tests.threshold(self.tests.dof(frame, n_c))
+
     def holds(self, frame: FrameData, fit: Fit) -> bool:
         """Would the full search keep this contact set? (chi-square, Wald and merge tests).
 
@@ -218,7 +223,7 @@ class ContactSearch:
         of an earlier frame are no guide to where its minimum lies.
         """
         n_c = len(fit.arc_lengths)
-        if fit.chi_square > self.tests.threshold(self.tests.dof(frame, n_c)):
+        if not self.explains(frame, fit):
             return False
         if self.keep_all:
             return n_c == len(self.sites.candidates)
@@ -275,8 +280,8 @@ class ContactSearch:
             residual = residual - Q @ (Q.T @ residual)
             S_candidates = S_candidates - Q @ (Q.T @ S_candidates)
         blocks = S_candidates.reshape(-1, K, 3).transpose(1, 0, 2)  # (K, rows, 3)
-        A = np.einsum("kri,krj->kij", blocks, blocks) + 1e-12 * np.eye(3)
-        b = np.einsum("kri,r->ki", blocks, residual)
+        A = blocks.transpose(0, 2, 1) @ blocks + 1e-12 * np.eye(3)
+        b = (residual @ S_candidates).reshape(K, 3)
         try:
             best_force = -np.linalg.solve(A, b[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -298,22 +303,9 @@ def _point_sensitivities(
 ) -> np.ndarray:
     r"""The products :math:`(J(s_k) X)^T` for every candidate point at once, (m, 3K).
 
-    A point :math:`p` on link :math:`j` has Jacobian columns :math:`m_i - \hat p\, a_i` for
-    the coordinates :math:`i` proximal to it (:func:`models.kinematics.point_jacobians`),
-    so :math:`J(s) X = M_j - \hat p\, A_j` with the prefix sums
-    :math:`M_j = \sum_{i \le j} m_i X_i^T` and :math:`A_j = \sum_{i \le j} a_i X_i^T` over
-    the rows :math:`X_i` of ``X`` (nv, m). One pass over the coordinates serves every
-    candidate: O(nv m) instead of the O(K nv m) of the Jacobians times ``X``, which grows as
-    the square of the links (K is about the number of links).
+    By prefix sums over the links (:func:`observer.jacobian_products.point_jacobian_products`):
+    O(nv m) instead of the O(K nv m) of the Jacobians times ``X`` (nv, m), which grows as the
+    square of the links (K is about the number of links).
     """
-    J = configuration.joint_jacobian  # (6, nv): axis moments, then axes
-    m = X.shape[1]
-    moments = np.cumsum(J[:3, :, None] * X[None], axis=1)  # (3, nv, m)
-    axes = np.cumsum(J[3:, :, None] * X[None], axis=1)
-    points, link = configuration.frames.points(chain, chain.check_arc_lengths(arc_lengths))
-    last = (link + 1) * chain.dof_per_joint - 1  # the last coordinate moving each point
-    inside = last >= 0  # a point on the base stub does not move
-    M = np.where(inside[None, :, None], moments[:, np.maximum(last, 0)], 0.0)  # (3, K, m)
-    A = np.where(inside[None, :, None], axes[:, np.maximum(last, 0)], 0.0)
-    product = M - np.einsum("kij,jkm->ikm", hat(points), A)  # (3, K, m)
-    return product.transpose(2, 1, 0).reshape(m, 3 * len(arc_lengths))
+    products = point_jacobian_products(chain, configuration, arc_lengths, X)  # (K, 3, m)
+    return products.transpose(2, 0, 1).reshape(X.shape[1], 3 * len(arc_lengths))

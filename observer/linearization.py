@@ -10,7 +10,8 @@ affine in the step: :math:`e_0 + S \Delta\theta`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -39,7 +40,6 @@ class Geometry:
 
     Attributes:
         h: Unweighted predictions of the measurements (m,).
-        C: Their Jacobian dh/dq, unweighted (m, nv).
         Zr: Equilibrium correction H^-1 r (nv,) [rad].
         ZG: Equilibrium sensitivities H^-1 dr/dtheta (nv, p).
         factor: Factorization of the tangent H.
@@ -51,10 +51,14 @@ class Geometry:
         configuration: The chain at q.
         exit_arc_length: Chain arc length of the introducer's exit [m]; ``points`` are in the
             base frame at the exit (0: the chain's base).
+        model: The measurement model of the predictions (its sensor layout).
+        CZ: C @ [Zr, ZG] with C = dh/dq, unweighted (m, 1 + p): the predictions' equilibrium
+            correction and sensitivities, made once per point without forming C
+            (:meth:`MeasurementModel.jacobian_product`); every frame's linearization there
+            weights them, an O(m p) product.
     """
 
     h: np.ndarray
-    C: np.ndarray
     Zr: np.ndarray
     ZG: np.ndarray
     factor: TangentFactor
@@ -63,7 +67,26 @@ class Geometry:
     points: np.ndarray
     contact_jacobians: np.ndarray
     configuration: Configuration
+    model: MeasurementModel
+    CZ: np.ndarray
     exit_arc_length: float = 0.0
+    _products: int = field(default=0, init=False, repr=False, compare=False)
+
+    @cached_property
+    def C(self) -> np.ndarray:
+        """The predictions' Jacobian dh/dq, unweighted (m, nv), made when asked."""
+        return self.model.predict(self.configuration)[1]
+
+    def C_times(self, v: np.ndarray) -> np.ndarray:
+        """C @ v for a vector v (nv,) (m,).
+
+        The first product goes without forming C (prefix sums); a point asked again (an
+        anchor reused frame after frame in a smooth stream) forms C once and multiplies.
+        """
+        if "C" in self.__dict__ or self._products:
+            return self.C @ v
+        self._products += 1
+        return self.model.jacobian_product(self.configuration, v[:, None])[:, 0]
 
 
 class _ClampedFactor(TangentFactor):
@@ -94,7 +117,7 @@ class Linearization:
             axial prior (k).
         e0: Weighted residual of the same rows, equilibrium correction included.
         e: Weighted data residual at the point itself (m,).
-        C_weighted: Weighted measurement Jacobian (m, nv).
+        weights: The measurement's weights (m,) [1/unit of each component].
         N: Normal matrix S^T S (p, p); unit placeholder curvature for known locations.
         chi2: The objective: data, tension prior and axial prior [-].
         chi2_data: The tests' chi^2: data and tension prior [-].
@@ -105,10 +128,15 @@ class Linearization:
     S: np.ndarray
     e0: np.ndarray
     e: np.ndarray
-    C_weighted: np.ndarray
+    weights: np.ndarray
     N: np.ndarray
     chi2: float
     chi2_data: float
+
+    @cached_property
+    def C_weighted(self) -> np.ndarray:
+        """Weighted measurement Jacobian (m, nv), made when asked (the contact proposal)."""
+        return self.weights[:, None] * self.geometry.C
 
 
 class Linearizer:
@@ -156,14 +184,7 @@ class Linearizer:
         joints are not unknowns (their rows of the sensitivities are 0).
         """
         clamp = introducer if introducer is not None and introducer.clamps else None
-        key = (
-            q.tobytes(),
-            tensions.tobytes(),
-            np.array(arc_lengths).tobytes(),
-            np.array(forces).tobytes(),
-            model.layout,
-            0.0 if clamp is None else clamp.exit_arc_length,
-        )
+        key = _point_key(q, tensions, arc_lengths, forces, model, clamp)
         cached = self._cache
         if cached is not None and cached[0] == key:
             return cached[1]
@@ -171,6 +192,32 @@ class Linearizer:
         if geometry is not None:
             self._cache = (key, geometry)
         return geometry
+
+    def cached(
+        self,
+        frame: FrameData,
+        q: np.ndarray,
+        tensions: np.ndarray,
+        arc_lengths: Sequence[float],
+        forces: Sequence[np.ndarray],
+    ) -> bool:
+        """Whether the geometry at this point is cached (its linearization costs no evaluation).
+
+        A frame's budget counts only the linearizations that evaluate the equilibrium: a fit
+        that starts where the previous stage ended (the streaming shortcut's relinearization,
+        the previous fit) gets its first one for free.
+        """
+        introducer = frame.introducer
+        clamp = introducer if introducer is not None and introducer.clamps else None
+        key = _point_key(
+            np.asarray(q, dtype=float),
+            np.asarray(tensions, dtype=float),
+            arc_lengths,
+            forces,
+            frame.model,
+            clamp,
+        )
+        return self._cache is not None and self._cache[0] == key
 
     def _evaluate(
         self,
@@ -212,21 +259,25 @@ class Linearizer:
             return None
         if not np.all(np.isfinite(r)):
             return None
-        h, C = model.predict(configuration)
+        h = model.values(configuration)
         G = np.empty((chain.nv, layout.size))
         tangents, points = np.zeros((0, 3)), np.zeros((0, 3))
         jac = np.zeros((0, 3, chain.nv))
         if n_c:
             s = np.array(arc_lengths)
             jac = configuration.position_jacobians(s)  # (C, 3, nv)
-            rate = configuration.position_jacobian_rates(s)
             tangents = configuration.tangents(s)
             points = configuration.positions(s)
             if clamp is not None:
                 points[:, 2] -= clamp.exit_arc_length  # the base frame at the exit
             for c in range(n_c):
                 G[:, layout.force(c)] = -jac[c].T
-                G[:, layout.location(c)] = -rate[c].T @ forces[c]
+            if self.fixed_locations:
+                G[:, layout.locations] = 0.0  # known locations are not parameters
+            else:
+                rate = configuration.position_jacobian_rates(s)
+                for c in range(n_c):
+                    G[:, layout.location(c)] = -rate[c].T @ forces[c]
         G[:, layout.tensions] = tension_jacobian(chain, q)
         try:
             Z = factor.solve(np.column_stack([r, G]))
@@ -236,7 +287,6 @@ class Linearizer:
             return None
         return Geometry(
             h=h,
-            C=C,
             Zr=Z[:, 0],
             ZG=Z[:, 1:],
             factor=factor,
@@ -249,6 +299,8 @@ class Linearizer:
             points=points,
             contact_jacobians=jac,
             configuration=configuration,
+            model=model,
+            CZ=model.jacobian_product(configuration, Z),
             exit_arc_length=0.0 if clamp is None else clamp.exit_arc_length,
         )
 
@@ -267,14 +319,14 @@ class Linearizer:
         n_c, n_t = len(arc_lengths), self.chain.catheter.n_tendons
         layout = ParameterLayout(n_c, n_t)
         model = frame.model
-        e = model.weights * (geometry.h - model.targets)
-        C = model.weights[:, None] * geometry.C
-        Zr, ZG = geometry.Zr, geometry.ZG
+        w = model.weights
+        e = w * (geometry.h - model.targets)
+        CZ = geometry.CZ
         prior = (tensions - frame.tensions) / frame.tension_std
         S = np.zeros((model.size + n_t, layout.size))
-        S[: model.size] = -C @ ZG
+        S[: model.size] = -w[:, None] * CZ[:, 1:]
         S[model.size :, layout.tensions] = np.diag(1.0 / frame.tension_std)
-        e0 = np.concatenate([e - C @ Zr, prior])
+        e0 = np.concatenate([e - w * CZ[:, 0], prior])
         rows, values = self.prior.rows(
             layout, forces, geometry.tangents, geometry.points, arc_lengths
         )
@@ -294,8 +346,27 @@ class Linearizer:
             S=S,
             e0=e0,
             e=e,
-            C_weighted=C,
+            weights=w,
             N=N,
             chi2=float(e @ e + prior @ prior + values @ values),  # the objective
             chi2_data=float(e @ e + prior @ prior),  # the tests' chi^2: data and tensions
         )
+
+
+def _point_key(
+    q: np.ndarray,
+    tensions: np.ndarray,
+    arc_lengths: Sequence[float],
+    forces: Sequence[np.ndarray],
+    model: MeasurementModel,
+    clamp: Introducer | None,
+) -> tuple:
+    """What a geometry depends on, as a key of the cache."""
+    return (
+        q.tobytes(),
+        tensions.tobytes(),
+        np.array(arc_lengths).tobytes(),
+        np.array(forces).tobytes(),
+        model.layout,
+        0.0 if clamp is None else clamp.exit_arc_length,
+    )

@@ -28,6 +28,12 @@ from .model_check import ModelCheck
 
 __all__ = ["LinearizationReuse"]
 
+#: Relinearizations of a frame's shortcut before the full fit takes over, for contacts of
+#: unknown place [-]: after a jump of the loads the first refit may move them beyond its
+#: sensitivities, or a location onto the next link; a Gauss-Newton step or two more, each
+#: checked, usually settle it (the full fit costs its contact search on top).
+_RELINEARIZATIONS = 3
+
 
 class LinearizationReuse:
     """Fits streaming frames on recent linearizations, checked against the true model.
@@ -65,6 +71,15 @@ class LinearizationReuse:
         self.anchors = RecentAnchors(merge_distance)
         self.tolerance = tolerance
         self.fixed_locations = fixed_locations
+        #: Relinearizations one frame's shortcut may do before it gives up for the full fit
+        #: (1: as before, for tests that compare). Known locations take one: the further
+        #: rounds are for locations that reached a joint, and a refit at a known place that
+        #: fails its check moved far, which the full fit's hypotheses (the tip's cap) decide.
+        self.relinearizations = 1 if fixed_locations else _RELINEARIZATIONS
+        #: Whether a first affine fit whose loads are beyond the anchor's sensitivities is
+        #: relinearized at directly, without its consistent axial prior (``False``: as before,
+        #: for tests that compare).
+        self.predictor_only_far = True
         #: Where the last :meth:`fit` relinearized, if it then gave up: a start for the full
         #: fit closer to this frame's data than the previous frame's fit (its linearization
         #: is the linearizer's cached one).
@@ -93,10 +108,14 @@ class LinearizationReuse:
         fails, the frame is refitted on a secant model through the true predictions at the
         fit, then relinearized at the fit (one equilibrium linearization, no iterations; a
         location stopped at a joint goes onto the link beyond it, and one stopped there from
-        both sides is at its optimum), each fit checked again. ``None``: the full fit.
+        both sides is at its optimum), each fit checked again. ``None``: the full fit. A
+        first fit whose loads moved beyond the anchor's sensitivities (a jump) cannot pass
+        the check: it is relinearized at as it is, without repeating it for an axial prior
+        consistent with its forces.
 
         With a frame ``budget``, the relinearization takes one of its linearizations (and is
-        skipped if fewer than three are left: the full fit needs two), and a check function
+        skipped if fewer than two are left: a full fit from there gets its first one free,
+        cached, and one more), and a check function
         that is not built yet is not built in the frame (the shortcut is skipped; see
         :meth:`prepare`).
         """
@@ -107,16 +126,29 @@ class LinearizationReuse:
             return None
         if budget is not None and budget.limited and not self.check.built(frame.model, len(s)):
             return None
-        fitted = self.systems.consistent_fit(frame, anchor, warm)
-        if fitted is None:
+        system = self.systems.build(frame, anchor, warm)
+        first = self.systems.linear_fit(frame, anchor, system)
+        if first is None:
             return None
-        fit, system = fitted
-        accepted, truth = self._check_affine(frame, anchor, fit)
-        if accepted:
-            self.anchors.keep(anchor)
-            return (fit, 0) if self.search.holds(frame, fit) else None
-        n_c = len(anchor.arc_lengths)
-        if truth is not None and loads_close(truth.theta, anchor.sensitivity_theta, n_c):
+        if (
+            self.predictor_only_far
+            and not first.search_incomplete
+            and not loads_close(first.theta, anchor.sensitivity_theta, len(s))
+        ):
+            # The loads jumped beyond the anchor's sensitivities: this fit cannot be accepted,
+            # it only says where to relinearize, and needs no axial prior consistent with
+            # its own forces (the refit on the new linearization gets one).
+            fit, truth = first, None
+        else:
+            fitted = self.systems.consistent_fit(frame, anchor, warm, (first, system))
+            if fitted is None:
+                return None
+            fit, system = fitted
+            accepted, truth = self._check_affine(frame, anchor, fit)
+            if accepted:
+                self.anchors.keep(anchor)
+                return (fit, 0) if self.search.holds(frame, fit) else None
+        if truth is not None:  # (the loads are close: a truth was evaluated)
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
             # linearization, and the frame's problem only changes its data residual.
@@ -127,50 +159,69 @@ class LinearizationReuse:
             if refit is not None and self._check_affine(frame, secant, refit)[0]:
                 return (refit, 0) if self.search.holds(frame, refit) else None
         if budget is not None:
-            if not budget.allows(3):
+            if not budget.allows(2):
                 return None
             budget.take()
-        return self._relinearized(frame, warm, fit, system)
+        return self._relinearized(frame, warm, fit, system, budget)
 
     def _relinearized(
-        self, frame: FrameData, warm: WarmStart, fit: Fit, system: System
+        self,
+        frame: FrameData,
+        warm: WarmStart,
+        fit: Fit,
+        system: System,
+        budget: FrameBudget | None,
     ) -> tuple[Fit, int] | None:
         """Relinearize at ``fit`` and fit the frame again on that, checked; or ``None``.
 
         A location that stopped at a joint goes onto the link beyond it (a point exactly at a
-        joint belongs to the distal link).
+        joint belongs to the distal link). A refit that fails its check (a location stopped
+        at a joint again, the loads moved beyond the new sensitivities, or the affine model's
+        error too large) is relinearized at in turn, up to :attr:`relinearizations` times in
+        all: Gauss-Newton steps, each checked against the true model, with the locations
+        kept on their links. With a ``budget``, each round after the first takes one of its
+        linearizations and needs three left. A refit that does not explain the data (its
+        chi-square beyond the threshold: the contact set must change) ends the rounds.
+        Returns the fit and its linearizations.
         """
-        first = self.systems.stops(system, fit.arc_lengths)
-        at = [
-            float(np.nextafter(s, -np.inf)) if stop < 0 else s
-            for s, stop in zip(fit.arc_lengths, first, strict=True)
-        ]
-        fit.arc_lengths = at
-        lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
-        if lin is None:
-            return None
-        self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
-        renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
-        self.anchors.keep(renewed)
-        fitted = self.systems.consistent_fit(frame, renewed, warm)
-        if fitted is None:
-            return None
-        fit, system = fitted
-        if fit.search_incomplete:
-            # A location that stopped at a joint from one side and stops there again from the
-            # other sits at a kink of the backbone: both links push it into the joint, which
-            # is a local optimum. It is taken only in a smooth stream (loads close to the
-            # warm start's): after a jump, a better place may lie links away (positions
-            # alone leave a body contact's location with several local optima), and the full
-            # fit, whose locations travel, decides.
-            second = self.systems.stops(system, fit.arc_lengths)
-            kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
-            if not loads_close(fit.theta, warm.theta, len(fit.arc_lengths)):
-                kinks[:] = False
-            fit.search_incomplete = bool(np.any(second[~kinks]))
-        if not self._check_affine(frame, renewed, fit)[0]:
-            return None
-        return (fit, 1) if self.search.holds(frame, fit) else None
+        for done in range(self.relinearizations):
+            if done and budget is not None:
+                if not budget.allows(3):
+                    return None
+                budget.take()
+            first = self.systems.stops(system, fit.arc_lengths)
+            at = [
+                float(np.nextafter(s, -np.inf)) if stop < 0 else s
+                for s, stop in zip(fit.arc_lengths, first, strict=True)
+            ]
+            fit.arc_lengths = at
+            lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
+            if lin is None:
+                return None
+            self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
+            renewed = make_anchor(frame.model, lin, fit, self.fixed_locations)
+            self.anchors.keep(renewed)
+            fitted = self.systems.consistent_fit(frame, renewed, warm)
+            if fitted is None:
+                return None
+            fit, system = fitted
+            if fit.search_incomplete:
+                # A location that stopped at a joint from one side and stops there again from
+                # the other sits at a kink of the backbone: both links push it into the
+                # joint, which is a local optimum. It is taken only in a smooth stream (loads
+                # close to the warm start's): after a jump, a better place may lie links away
+                # (positions alone leave a body contact's location with several local
+                # optima), and the full fit, whose locations travel, decides.
+                second = self.systems.stops(system, fit.arc_lengths)
+                kinks = (first * second == -1) & np.isclose(at, fit.arc_lengths, rtol=0, atol=1e-9)
+                if not loads_close(fit.theta, warm.theta, len(fit.arc_lengths)):
+                    kinks[:] = False
+                fit.search_incomplete = bool(np.any(second[~kinks]))
+            if self._check_affine(frame, renewed, fit)[0]:
+                return (fit, done + 1) if self.search.holds(frame, fit) else None
+            if not self.search.explains(frame, fit):
+                return None  # the contact set must change: the full fit's search decides
+        return None
 
     def _check_affine(
         self, frame: FrameData, anchor: Anchor, fit: Fit
@@ -185,9 +236,13 @@ class LinearizationReuse:
         a minimum of the true model if its slopes have changed since (a frame far from the
         last). The fit then reports the corrected joint angles and the true chi^2.
 
+        The loads are compared first: a fit whose loads moved too far from the anchor's
+        sensitivities fails whatever the true model says, and needs no evaluation of it (the
+        usual case after a jump of the tensions or forces).
+
         Returns:
             Whether it holds, and the true model at the fit, or ``None`` where it could not
-            be evaluated.
+            be evaluated or was not needed (the loads moved too far).
         """
         if fit.search_incomplete:  # a location reached a joint, where the affine model ends
             return False, None
@@ -196,13 +251,14 @@ class LinearizationReuse:
         assert fit.augmented_residual is not None
         model = frame.model
         theta = fit.theta
+        if not loads_close(theta, anchor.sensitivity_theta, len(anchor.arc_lengths)):
+            return False, None
         truth = self.check.truth(model, anchor, theta, fit.q)
         if truth is None:
             return False, None
-        h = truth.h + anchor.C @ truth.dq
+        h = truth.h + anchor.C_times(truth.dq)
         shift = _shift(model, h - fit.predictions, fit.sensitivity, fit.normal_matrix)
-        n_c = len(anchor.arc_lengths)
-        if not shift <= self.tolerance or not loads_close(theta, anchor.sensitivity_theta, n_c):
+        if not shift <= self.tolerance:
             return False, truth
         n_t = self.chain.catheter.n_tendons
         prior = fit.augmented_residual[model.size : model.size + n_t]
