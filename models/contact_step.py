@@ -116,7 +116,8 @@ class ContactStep:
         The contact states of the last iteration (or call) are tried first, as equations on
         the candidates they involve (:meth:`known_set_step`); the QP over every candidate
         decides when they do not hold, and the states it finds are tried as equations again
-        (:meth:`refined_step`).
+        (:meth:`refined_step`). With ``directions["qp_only"]`` set (the simulator's answer to
+        a stalled call) the QP's step is taken as it is, without the equations.
         """
         free = setup.first_coordinate
         m = len(keys)
@@ -131,8 +132,13 @@ class ContactStep:
         known = {key: states.get(key, "off") for key in keys}
         if gradients is None:
             gradients = self.normal_gradients()
-        step = self.known_set_step(
-            keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+        qp_only = directions.get("qp_only", False)
+        step = (
+            None
+            if qp_only
+            else self.known_set_step(
+                keys, known, jac, geometry, forces, anchors, directions, residual, factor, gradients
+            )
         )
         if step is not None:
             return step
@@ -141,6 +147,8 @@ class ContactStep:
         )
         if step is None:
             return None
+        if qp_only:
+            return step
         exact = self.refined_step(
             keys, jac, geometry, forces, anchors, directions, residual, factor, gradients
         )

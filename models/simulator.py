@@ -112,6 +112,12 @@ _MAX_JOINT_STEP = 0.2
 #: Converged when the last step moved no joint by more than this [rad] and no contact force
 #: by more than this share of the largest.
 _STEP_TOLERANCE = 1e-8
+#: From this iteration on, a residual that did not halve against the best of the three
+#: iterations before it is a stall (seen: the contact set cycling between two states, a
+#: sample with a vanishing force joining and leaving); the rest of the call then takes the
+#: QP's steps only (:meth:`models.contact_step.ContactStep.contact_step`), which converge
+#: more slowly but do not cycle. The accepted state meets the same tolerances either way.
+_CYCLE_START = 8
 #: Shifts of the tangent tried when its contact QP is not convex, relative to its largest
 #: diagonal entry [-].
 _SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
@@ -354,6 +360,7 @@ class ContactSimulator:
         normals: dict = {}  # the obstacle normal each contact force was found with
         gradients = self._contact.normal_gradients()  # normal derivatives at contact points
         message = "iteration limit reached"
+        history: list[float] = []
         for iteration in range(self.max_iterations + 1):
             if configuration is None:
                 configuration = Configuration(chain, q)
@@ -444,6 +451,10 @@ class ContactSimulator:
                 return accepted, q, forces, geometry
             normals = {key: geometry[key][2] for key in new_forces}
             alpha = min(1.0, _MAX_JOINT_STEP / max(float(np.abs(dq).max(initial=0.0)), 1e-300))
+            history.append(r_norm)
+            stalled = len(history) > 1 and r_norm > 0.5 * min(history[-4:-1])
+            if iteration >= _CYCLE_START and stalled:
+                directions["qp_only"] = True
             alpha, configuration, points = self._candidates.penetration_search(
                 q, dq, alpha, geometry, points, setup, seen
             )

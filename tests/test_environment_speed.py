@@ -29,6 +29,7 @@ from models import (
     simulation_memory,
 )
 from models import candidates as candidates_module
+from models import simulator as simulator_module
 from models.contact_step import ContactStep
 from models.newton_matrix import NewtonMatrix
 from models.predictor import extrapolation_weights
@@ -88,6 +89,29 @@ def test_known_states_change_no_state(name: str, monkeypatch: pytest.MonkeyPatch
     fast = run(STREAMS[name]())
     monkeypatch.setattr(ContactStep, "known_set_step", lambda *_: None)
     assert_same(fast, run(STREAMS[name]()), f"{name}, with and without the known-state step")
+
+
+@pytest.mark.parametrize("name", ["moving_wall", "vessel_insertion"])
+def test_stall_fallback_changes_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A stalled call goes on with the QP's steps only: the same states where it engages.
+
+    In use it engages from the eighth iteration on, where the contact set cycles (a sample
+    with a vanishing force joining and leaving, the known-state and QP steps undoing each
+    other). Here it engages from the first iteration whose residual did not halve, on
+    streams that never stall, and must reach the same states.
+    """
+    fast = run(STREAMS[name]())
+    monkeypatch.setattr(simulator_module, "_CYCLE_START", 0)
+    stalled = [0]
+    qp_only = ContactStep.contact_step
+
+    def counted(self: ContactStep, *args: object, **kwargs: object):  # noqa: ANN202
+        stalled[0] += bool(args[5].get("qp_only"))  # the directions
+        return qp_only(self, *args, **kwargs)
+
+    monkeypatch.setattr(ContactStep, "contact_step", counted)
+    assert_same(fast, run(STREAMS[name]()), f"{name}, QP-only steps after a stall")
+    assert stalled[0] > 0  # the fallback did run
 
 
 def test_refined_qp_step_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> None:
