@@ -62,6 +62,23 @@ def tension_noise(tensions: np.ndarray) -> np.ndarray:
     return np.maximum(scenarios.TENSION_RELATIVE_STD * np.asarray(tensions), 1e-4)
 
 
+def nees_per_dof(error: np.ndarray, covariance: np.ndarray) -> float:
+    """Normalized squared error per degree of freedom of the covariance [-].
+
+    A covariance may claim a direction exactly (a force on a frictionless known surface lies
+    along its normal: rank one): the error is normalized in the covariance's range and
+    divided by its rank; an error beyond 1 uN outside the range breaks the claim (inf).
+    """
+    if not np.all(np.isfinite(covariance)):
+        return float("nan")
+    values, vectors = np.linalg.eigh(covariance)
+    kept = values > 1e-12  # [N^2] (1 uN)^2: below any sensor's resolution
+    along = vectors.T @ error
+    if np.linalg.norm(along[~kept]) > 1e-6:  # [N]
+        return float("inf")
+    return float(np.sum(along[kept] ** 2 / values[kept]) / max(int(np.sum(kept)), 1))
+
+
 def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
     """Run the observer over a frame sequence; return the error statistics.
 
@@ -93,10 +110,7 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
                 location.append(abs(nearest.arc_length - s))
                 across = np.eye(3) - np.outer(tangent, tangent)
                 predicted.append(float(np.trace(across @ nearest.force_covariance @ across)))
-                try:
-                    nees.append(float(error @ np.linalg.solve(nearest.force_covariance, error)) / 3)
-                except np.linalg.LinAlgError:
-                    pass
+                nees.append(nees_per_dof(error, nearest.force_covariance))
             else:
                 error = -force
                 location.append(np.nan)
@@ -331,7 +345,7 @@ def _press_row(name: str, observers: list, frames: list, normals: list) -> None:
         normal.append(float(error @ n))
         total.append(float(np.linalg.norm(error)))
         if found is not None:
-            nees.append(float(error @ np.linalg.solve(found.force_covariance, error)) / 3)
+            nees.append(nees_per_dof(error, found.force_covariance))
     rms = lambda x: 1e3 * float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
     print(
         f"{name:<44} {rms(normal):8.1f} {1e3 * np.sqrt(np.mean(bound_n)):8.1f} "

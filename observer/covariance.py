@@ -53,10 +53,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .axial_prior import AXIAL_PRIOR_FLOOR
+from .cone_posterior import cone_moment, ray_moment
 from .cones import Cones
 from .fit import Fit
 
-__all__ = ["DataView", "data_view", "prior_widths", "reported_covariance"]
+__all__ = ["DataView", "data_view", "on_known_surfaces", "prior_widths", "reported_covariance"]
 
 #: A prior row whose variance in the fit is within this of the prior's own (1) is not seen by
 #: the data [-] (their precision is below 1e-3 of the prior's): nothing measures its bias.
@@ -65,6 +66,9 @@ _UNSEEN = 1e-3
 
 def reported_covariance(fit: Fit, cones: Cones, open_tip: Sequence[bool]) -> np.ndarray:
     """The covariance of ``fit``'s parameters, widened where its axial prior pulled it.
+
+    The force blocks of contacts on known surfaces then come from their exact cones
+    (:func:`on_known_surfaces`).
 
     Args:
         fit: A fit with its linearization's sensitivities and residuals (otherwise the
@@ -79,13 +83,58 @@ def reported_covariance(fit: Fit, cones: Cones, open_tip: Sequence[bool]) -> np.
     """
     covariance = fit.covariance_matrix()
     widths = prior_widths(fit, cones, open_tip)
-    if widths is None:
+    if widths is not None and np.any(widths[1] > 1.0):
+        rows, variance = widths
+        gain = covariance @ rows.T
+        covariance = covariance + (gain * (variance - 1.0)) @ gain.T
+    return on_known_surfaces(covariance, fit, cones)
+
+
+def on_known_surfaces(covariance: np.ndarray, fit: Fit, cones: Cones) -> np.ndarray:
+    """The covariance with the force blocks of contacts on known surfaces from their cones.
+
+    Each such block becomes the second moment of the data's Gaussian within the surface's
+    exact cone about the estimate (:mod:`observer.cone_posterior`); the other entries stay.
+    A block whose moment cannot be computed (a singular normal matrix, too few samples in
+    the cone) stays as it is.
+
+    Args:
+        covariance: The covariance of the parameters (p, p) [SI units, squared].
+        fit: The fit (its normal matrix and gradient give the data's view of the forces).
+        cones: The observer's cones.
+
+    Returns:
+        The (p, p) covariance, ``covariance`` itself where no contact is on a known surface.
+    """
+    positions = fit.contact_positions()
+    S, e0 = fit.sensitivity, fit.augmented_residual
+    if positions is None or S is None or e0 is None or not cones.surfaces:
         return covariance
-    rows, variance = widths
-    if not np.any(variance > 1.0):
+    on = []  # (contact, its surface)
+    for c, point in enumerate(positions):
+        surface = cones.surface_of(point)
+        if surface is not None:
+            on.append((c, surface))
+    if not on:
         return covariance
-    gain = covariance @ rows.T
-    return covariance + (gain * (variance - 1.0)) @ gain.T
+    # The unconstrained optimum of the fit's quadratic model, one Newton step away.
+    step = fit.covariance_matrix() @ (S.T @ e0)
+    if not np.all(np.isfinite(step)):
+        return covariance
+    covariance = covariance.copy()
+    for c, surface in on:
+        block = fit.layout.force(c)
+        estimate = fit.forces[c]
+        data_mean = estimate - step[block]
+        normal = cones.surfaces[surface].normal
+        mu = cones.surface_friction(surface)
+        if mu > 0.0:
+            moment = cone_moment(estimate, data_mean, covariance[block, block], normal, mu)
+        else:
+            moment = ray_moment(estimate, data_mean, covariance[block, block], normal)
+        if moment is not None:
+            covariance[block, block] = moment
+    return covariance
 
 
 class DataView(NamedTuple):
