@@ -292,12 +292,13 @@ def wall_press(n_frames: int, rng: np.random.Generator) -> None:
     cap open with the wall's mu). "n err" is the error along the wall's normal (what force
     regulation needs), "tot" the 3D error, each beside its Cramer-Rao bound (RMS over
     frames; without the cone, which the bound leaves out: below the bound the cone's
-    information shows).
+    information shows). "NEES" over the frames with a contact, "NEES ok" over those
+    reported ``ok`` (a frame reported otherwise says its numbers are not to be used).
     """
     print("\nTip pressed into a still wall with friction, sliding (Yaftian, Cosserat data)")
     print(
         f"{'scenario':<44} {'n err':>8} {'n CRB':>8} {'tot':>8} {'tot CRB':>8} {'NEES':>6} "
-        f"{'st ok%':>6}  [mN]"
+        f"{'NEES ok':>7} {'st ok%':>6}  [mN]"
     )
     yaftian = presets.yaftian()
     tip = [yaftian.length]
@@ -333,12 +334,15 @@ def wall_press(n_frames: int, rng: np.random.Generator) -> None:
 
 def _press_row(name: str, observers: list, frames: list, normals: list) -> None:
     normal, total, nees, bound_n, bound, ok = [], [], [], [], [], 0
+    nees_ok, others = [], set()  # the NEES of the frames reported ok; the other statuses
     for observer, frame, n in zip(observers, frames, normals, strict=True):
         crb = cramer_rao_bound(observer, frame.true_tensions, frame.shape, frame.contacts)[0]
         bound_n.append(float(n @ crb @ n))
         bound.append(float(np.trace(crb)))
         estimate = observer.estimate(frame.tensions, frame.shape, tension_noise(frame.tensions))
         ok += estimate.status.value == "ok"
+        if estimate.status.value != "ok":
+            others.add(estimate.status.value)
         true = frame.contacts[0][1]
         found = estimate.contacts[0] if estimate.contacts else None
         error = (found.force if found else np.zeros(3)) - true
@@ -346,11 +350,14 @@ def _press_row(name: str, observers: list, frames: list, normals: list) -> None:
         total.append(float(np.linalg.norm(error)))
         if found is not None:
             nees.append(nees_per_dof(error, found.force_covariance))
+            if estimate.status.value == "ok":
+                nees_ok.append(nees[-1])
     rms = lambda x: 1e3 * float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
     print(
         f"{name:<44} {rms(normal):8.1f} {1e3 * np.sqrt(np.mean(bound_n)):8.1f} "
         f"{rms(total):8.1f} {1e3 * np.sqrt(np.mean(bound)):8.1f} {np.mean(nees):6.2f} "
-        f"{100 * ok / len(frames):6.0f}"
+        f"{np.mean(nees_ok) if nees_ok else np.nan:7.2f} {100 * ok / len(frames):6.0f}"
+        + (f"  (not ok: {', '.join(sorted(others))})" if others else "")
     )
 
 
