@@ -62,6 +62,23 @@ def tension_noise(tensions: np.ndarray) -> np.ndarray:
     return np.maximum(scenarios.TENSION_RELATIVE_STD * np.asarray(tensions), 1e-4)
 
 
+def nees_per_dof(error: np.ndarray, covariance: np.ndarray) -> float:
+    """Normalized squared error per degree of freedom of the covariance [-].
+
+    A covariance may claim a direction exactly (a force on a frictionless known surface lies
+    along its normal: rank one): the error is normalized in the covariance's range and
+    divided by its rank; an error beyond 1 uN outside the range breaks the claim (inf).
+    """
+    if not np.all(np.isfinite(covariance)):
+        return float("nan")
+    values, vectors = np.linalg.eigh(covariance)
+    kept = values > 1e-12  # [N^2] (1 uN)^2: below any sensor's resolution
+    along = vectors.T @ error
+    if np.linalg.norm(along[~kept]) > 1e-6:  # [N]
+        return float("inf")
+    return float(np.sum(along[kept] ** 2 / values[kept]) / max(int(np.sum(kept)), 1))
+
+
 def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
     """Run the observer over a frame sequence; return the error statistics.
 
@@ -93,10 +110,7 @@ def score(observer, frames, known_tip=False):  # noqa: ANN001, ANN201
                 location.append(abs(nearest.arc_length - s))
                 across = np.eye(3) - np.outer(tangent, tangent)
                 predicted.append(float(np.trace(across @ nearest.force_covariance @ across)))
-                try:
-                    nees.append(float(error @ np.linalg.solve(nearest.force_covariance, error)) / 3)
-                except np.linalg.LinAlgError:
-                    pass
+                nees.append(nees_per_dof(error, nearest.force_covariance))
             else:
                 error = -force
                 location.append(np.nan)
@@ -278,12 +292,13 @@ def wall_press(n_frames: int, rng: np.random.Generator) -> None:
     cap open with the wall's mu). "n err" is the error along the wall's normal (what force
     regulation needs), "tot" the 3D error, each beside its Cramer-Rao bound (RMS over
     frames; without the cone, which the bound leaves out: below the bound the cone's
-    information shows).
+    information shows). "NEES" over the frames with a contact, "NEES ok" over those
+    reported ``ok`` (a frame reported otherwise says its numbers are not to be used).
     """
     print("\nTip pressed into a still wall with friction, sliding (Yaftian, Cosserat data)")
     print(
         f"{'scenario':<44} {'n err':>8} {'n CRB':>8} {'tot':>8} {'tot CRB':>8} {'NEES':>6} "
-        f"{'st ok%':>6}  [mN]"
+        f"{'NEES ok':>7} {'st ok%':>6}  [mN]"
     )
     yaftian = presets.yaftian()
     tip = [yaftian.length]
@@ -319,24 +334,30 @@ def wall_press(n_frames: int, rng: np.random.Generator) -> None:
 
 def _press_row(name: str, observers: list, frames: list, normals: list) -> None:
     normal, total, nees, bound_n, bound, ok = [], [], [], [], [], 0
+    nees_ok, others = [], set()  # the NEES of the frames reported ok; the other statuses
     for observer, frame, n in zip(observers, frames, normals, strict=True):
         crb = cramer_rao_bound(observer, frame.true_tensions, frame.shape, frame.contacts)[0]
         bound_n.append(float(n @ crb @ n))
         bound.append(float(np.trace(crb)))
         estimate = observer.estimate(frame.tensions, frame.shape, tension_noise(frame.tensions))
         ok += estimate.status.value == "ok"
+        if estimate.status.value != "ok":
+            others.add(estimate.status.value)
         true = frame.contacts[0][1]
         found = estimate.contacts[0] if estimate.contacts else None
         error = (found.force if found else np.zeros(3)) - true
         normal.append(float(error @ n))
         total.append(float(np.linalg.norm(error)))
         if found is not None:
-            nees.append(float(error @ np.linalg.solve(found.force_covariance, error)) / 3)
+            nees.append(nees_per_dof(error, found.force_covariance))
+            if estimate.status.value == "ok":
+                nees_ok.append(nees[-1])
     rms = lambda x: 1e3 * float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
     print(
         f"{name:<44} {rms(normal):8.1f} {1e3 * np.sqrt(np.mean(bound_n)):8.1f} "
         f"{rms(total):8.1f} {1e3 * np.sqrt(np.mean(bound)):8.1f} {np.mean(nees):6.2f} "
-        f"{100 * ok / len(frames):6.0f}"
+        f"{np.mean(nees_ok) if nees_ok else np.nan:7.2f} {100 * ok / len(frames):6.0f}"
+        + (f"  (not ok: {', '.join(sorted(others))})" if others else "")
     )
 
 
