@@ -43,7 +43,9 @@ class Contact:
             when the observer takes an insertion).
         position: Its position in the base frame (3,) [m].
         force: Force the environment applies, base frame (3,) [N].
-        force_covariance: Covariance of ``force`` (3, 3) [N^2].
+        force_covariance: Covariance of ``force`` (3, 3) [N^2]. On a known frictionless
+            ``Surface`` it has rank one (the force lies along the surface's normal): use a
+            pseudo-inverse, not ``np.linalg.solve``, on it (``docs/covariance.md``).
         arc_length_std: Standard deviation of ``arc_length`` [m].
         surface: Index of the known surface it lies on, or ``None``.
     """
