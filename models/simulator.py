@@ -113,10 +113,12 @@ _MAX_JOINT_STEP = 0.2
 #: by more than this share of the largest.
 _STEP_TOLERANCE = 1e-8
 #: From this iteration on, a residual that did not halve against the best of the three
-#: iterations before it is a stall (seen: the contact set cycling between two states, a
-#: sample with a vanishing force joining and leaving); the rest of the call then takes the
-#: QP's steps only (:meth:`models.contact_step.ContactStep.contact_step`), which converge
-#: more slowly but do not cycle. The accepted state meets the same tolerances either way.
+#: iterations before it is a stall. Seen in the vessel: the contact set cycling between two
+#: states (a sample with a vanishing force joining and leaving; a body contact's whole force
+#: hopping between two neighbouring samples, where the equilibrium shares it between them).
+#: The rest of the call then takes the QP's steps only
+#: (:meth:`models.contact_step.ContactStep.contact_step`), each stalled one at half length:
+#: linear convergence instead of a cycle. The accepted state meets the same tolerances.
 _CYCLE_START = 8
 #: Shifts of the tangent tried when its contact QP is not convex, relative to its largest
 #: diagonal entry [-].
@@ -455,6 +457,7 @@ class ContactSimulator:
             stalled = len(history) > 1 and r_norm > 0.5 * min(history[-4:-1])
             if iteration >= _CYCLE_START and stalled:
                 directions["qp_only"] = True
+                alpha *= 0.5
             alpha, configuration, points = self._candidates.penetration_search(
                 q, dq, alpha, geometry, points, setup, seen
             )
