@@ -30,9 +30,8 @@ import time
 
 import numpy as np
 
-from observer import MissingDependencyError
 from observer.control import setups
-from observer.control.show import add_view_arguments, show_requested
+from observer.control.show import add_view_arguments, show_requested, views_unavailable
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,12 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--seconds: expected 0.1 to 8 (the vessel's end), got {args.seconds}")
     if not 0.0 < args.speed <= 10e-3:
         parser.error(f"--speed: expected a speed in (0, 0.01] m/s, got {args.speed}")
-    if args.meshcat or args.html is not None:
-        try:
-            from observer.viz import Viewer  # noqa: F401
-        except MissingDependencyError as error:
-            print(f"{parser.prog}: error: {error}", file=sys.stderr)
-            return 2
+    if (error := views_unavailable(args)) is not None:
+        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     setup = setups.vessel_navigation(args.controller, duration=args.seconds, speed=args.speed)
     result = setup.run(keep_states=True)

@@ -26,9 +26,8 @@ import time
 
 import numpy as np
 
-from observer import MissingDependencyError
 from observer.control import setups
-from observer.control.show import add_view_arguments, show_requested
+from observer.control.show import add_view_arguments, show_requested, views_unavailable
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,12 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not 0.1 <= args.seconds <= 30.0:
         parser.error(f"--seconds: expected 0.1 to 30, got {args.seconds}")
-    if args.meshcat or args.html is not None:
-        try:
-            from observer.viz import Viewer  # noqa: F401
-        except MissingDependencyError as error:
-            print(f"{parser.prog}: error: {error}", file=sys.stderr)
-            return 2
+    if (error := views_unavailable(args)) is not None:
+        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     setup = setups.force_regulation(
         duration=args.seconds,

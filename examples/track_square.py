@@ -24,9 +24,8 @@ import time
 
 import numpy as np
 
-from observer import MissingDependencyError
 from observer.control import setups
-from observer.control.show import add_view_arguments, show_requested
+from observer.control.show import add_view_arguments, show_requested, views_unavailable
 
 
 def summary(name: str, result) -> str:  # noqa: ANN001
@@ -48,12 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not 1.0 < args.seconds <= 60.0:
         parser.error(f"--seconds: expected more than 1 and up to 60, got {args.seconds}")
-    if args.meshcat or args.html is not None:
-        try:
-            from observer.viz import Viewer  # noqa: F401
-        except MissingDependencyError as error:
-            print(f"{parser.prog}: error: {error}", file=sys.stderr)
-            return 2
+    if (error := views_unavailable(args)) is not None:
+        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     setup = setups.tip_tracking(args.shape, duration=args.seconds)
     result = setup.run(keep_states=args.meshcat or args.html is not None)

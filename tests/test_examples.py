@@ -78,6 +78,23 @@ def test_example_main_returns_2_without_viz_extra(monkeypatch, capsys, tmp_path)
     assert not (tmp_path / "sweep.html").exists()
 
 
+@pytest.mark.parametrize(
+    "script", ["track_square.py", "press_moving_wall.py", "navigate_vessel.py"]
+)
+def test_steering_example_returns_2_without_viz_extra(script, monkeypatch, capsys, tmp_path):
+    """The closed-loop examples refuse a view before the run, with the install command."""
+    import runpy
+
+    monkeypatch.setitem(sys.modules, "meshcat", None)
+    for name in [m for m in sys.modules if m.startswith(("observer.viz", "meshcat."))]:
+        monkeypatch.delitem(sys.modules, name)  # restored after the test
+    module = runpy.run_path(str(ROOT / "examples" / script), run_name="example")
+    assert module["main"](["--seconds", "1.5", "--html", str(tmp_path / "run.html")]) == 2
+    err = capsys.readouterr().err
+    assert all(command in err for command in INSTALL_COMMANDS), err
+    assert not (tmp_path / "run.html").exists()
+
+
 def test_demo_without_viz_extra_prints_one_line(tmp_path):
     code = (
         "import sys\n"

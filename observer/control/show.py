@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..exceptions import MissingDependencyError
 from .loop import LoopResult
 from .setups import ClosedLoopSetup
 
-__all__ = ["add_view_arguments", "show_requested", "show_run"]
+__all__ = ["add_view_arguments", "show_requested", "show_run", "views_unavailable"]
 
 
 def add_view_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +27,21 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--open", action="store_true", help="with --meshcat, open a browser")
     parser.add_argument("--hold", type=float, default=30.0, help="seconds the viewer stays up")
     parser.add_argument("--html", type=Path, help="write the recorded run to this HTML file")
+
+
+def views_unavailable(args: argparse.Namespace) -> str | None:
+    """Why the views the options of :func:`add_view_arguments` ask for cannot be shown.
+
+    Checked before the run, so that a missing ``viz`` extra is one line, not a traceback
+    after the table. ``None`` when no view is asked for or the extra is installed.
+    """
+    if not args.meshcat and args.html is None:
+        return None
+    try:
+        from observer.viz import Viewer  # noqa: F401
+    except MissingDependencyError as error:
+        return str(error)
+    return None
 
 
 def show_requested(
