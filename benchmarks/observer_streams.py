@@ -53,12 +53,11 @@ from models import (  # noqa: E402
     Catheter,
     Configuration,
     PointLoad,
-    Section,
     StaticsSolver,
-    Tendon,
     presets,
 )
 from observer import ContactObserver, ShapeMeasurement  # noqa: E402
+from tests.scenarios import long_catheter  # noqa: E402
 
 POSITION_STD = 1e-4  # [m] per coordinate, a tracked shape-sensing set-up
 CURVATURE_STD = 0.05  # [1/m], FBG
@@ -77,17 +76,6 @@ class StreamFrame:
     shape: ShapeMeasurement
     contacts: list[tuple[float, np.ndarray]]  # true (arc length [m], force [N])
     tangents: list[np.ndarray]  # true backbone tangent at each contact
-
-
-def long_catheter() -> Catheter:
-    """A 120 mm two-section, two-tendon catheter (stiff shaft, soft tip)."""
-    return Catheter(
-        name="long_120mm",
-        length=0.12,
-        outer_diameter=2.33e-3,
-        sections=[Section(0.07, 2.0e-3, 2.0e-3 / 1.4), Section(0.05, 5.0e-4, 5.0e-4 / 1.4)],
-        tendons=[Tendon(0.8e-3, 0.0), Tendon(0.8e-3, np.pi)],
-    )
 
 
 def _jump(value: float, low: float, high: float, rng: np.random.Generator) -> float:
