@@ -52,7 +52,7 @@ from models import Catheter, PRBChain, SymbolicChain
 
 from ._checks import brief, number, numbers
 from .affine_system import AffineSystems
-from .axial_memory import AxialMemory, axial_ratios
+from .axial_memory import AxialMemory, axial_ratios, lateral_directions
 from .axial_prior import AxialPrior
 from .budget import FrameBudget
 from .chi_square import ChiSquareTests
@@ -491,7 +491,11 @@ class ContactObserver:
         for contact in estimate.contacts:  # from the chain's base to the exit
             contact.arc_length -= fit.exit_arc_length
         if estimate.status == EstimateStatus.OK and self._memory.enabled:
-            self._memory.remember(fit.arc_lengths, axial_ratios(fit, self._cones, self._prior))
+            self._memory.remember(
+                fit.arc_lengths,
+                axial_ratios(fit, self._cones, self._prior),
+                lateral_directions(fit, self._cones, self._prior),
+            )
         else:
             self._memory.clear()
         self._prior.settle_cap(fit, self._tests.threshold(1), self._memory.enabled)
@@ -628,7 +632,8 @@ class ContactObserver:
         if not self._memory.entries or fit.failed:
             return set()
         ratios = axial_ratios(fit, self._cones, self._prior)
-        return self._memory.stale(fit.arc_lengths, ratios, self._tests.threshold(1))
+        directions = lateral_directions(fit, self._cones, self._prior)
+        return self._memory.stale(fit.arc_lengths, ratios, self._tests.threshold(1), directions)
 
     def _refit(self, frame: FrameData, fit: Fit, budget: FrameBudget) -> tuple[Fit, int]:
         """Gauss-Newton from ``fit`` with its contact set; its linearizations."""

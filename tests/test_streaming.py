@@ -7,6 +7,7 @@ import pytest
 
 from models import presets
 from observer import ContactObserver, EstimateStatus, InputError, Surface
+from observer.axial_memory import RememberedContact
 from tests.scenarios import (
     WALL_NORMAL,
     frictionless,
@@ -451,7 +452,7 @@ def test_remembered_prior_is_continuous_in_the_location():
     # A location moves during a Gauss-Newton fit: a prior that jumped where it leaves the
     # remembered contact made a body-contact fit oscillate until it ran out of iterations.
     observer = ContactObserver(long_catheter(), max_contacts=2)
-    observer._memory.entries = [(0.06, 0.2, 0.05)]  # noqa: SLF001 (the state under test)
+    observer._memory.entries = [RememberedContact(0.06, 0.2, 0.05)]  # noqa: SLF001 (under test)
     spread = observer.friction_coefficient / np.sqrt(3.0)
     places = 0.06 + np.linspace(0.0, 3.0 * observer.merge_distance, 3001)
     priors = np.array([observer._memory.ratio_prior(s) for s in places])  # noqa: SLF001
