@@ -80,7 +80,9 @@ class NewtonMatrix:
             shifted.reshape(-1)[:: len(shifted) + 1] = diagonal - 1e-12 * float(
                 np.max(np.abs(diagonal), initial=1e-300)
             )
-            cholesky, info = scipy.linalg.lapack.dpotrf(shifted, lower=1, clean=0, overwrite_a=1)
+            # Its transpose is the same matrix (the symmetric part is symmetric to the bit) laid
+            # out in Fortran order: factorized in place, without LAPACK's wrapper copying it.
+            cholesky, info = scipy.linalg.lapack.dpotrf(shifted.T, lower=1, clean=0, overwrite_a=1)
             self.definite_with_margin = info == 0
             if info == 0:
                 self.positive_definite = True
