@@ -242,9 +242,13 @@ def exit_relative(q: np.ndarray, exit_then: float, exit_now: float, chain: PRBCh
 
     With insertion, the shape near the exit moves with the exit (the catheter pushed along a
     vessel keeps its shape in space while its material advances), not with the material: the
-    joint at a distance d from the exit now gets the curvature (angle per segment length) of
-    the material that was at d from the exit then, interpolated between the joints (held at
-    the ends). The predicted start of a call only, never a state.
+    joint at a distance d from the exit now gets the curvature (angle per bending length) of
+    the material that was at d from the exit then, interpolated (held at the ends). A joint
+    bends over the free part of its segment (the whole segment, or, for the one the exit cuts,
+    the part out of the introducer: its stiffness is raised by the segment over that part,
+    :func:`models.simulation_setup.call_setup`), so its angle is the curvature times that part,
+    and its curvature sits at that part's middle; the joints inside the introducer have none.
+    The predicted start of a call only, never a state.
 
     Args:
         q: Joint angles of a state [rad], (nv,).
@@ -257,9 +261,25 @@ def exit_relative(q: np.ndarray, exit_then: float, exit_now: float, chain: PRBCh
     """
     if exit_then == exit_now:
         return q
-    lengths = chain.segment_lengths[:, None]
-    curvature = q.reshape(chain.n_links, chain.dof_per_joint) / lengths  # [rad/m]
-    joints = chain.joint_arc_lengths
-    then = joints + (exit_then - exit_now)  # the same distance from the exit, then
-    moved = [np.interp(then, joints, column) for column in curvature.T]
-    return (np.column_stack(moved) * lengths).ravel()
+    length_then, middle_then = _free_parts(chain, exit_then)
+    length_now, middle_now = _free_parts(chain, exit_now)
+    bent = length_then > 0.0
+    curvature = q.reshape(chain.n_links, chain.dof_per_joint)[bent] / length_then[bent, None]
+    then = middle_then[bent] - exit_then  # distances from the exit [m]
+    now = middle_now - exit_now
+    moved = [np.interp(now, then, column) for column in curvature.T]  # [rad/m]
+    return (np.column_stack(moved) * length_now[:, None]).ravel()
+
+
+def _free_parts(chain: PRBChain, exit_arc_length: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bending length of each segment out of the introducer and its middle (chain arc lengths).
+
+    The part out of the introducer, at least 1e-9 of the length as the stiffened joint's
+    (:func:`models.simulation_setup.call_setup`; an exit a rounding error below a bound), zero
+    inside [m].
+    """
+    bounds = chain.segment_bounds
+    start = np.maximum(bounds[:-1], exit_arc_length)
+    free = bounds[1:] - start
+    floor = 1e-9 * chain.catheter.length
+    return np.where(free > 0.0, np.maximum(free, floor), 0.0), 0.5 * (start + bounds[1:])

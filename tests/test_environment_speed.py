@@ -230,24 +230,57 @@ def test_exit_relative_prediction_saves_iterations(monkeypatch: pytest.MonkeyPat
 def test_exit_relative_moves_the_bending_profile() -> None:
     """Angles of a curvature profile fixed relative to the exit, moved with the exit.
 
-    A curvature linear in the distance from the exit is reproduced exactly by the linear
-    interpolation between joints (rounding only), away from the two ends where it is held.
+    Each joint bends over the free part of its segment (the exit's joint over the part out of
+    the introducer, the joints inside not at all), its curvature at that part's middle. A
+    curvature linear in the distance from the exit is reproduced exactly by the linear
+    interpolation (rounding only), away from the two ends where it is held.
     """
     chain = scenarios.vessel_insertion(steps=2).simulator().chain
-    joints, lengths = chain.joint_arc_lengths, chain.segment_lengths
+    bounds = chain.segment_bounds
     slope = np.array([3.0, -2.0, 1.0])[: chain.dof_per_joint]  # [1/m^2] per joint direction
 
-    def angles(exit_arc_length: float) -> np.ndarray:
-        curvature = (joints - exit_arc_length)[:, None] * slope  # [1/m]
-        return (curvature * lengths[:, None]).ravel()
+    def angles(exit_arc_length: float) -> tuple[np.ndarray, np.ndarray]:
+        start = np.maximum(bounds[:-1], exit_arc_length)
+        free = np.maximum(bounds[1:] - start, 0.0)  # bending length of each joint [m]
+        distance = 0.5 * (start + bounds[1:]) - exit_arc_length  # of its middle [m]
+        curvature = distance[:, None] * slope  # [1/m]
+        return (curvature * free[:, None]).ravel(), distance
 
-    then, now = 0.004, 0.0013
-    moved = simulation_memory.exit_relative(angles(then), then, now, chain)
-    inner = (joints + (then - now) <= joints[-1]) & (joints + (then - now) >= joints[0])
+    # Both exits inside a segment (not on a bound), the exit's joint bending over part of it.
+    then, now = 0.0041, 0.0013
+    assert not np.isin([then, now], bounds).any()
+    q_then, distance_then = angles(then)
+    q_now, distance_now = angles(now)
+    moved = simulation_memory.exit_relative(q_then, then, now, chain)
+    bent = distance_then >= 0.0
+    inner = (distance_now >= distance_then[bent].min()) & (distance_now <= distance_then.max())
     mask = np.repeat(inner, chain.dof_per_joint)
-    np.testing.assert_allclose(moved[mask], angles(now)[mask], rtol=0, atol=1e-15)
-    q = angles(then)
-    assert simulation_memory.exit_relative(q, then, then, chain) is q
+    assert mask.sum() > 0.8 * mask.size
+    np.testing.assert_allclose(moved[mask], q_now[mask], rtol=0, atol=1e-15)
+    # The joints still inside the introducer get no bending.
+    inside = np.repeat(bounds[1:] <= now, chain.dof_per_joint)
+    assert np.all(moved[inside] == 0.0)
+    assert simulation_memory.exit_relative(q_then, then, then, chain) is q_then
+
+
+def test_exit_relative_exit_on_a_segment_bound() -> None:
+    """An exit a rounding error below a segment bound: its joint bends over the stiffness floor.
+
+    The simulator stiffens the exit's joint by its segment over the part out of the
+    introducer, at least 1e-9 of the length; its tiny angle divided by that part is an
+    ordinary curvature, not one 1e9 times larger.
+    """
+    chain = scenarios.vessel_insertion(steps=2).simulator().chain
+    bound = chain.segment_bounds[12]
+    then = np.nextafter(bound, 0.0)  # the exit's joint (segment 11) has one ulp out
+    assert then < bound
+    floor = 1e-9 * chain.catheter.length
+    d = chain.dof_per_joint
+    q = np.zeros(chain.nv)
+    q[11 * d : 11 * d + d] = 2.0 * floor  # curvature 2 [1/m] over the floor
+    q[12 * d :] = 2.0 * np.repeat(chain.segment_lengths[12:], d)
+    moved = simulation_memory.exit_relative(q, then, bound - 0.4e-3, chain)
+    assert np.abs(moved).max() <= 2.0 * chain.segment_lengths.max() * (1 + 1e-12)
 
 
 def test_extrapolation_reproduces_polynomials() -> None:
