@@ -133,6 +133,28 @@ class CandidateSearch:
             out[key] = normal_force * new + turned
         return out
 
+    def frictionless_on_normals(self, forces: dict, geometry: dict) -> dict:
+        """The forces on frictionless obstacles turned onto their points' current normals.
+
+        A frictionless contact's force lies along the normal; a start extrapolated from the
+        last states (:mod:`models.predictor`, componentwise in the base frame) leaves it a
+        little off the normal at the predicted point, and the first Newton step from that
+        start then lands about as far from the state as it began (the atrium at 500 Hz: a
+        second step undid most of the first, three evaluations instead of two). The force's
+        magnitude is kept (accurate to higher order than its direction); forces on walls with
+        friction, pulling ones and those without a candidate are left as they are.
+        """
+        obstacles = self.environment.obstacles
+        out = {}
+        for key, force in forces.items():
+            candidate = geometry.get(key)
+            if candidate is None or obstacles[key[1]].friction_coefficient != 0.0:
+                out[key] = force
+                continue
+            normal = candidate[2]
+            out[key] = _norm(force) * normal if float(normal @ force) > 0.0 else force
+        return out
+
     def candidates(self, positions, forces, setup, margin, seen, gradients):  # noqa: ANN001, ANN202, PLR0913
         """Sample points near an obstacle (or carrying a force): keys and their geometry.
 

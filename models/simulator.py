@@ -377,6 +377,10 @@ class ContactSimulator:
             keys, geometry = self._candidates.candidates(
                 points, forces, setup, reach, seen, gradients
             )
+            if iteration == 0:
+                # The start's forces (extrapolated, or the last state's on an obstacle that may
+                # have turned) on frictionless walls along the normals found now.
+                forces = self._candidates.frictionless_on_normals(forces, geometry)
             forces = self._candidates.reseated(forces, normals, geometry)
             problem = self._problem(forces, setup)
             maybe_done = last_step <= _STEP_TOLERANCE

@@ -18,6 +18,7 @@ import pytest
 from models import (
     Catheter,
     Configuration,
+    Environment,
     PointLoad,
     Section,
     StaticsSolver,
@@ -343,6 +344,53 @@ def test_cubic_prediction_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> 
     )
     assert_same(fast, run(stream()), "press_wall, cubic and parabolic starts")
     assert fast_count < evaluations[0], (fast_count, evaluations[0])
+
+
+def test_frictionless_start_forces_on_the_normals() -> None:
+    """A start's force on a frictionless wall is turned onto the normal, its size kept.
+
+    Forces on walls with friction, pulling ones and keys without a candidate stay as given.
+    """
+    walls = [Vessel([[0, 0, 0], [0, 0, 0.1]], 3e-3), Vessel([[0, 0, 0], [0, 0, 0.1]], 3e-3, 0.2)]
+    chain = scenarios.atrium(steps=2).simulator().chain
+    search = candidates_module.CandidateSearch(
+        Environment(walls), chain, chain.joint_arc_lengths, 1e-3
+    )
+    normal = np.array([0.6, 0.0, 0.8])
+    point = np.zeros(3)
+    pushing = np.array([0.61, 0.02, 0.79])  # about along the normal
+    geometry = {(3, 0): (point, 0.0, normal), (3, 1): (point, 0.0, normal)}
+    geometry[(4, 0)] = (point, 0.0, normal)
+    forces = {(3, 0): pushing, (3, 1): pushing, (4, 0): -pushing, (5, 0): pushing}
+    out = search.frictionless_on_normals(forces, geometry)
+    np.testing.assert_allclose(out[(3, 0)], np.linalg.norm(pushing) * normal, rtol=0, atol=1e-15)
+    for key in [(3, 1), (4, 0), (5, 0)]:  # with friction, pulling, no candidate
+        assert out[key] is forces[key]
+
+
+@pytest.mark.slow
+def test_frictionless_start_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The atrium in 1001 steps (4 ms): the same states, fewer evaluations.
+
+    Without the turn the first Newton step from an extrapolated start often lands about as
+    far from the state as it began (2420 evaluations, 2037 with it, when written).
+    """
+    evaluations = [0]
+    evaluate = StaticsSolver.evaluate
+
+    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
+        evaluations[0] += 1
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    stream = lambda: scenarios.atrium(steps=1001)  # noqa: E731
+    fast = run(stream())
+    fast_count, evaluations[0] = evaluations[0], 0
+    monkeypatch.setattr(
+        candidates_module.CandidateSearch, "frictionless_on_normals", lambda _, f, g: f
+    )
+    assert_same(fast, run(stream()), "atrium, start forces turned or not")
+    assert fast_count < 0.9 * evaluations[0], (fast_count, evaluations[0])
 
 
 def test_extrapolation_refuses_other_directions() -> None:
