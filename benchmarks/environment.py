@@ -7,8 +7,10 @@ k times the penetration; (d) Coulomb friction on the wall, stick below mu and sl
 hysteresis. Then the wall force at 25, 50 and 100 links, and the time per step over streams of
 warm-started steps (the scenarios of :mod:`models.scenarios`) by number of active contacts, plus
 cold solves, as the processor time of the solving thread (so that other processes on a shared
-machine do not count; ``--repeat`` pools several runs of each stream); every converged state's
-complementarity and cone residuals. Run on one core::
+machine do not count; ``--repeat`` pools several runs of each stream), and again with the
+scenarios stepped at 500 Hz, 2 ms of simulated time per step, the rate of a closed loop
+(``--skip-500hz`` leaves that out); every converged state's complementarity and cone residuals.
+Run on one core::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/environment.py
 """
@@ -197,15 +199,29 @@ def timed_solve(simulator: ContactSimulator, inputs: scenarios.ScenarioInputs) -
     return state, time.thread_time() - cpu, time.perf_counter() - wall
 
 
-def streams(residuals: Residuals, repeat: int) -> None:
-    print("\nSpeed at 50 links, one core: warm-started steps over the scenario streams")
-    print("(processor time of the solving thread per call [ms]; wall time in the last line)")
-    runs = {
-        "press_wall (61 steps)": lambda: scenarios.press_wall(steps=61),
-        "moving_wall (2 periods, 20 ms)": lambda: scenarios.moving_wall(periods=2.0),
-        "vessel_insertion (48 steps)": lambda: scenarios.vessel_insertion(steps=48),
-        "atrium (41 steps)": lambda: scenarios.atrium(),
-    }
+#: The benchmark's streams: the scenarios' default steps (20 ms of the moving wall, about 0.1 s
+#: of the others: one step moves the inputs much more than a 500 Hz loop's).
+STREAMS = {
+    "press_wall (61 steps)": lambda: scenarios.press_wall(steps=61),
+    "moving_wall (2 periods, 20 ms)": lambda: scenarios.moving_wall(periods=2.0),
+    "vessel_insertion (48 steps)": lambda: scenarios.vessel_insertion(steps=48),
+    "atrium (41 steps)": lambda: scenarios.atrium(),
+}
+#: The same scenarios stepped at 500 Hz (2 ms of simulated time per step), as a closed loop at
+#: that rate steps its plant: the tension ramp over 3 s, one period of the wall, the insertion
+#: at 10 mm/s over 46 mm, the atrium over 4 s.
+STREAMS_500HZ = {
+    "press_wall (1501 steps, 2 ms)": lambda: scenarios.press_wall(steps=1501),
+    "moving_wall (1 period, 2 ms)": lambda: scenarios.moving_wall(
+        periods=1.0, steps_per_period=500
+    ),
+    "vessel_insertion (2301 steps, 2 ms)": lambda: scenarios.vessel_insertion(steps=2301),
+    "atrium (2001 steps, 2 ms)": lambda: scenarios.atrium(steps=2001),
+}
+
+
+def streams(residuals: Residuals, repeat: int, runs: dict, cold_solves: bool = True) -> None:
+    """Time every warm-started call of the streams ``runs`` (and sampled cold solves)."""
     by_contacts: dict[int, list[float]] = {}
     per_stream = []
     cold: list[float] = []
@@ -225,6 +241,8 @@ def streams(residuals: Residuals, repeat: int) -> None:
                 walls.append(wall)
                 by_contacts.setdefault(min(len(state.contacts), 4), []).append(cpu)
         per_stream.append((name, times))
+        if not cold_solves:
+            continue
         # Cold: the same inputs, each solved from the straight shape with no memory, where the
         # straight catheter is clear of the obstacles (a start inside one is refused).
         scenario = build()
@@ -257,23 +275,34 @@ def streams(residuals: Residuals, repeat: int) -> None:
         print(f"{'all streams, ' + label:<36} | {stats(by_contacts[n])}")
     up_to_three = [t for n, times in by_contacts.items() if n <= 3 for t in times]
     print(f"{'all streams, <= 3 active contacts':<36} | {stats(up_to_three)}")
-    print(f"{'cold solves (every stream, sampled)':<36} | {stats(cold)}")
+    if cold_solves:
+        print(f"{'cold solves (every stream, sampled)':<36} | {stats(cold)}")
     print(f"{'wall time, every warm step':<36} | {stats(walls)}")
-    print(
-        f"    ({refused[0]} sampled cold starts refused: the straight catheter inside an obstacle)"
-    )
+    if cold_solves:
+        print(
+            f"    ({refused[0]} sampled cold starts refused: the straight catheter inside an "
+            "obstacle)"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run every part and print its table; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1, help="repetitions of each stream")
+    parser.add_argument(
+        "--skip-500hz", action="store_true", help="skip the 500 Hz streams (about a minute)"
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     residuals = Residuals()
     references(residuals)
     convergence(residuals)
-    streams(residuals, max(1, args.repeat))
+    print("\nSpeed at 50 links, one core: warm-started steps over the scenario streams")
+    print("(processor time of the solving thread per call [ms]; wall time in the last line)")
+    streams(residuals, max(1, args.repeat), STREAMS)
+    if not args.skip_500hz:
+        print("\nThe same at 500 Hz: 2 ms of simulated time per step (a closed loop's rate)")
+        streams(residuals, 1, STREAMS_500HZ, cold_solves=False)
     print(
         f"\nResiduals over all {residuals.states} converged states: complementarity "
         f"{residuals.complementarity:.2e} m, cone {residuals.cone:.2e} N (tolerance 1e-9)"
