@@ -51,7 +51,8 @@ Speed. A call whose drive (inputs, loads, obstacle poses) moves along the line o
 changes starts from the states extrapolated along it (:mod:`models.predictor`, up to the cubic
 through the last four), so a warm step of a ramp or a moving wall usually takes one or two
 Newton iterations (with insertion, each state's bending profile is first moved along with the
-introducer's exit, :func:`models.simulation_memory.exit_relative`). An iterate whose residual
+introducer's exit, :func:`models.simulation_memory.exit_relative`; forces on frictionless walls
+are turned onto the normals at the start's points). An iterate whose residual
 and contact laws hold and whose Newton step is below the tolerance is the state (its step is
 not taken and tested again). The tangent is assembled densely and factorized once per iterate
 (Cholesky when symmetric, :mod:`models.newton_matrix`), and that factorization also answers the
