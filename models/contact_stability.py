@@ -47,6 +47,14 @@ def instability(  # noqa: PLR0913
             # factor_checked's test of an unsymmetric tangent, on the dense matrix at hand.
             _, info = scipy.linalg.lapack.dpotrf(newton.symmetric_dense(), lower=1, clean=0)
             stable = info == 0
+        elif tangent.size <= DENSE_LIMIT:
+            # factor_checked's test without its factorization for solves (an LU of an
+            # unsymmetric tangent, which nothing here solves with): the same Cholesky.
+            matrix = tangent.dense()
+            if not tangent.symmetric:
+                matrix = 0.5 * (matrix + matrix.T)
+            _, info = scipy.linalg.lapack.dpotrf(matrix, lower=1, clean=0)
+            stable = info == 0
         else:
             try:
                 _, stable = tangent.factor_checked()
