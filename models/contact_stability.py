@@ -75,9 +75,8 @@ def instability(  # noqa: PLR0913
         if newton is not None and newton.definite_with_margin is not None:
             definite = newton.definite_with_margin  # this very Cholesky, done already
         else:
-            scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-            _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
-            definite = info == 0
+            # H is the symmetric part, symmetric to the bit: factorized through its transpose.
+            definite = _shifted_cholesky_succeeds(H, -1e-12, symmetric=True)
         if definite:
             return ""
     rigid_rows = []
@@ -126,15 +125,30 @@ def instability(  # noqa: PLR0913
     if H.size == 0:
         return ""
     # Positive definite within rounding: Cholesky of H plus 1e-12 of its scale.
-    scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-    _, info = scipy.linalg.lapack.dpotrf(H + 1e-12 * scale * np.eye(len(H)), lower=1)
-    if info != 0:
+    if not _shifted_cholesky_succeeds(H, 1e-12):
         return "the catheter is unstable under these loads (buckling against its contacts)"
     return ""
 
 
 def _definite_with_margin(H: np.ndarray) -> bool:
     """Whether the symmetric ``H`` less 1e-12 of its largest diagonal entry is positive definite."""
+    return _shifted_cholesky_succeeds(H, -1e-12)
+
+
+def _shifted_cholesky_succeeds(H: np.ndarray, relative: float, symmetric: bool = False) -> bool:
+    """Whether ``H`` plus ``relative`` times its largest diagonal entry (absolute) is definite.
+
+    The Cholesky factorization of a shifted copy (the same matrix as ``H + relative * scale *
+    I``, without the identity). ``symmetric``: ``H`` is symmetric to the bit, so its transpose
+    (Fortran order) is factorized in place, not copied by LAPACK's wrapper first.
+    """
+    n = len(H)
     scale = float(np.max(np.abs(np.diag(H)), initial=1e-300))
-    _, info = scipy.linalg.lapack.dpotrf(H - 1e-12 * scale * np.eye(len(H)), lower=1)
+    shifted = H.copy()
+    diagonal = shifted.reshape(-1)[:: n + 1]  # a view
+    shifted.reshape(-1)[:: n + 1] = diagonal + relative * scale
+    if symmetric:
+        _, info = scipy.linalg.lapack.dpotrf(shifted.T, lower=1, clean=0, overwrite_a=1)
+    else:
+        _, info = scipy.linalg.lapack.dpotrf(shifted, lower=1, clean=0)
     return info == 0

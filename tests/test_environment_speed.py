@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg.lapack
 
 from models import (
     Catheter,
@@ -666,3 +667,28 @@ def test_no_roll_skips_an_identity_rotation() -> None:
     np.testing.assert_allclose(
         to_world(points, rolled), shifted @ rolled.rotation.T, rtol=0, atol=1e-17
     )
+
+
+def test_shifted_cholesky_decides_as_the_identity_shift() -> None:
+    """The stability test's shifted Cholesky decides as that of ``H +- 1e-12 scale I``.
+
+    Seeded symmetric matrices whose smallest eigenvalue sits at, above and below the margin
+    (both answers occur), symmetric to the bit and with rounding-level asymmetry.
+    """
+    rng = np.random.default_rng(11)
+    answers = set()
+    for trial in range(60):
+        basis, _ = np.linalg.qr(rng.normal(size=(30, 30)))
+        values = np.exp(rng.uniform(-3.0, 0.0, size=30))
+        values[0] = (trial % 5 - 2) * 5e-13 * values.max()  # around the margin
+        H = (basis * values) @ basis.T
+        exact = 0.5 * (H + H.T)
+        for matrix, symmetric in [(exact, True), (H, False)]:
+            scale = float(np.max(np.abs(np.diag(matrix))))
+            for relative in (-1e-12, 1e-12):
+                shifted = matrix + relative * scale * np.eye(len(matrix))
+                reference = scipy.linalg.lapack.dpotrf(shifted, lower=1)[1] == 0
+                fast = contact_stability._shifted_cholesky_succeeds(matrix, relative, symmetric)
+                assert fast == reference, (trial, symmetric, relative)
+                answers.add(reference)
+    assert answers == {True, False}
