@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg.lapack
 
 from models import (
     Catheter,
     Configuration,
+    Environment,
     PointLoad,
     Section,
     StaticsSolver,
@@ -230,24 +232,57 @@ def test_exit_relative_prediction_saves_iterations(monkeypatch: pytest.MonkeyPat
 def test_exit_relative_moves_the_bending_profile() -> None:
     """Angles of a curvature profile fixed relative to the exit, moved with the exit.
 
-    A curvature linear in the distance from the exit is reproduced exactly by the linear
-    interpolation between joints (rounding only), away from the two ends where it is held.
+    Each joint bends over the free part of its segment (the exit's joint over the part out of
+    the introducer, the joints inside not at all), its curvature at that part's middle. A
+    curvature linear in the distance from the exit is reproduced exactly by the linear
+    interpolation (rounding only), away from the two ends where it is held.
     """
     chain = scenarios.vessel_insertion(steps=2).simulator().chain
-    joints, lengths = chain.joint_arc_lengths, chain.segment_lengths
+    bounds = chain.segment_bounds
     slope = np.array([3.0, -2.0, 1.0])[: chain.dof_per_joint]  # [1/m^2] per joint direction
 
-    def angles(exit_arc_length: float) -> np.ndarray:
-        curvature = (joints - exit_arc_length)[:, None] * slope  # [1/m]
-        return (curvature * lengths[:, None]).ravel()
+    def angles(exit_arc_length: float) -> tuple[np.ndarray, np.ndarray]:
+        start = np.maximum(bounds[:-1], exit_arc_length)
+        free = np.maximum(bounds[1:] - start, 0.0)  # bending length of each joint [m]
+        distance = 0.5 * (start + bounds[1:]) - exit_arc_length  # of its middle [m]
+        curvature = distance[:, None] * slope  # [1/m]
+        return (curvature * free[:, None]).ravel(), distance
 
-    then, now = 0.004, 0.0013
-    moved = simulation_memory.exit_relative(angles(then), then, now, chain)
-    inner = (joints + (then - now) <= joints[-1]) & (joints + (then - now) >= joints[0])
+    # Both exits inside a segment (not on a bound), the exit's joint bending over part of it.
+    then, now = 0.0041, 0.0013
+    assert not np.isin([then, now], bounds).any()
+    q_then, distance_then = angles(then)
+    q_now, distance_now = angles(now)
+    moved = simulation_memory.exit_relative(q_then, then, now, chain)
+    bent = distance_then >= 0.0
+    inner = (distance_now >= distance_then[bent].min()) & (distance_now <= distance_then.max())
     mask = np.repeat(inner, chain.dof_per_joint)
-    np.testing.assert_allclose(moved[mask], angles(now)[mask], rtol=0, atol=1e-15)
-    q = angles(then)
-    assert simulation_memory.exit_relative(q, then, then, chain) is q
+    assert mask.sum() > 0.8 * mask.size
+    np.testing.assert_allclose(moved[mask], q_now[mask], rtol=0, atol=1e-15)
+    # The joints still inside the introducer get no bending.
+    inside = np.repeat(bounds[1:] <= now, chain.dof_per_joint)
+    assert np.all(moved[inside] == 0.0)
+    assert simulation_memory.exit_relative(q_then, then, then, chain) is q_then
+
+
+def test_exit_relative_exit_on_a_segment_bound() -> None:
+    """An exit a rounding error below a segment bound: its joint bends over the stiffness floor.
+
+    The simulator stiffens the exit's joint by its segment over the part out of the
+    introducer, at least 1e-9 of the length; its tiny angle divided by that part is an
+    ordinary curvature, not one 1e9 times larger.
+    """
+    chain = scenarios.vessel_insertion(steps=2).simulator().chain
+    bound = chain.segment_bounds[12]
+    then = np.nextafter(bound, 0.0)  # the exit's joint (segment 11) has one ulp out
+    assert then < bound
+    floor = 1e-9 * chain.catheter.length
+    d = chain.dof_per_joint
+    q = np.zeros(chain.nv)
+    q[11 * d : 11 * d + d] = 2.0 * floor  # curvature 2 [1/m] over the floor
+    q[12 * d :] = 2.0 * np.repeat(chain.segment_lengths[12:], d)
+    moved = simulation_memory.exit_relative(q, then, bound - 0.4e-3, chain)
+    assert np.abs(moved).max() <= 2.0 * chain.segment_lengths.max() * (1 + 1e-12)
 
 
 def test_extrapolation_reproduces_polynomials() -> None:
@@ -310,6 +345,53 @@ def test_cubic_prediction_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> 
     )
     assert_same(fast, run(stream()), "press_wall, cubic and parabolic starts")
     assert fast_count < evaluations[0], (fast_count, evaluations[0])
+
+
+def test_frictionless_start_forces_on_the_normals() -> None:
+    """A start's force on a frictionless wall is turned onto the normal, its size kept.
+
+    Forces on walls with friction, pulling ones and keys without a candidate stay as given.
+    """
+    walls = [Vessel([[0, 0, 0], [0, 0, 0.1]], 3e-3), Vessel([[0, 0, 0], [0, 0, 0.1]], 3e-3, 0.2)]
+    chain = scenarios.atrium(steps=2).simulator().chain
+    search = candidates_module.CandidateSearch(
+        Environment(walls), chain, chain.joint_arc_lengths, 1e-3
+    )
+    normal = np.array([0.6, 0.0, 0.8])
+    point = np.zeros(3)
+    pushing = np.array([0.61, 0.02, 0.79])  # about along the normal
+    geometry = {(3, 0): (point, 0.0, normal), (3, 1): (point, 0.0, normal)}
+    geometry[(4, 0)] = (point, 0.0, normal)
+    forces = {(3, 0): pushing, (3, 1): pushing, (4, 0): -pushing, (5, 0): pushing}
+    out = search.frictionless_on_normals(forces, geometry)
+    np.testing.assert_allclose(out[(3, 0)], np.linalg.norm(pushing) * normal, rtol=0, atol=1e-15)
+    for key in [(3, 1), (4, 0), (5, 0)]:  # with friction, pulling, no candidate
+        assert out[key] is forces[key]
+
+
+@pytest.mark.slow
+def test_frictionless_start_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The atrium in 1001 steps (4 ms): the same states, fewer evaluations.
+
+    Without the turn the first Newton step from an extrapolated start often lands about as
+    far from the state as it began (2420 evaluations, 2037 with it, when written).
+    """
+    evaluations = [0]
+    evaluate = StaticsSolver.evaluate
+
+    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
+        evaluations[0] += 1
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    stream = lambda: scenarios.atrium(steps=1001)  # noqa: E731
+    fast = run(stream())
+    fast_count, evaluations[0] = evaluations[0], 0
+    monkeypatch.setattr(
+        candidates_module.CandidateSearch, "frictionless_on_normals", lambda _, f, g: f
+    )
+    assert_same(fast, run(stream()), "atrium, start forces turned or not")
+    assert fast_count < 0.9 * evaluations[0], (fast_count, evaluations[0])
 
 
 def test_extrapolation_refuses_other_directions() -> None:
@@ -585,3 +667,28 @@ def test_no_roll_skips_an_identity_rotation() -> None:
     np.testing.assert_allclose(
         to_world(points, rolled), shifted @ rolled.rotation.T, rtol=0, atol=1e-17
     )
+
+
+def test_shifted_cholesky_decides_as_the_identity_shift() -> None:
+    """The stability test's shifted Cholesky decides as that of ``H +- 1e-12 scale I``.
+
+    Seeded symmetric matrices whose smallest eigenvalue sits at, above and below the margin
+    (both answers occur), symmetric to the bit and with rounding-level asymmetry.
+    """
+    rng = np.random.default_rng(11)
+    answers = set()
+    for trial in range(60):
+        basis, _ = np.linalg.qr(rng.normal(size=(30, 30)))
+        values = np.exp(rng.uniform(-3.0, 0.0, size=30))
+        values[0] = (trial % 5 - 2) * 5e-13 * values.max()  # around the margin
+        H = (basis * values) @ basis.T
+        exact = 0.5 * (H + H.T)
+        for matrix, symmetric in [(exact, True), (H, False)]:
+            scale = float(np.max(np.abs(np.diag(matrix))))
+            for relative in (-1e-12, 1e-12):
+                shifted = matrix + relative * scale * np.eye(len(matrix))
+                reference = scipy.linalg.lapack.dpotrf(shifted, lower=1)[1] == 0
+                fast = contact_stability._shifted_cholesky_succeeds(matrix, relative, symmetric)
+                assert fast == reference, (trial, symmetric, relative)
+                answers.add(reference)
+    assert answers == {True, False}
