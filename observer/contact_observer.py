@@ -299,6 +299,7 @@ class ContactObserver:
             sites.merge_distance,
             settings.linearization_tolerance,
             sites.fixed,
+            settings.max_contacts,
         )
         self._reporter = Reporter(settings, self._tests, cones, sites.fixed)
 
@@ -400,9 +401,9 @@ class ContactObserver:
         The streaming shortcut checks a fit on a reused linearization with a CasADi function
         built once per number of contacts and sensor layout (about 0.1 s each at 50 links,
         about 1 s at 400). Without a frame budget (``frame_budget``, ``frame_time``) the
-        first frame that needs one builds it; with a budget, frames never build one (they
-        fit in full instead), so call this
-        once before a budgeted stream to give them the shortcut. A no-op when the shortcut
+        first frame that needs one (the stream's second) builds those of every contact
+        count at once; with a budget, frames never build one (they fit in full instead), so
+        call this once before a budgeted stream to give them the shortcut. A no-op when the shortcut
         is off (``linearization_tolerance=0``, ``refinement="nlp"``) or the introducer
         clamps the chain at ``insertion``.
 

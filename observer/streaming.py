@@ -50,6 +50,10 @@ class LinearizationReuse:
         merge_distance: Contacts farther apart than this are distinct [m].
         tolerance: The observer's ``linearization_tolerance`` [standard deviations].
         fixed_locations: Whether contact locations are known.
+        max_contacts: The observer's ``max_contacts``: an unbudgeted frame that needs a check
+            function not built yet builds those of every contact count up to it at once
+            (:meth:`prepare`), so that a stream pays its builds in one frame, not in a
+            spike each time the contact count first changes.
     """
 
     def __init__(
@@ -62,8 +66,10 @@ class LinearizationReuse:
         merge_distance: float,
         tolerance: float,
         fixed_locations: bool,
+        max_contacts: int = 0,
     ) -> None:
         self.chain = chain
+        self.max_contacts = max_contacts
         self.linearizer = linearizer
         self.systems = systems
         self.search = search
@@ -124,8 +130,11 @@ class LinearizationReuse:
         anchor = self.anchors.usable(frame.model.structure, s)
         if anchor is None:
             return None
-        if budget is not None and budget.limited and not self.check.built(frame.model, len(s)):
-            return None
+        if not self.check.built(frame.model, len(s)):
+            if budget is not None and budget.limited:
+                return None
+            # The stream's first use of this sensor layout: every count's check at once.
+            self.prepare(frame.model, max(self.max_contacts, len(s)))
         system = self.systems.build(frame, anchor, warm)
         first = self.systems.linear_fit(frame, anchor, system)
         if first is None:

@@ -136,6 +136,22 @@ def test_prepare_builds_what_frames_would_build():
     assert checks.built(model, 0) and checks.built(model, 1)
 
 
+def test_an_unbudgeted_stream_builds_every_check_at_its_first_need():
+    # Without a budget the first frame that needs a check function (the second, on the
+    # shortcut) builds those of every contact count, so a later change of the contact
+    # count costs no build in its frame.
+    catheter = presets.yaftian()
+    observer = ContactObserver(catheter, max_contacts=2, n_links=20)
+    s = np.linspace(catheter.length / 16, catheter.length, 16)
+    shape = ShapeMeasurement(arc_lengths=s, positions=np.c_[0 * s, 0 * s, s], position_std=1e-4)
+    model = observer._frame(np.zeros(2), shape, None).model
+    checks = observer._reuse.check
+    observer.estimate([0.0, 0.0], shape)
+    assert not any(checks.built(model, n) for n in range(3)), "the first frame built a check"
+    observer.estimate([0.0, 0.0], shape)
+    assert all(checks.built(model, n) for n in range(3)), "not every count built at once"
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
