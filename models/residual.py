@@ -105,6 +105,9 @@ class Evaluation:
     #: that the inner side of the bend has no length left (curvature 1 / offset); the tendon
     #: model, and the catheter, end there. 1 without tendons.
     tendon_clearance: float = 1.0
+    #: :math:`\partial r / \partial T` (nv, n_tendons) [m], if asked
+    #: (:func:`models.statics.tension_jacobian`, from the strains and tendon state at hand).
+    tension_jacobian: np.ndarray | None = None
 
 
 @cache
@@ -126,6 +129,17 @@ def _tendon_clearance(chain: PRBChain, axial: np.ndarray | None) -> float:
     return min(float(ratio.min(where=chain.tendon_crosses, initial=np.inf)), 1.0)
 
 
+def _tension_columns(
+    chain: PRBChain, dpsi: np.ndarray, attenuation: np.ndarray, gradients: np.ndarray
+) -> np.ndarray:
+    """dr/dT (nv, n_tendons) from the strain Jacobians and the tendon state (linear in T)."""
+    if chain.catheter.n_tendons == 0:  # a passive catheter
+        return np.zeros((chain.nv, 0))
+    weighted = attenuation[..., None] * gradients
+    columns = np.einsum("kci,jkc->jki", dpsi, weighted)
+    return columns.reshape(chain.catheter.n_tendons, -1).T
+
+
 class Assembler:
     """Evaluates the equilibrium residual and tangent of a chain (no Pinocchio data needed)."""
 
@@ -139,11 +153,15 @@ class Assembler:
         problem: Problem,
         tangent: bool,
         kinematics: tuple[np.ndarray, LinkFrames] | None = None,
+        with_tension_jacobian: bool = False,
     ) -> Evaluation:
         """Residual at ``q`` and, if asked, the tangent as a structured matrix.
 
         ``kinematics``: the joint axes (n_links, dof, 3) and link frames at ``q``, if the
         caller has them already (:func:`models.kinematics.chain_frames`).
+        ``with_tension_jacobian``: also dr/dT, the numbers of
+        :func:`models.statics.tension_jacobian` from the strains and tendon state computed
+        here anyway.
         """
         chain = self.chain
         n, d = chain.n_links, chain.dof_per_joint
@@ -159,6 +177,9 @@ class Assembler:
         tendon_grad = np.einsum("jk,jkc->kc", tension, tendons.gradients)
         g_psi = elastic + tendon_grad  # dV/dpsi (n, 3)
         residual = np.einsum("kci,kc->ki", dpsi, g_psi).reshape(-1)
+        dr_dT = None
+        if with_tension_jacobian:
+            dr_dT = _tension_columns(chain, dpsi, tendons.attenuation, tendons.gradients)
         scale = max(float(np.abs(elastic).max()), float(np.abs(tendon_grad).max(initial=0.0)))
         lower_left, lower_right = [], []
         upper_left, upper_right = [], []
@@ -195,7 +216,7 @@ class Assembler:
                     upper_left.append(moments)
                     upper_right.append(-Z)
         if not tangent:
-            return Evaluation(residual, None, scale, clearance)
+            return Evaluation(residual, None, scale, clearance, dr_dT)
         assert blocks is not None
 
         def stack(parts: list[np.ndarray]) -> np.ndarray:
@@ -212,7 +233,7 @@ class Assembler:
             stack(upper_right),
             symmetric,
         )
-        return Evaluation(residual, structured, scale, clearance)
+        return Evaluation(residual, structured, scale, clearance, dr_dT)
 
     def _friction_generators(self, tendons, tension, dpsi):  # noqa: ANN001, ANN202
         """Per tendon: the pull on each coordinate and the wrap-angle rate, (nt, n, d) each."""

@@ -49,7 +49,7 @@ from .chain import PRBChain
 from .configuration import Configuration
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .residual import Assembler, Evaluation, Problem
+from .residual import Assembler, Evaluation, Problem, _tension_columns
 from .strain import joint_strain
 from .tangent import TangentFactor
 from .tendons import tendon_state
@@ -83,7 +83,8 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
 
     The residual is linear in the proximal tensions:
     :math:`\partial r / \partial T_j = A^T (w_j\, \partial \ell_j / \partial \psi)`,
-    with :math:`w_j` the friction attenuation.
+    with :math:`w_j` the friction attenuation. (:meth:`StaticsSolver.evaluate` gives the
+    same numbers with the residual, ``with_tension_jacobian=True``.)
     """
     n, d = chain.n_links, chain.dof_per_joint
     if chain.catheter.n_tendons == 0:  # a passive catheter
@@ -91,9 +92,7 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
     psi, dpsi, _ = joint_strain(np.asarray(q).reshape(n, d), order=1)
     assert dpsi is not None  # order 1 asked for
     tendons = tendon_state(chain, psi, second_order=False)
-    weighted = tendons.attenuation[..., None] * tendons.gradients
-    columns = np.einsum("kci,jkc->jki", dpsi, weighted)
-    return columns.reshape(chain.catheter.n_tendons, -1).T
+    return _tension_columns(chain, dpsi, tendons.attenuation, tendons.gradients)
 
 
 class StaticsSolver:
@@ -151,13 +150,16 @@ class StaticsSolver:
         problem: Problem,
         tangent: bool = True,
         kinematics=None,  # noqa: ANN001
+        with_tension_jacobian: bool = False,
     ) -> Evaluation:
         """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
 
         ``kinematics``: joint axes and link frames at ``q`` if at hand (see
-        :meth:`models.residual.Assembler.evaluate`).
+        :meth:`models.residual.Assembler.evaluate`). ``with_tension_jacobian``: also
+        :func:`tension_jacobian` at ``q`` (``Evaluation.tension_jacobian``), from the
+        strains and tendon state the residual computes anyway.
         """
-        return self._assembler.evaluate(q, problem, tangent, kinematics)
+        return self._assembler.evaluate(q, problem, tangent, kinematics, with_tension_jacobian)
 
     def reset(self) -> None:
         """Forget the warm start."""
