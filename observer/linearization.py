@@ -22,7 +22,6 @@ from models import (
     PRBChain,
     StaticsSolver,
     TangentFactor,
-    tension_jacobian,
 )
 
 from .axial_prior import AxialPrior
@@ -242,7 +241,9 @@ class Linearizer:
             configuration = Configuration(chain, q)
             jacobian = configuration.joint_jacobian
             kinematics = (jacobian[3:].T.reshape(chain.n_links, -1, 3), configuration.frames)
-            evaluation = self._statics.evaluate(q, problem, kinematics=kinematics)
+            evaluation = self._statics.evaluate(
+                q, problem, kinematics=kinematics, with_tension_jacobian=True
+            )
             r = evaluation.residual
             assert evaluation.tangent is not None  # asked for
             if clamp is None:
@@ -278,7 +279,7 @@ class Linearizer:
                 rate = configuration.position_jacobian_rates(s)
                 for c in range(n_c):
                     G[:, layout.location(c)] = -rate[c].T @ forces[c]
-        G[:, layout.tensions] = tension_jacobian(chain, q)
+        G[:, layout.tensions] = evaluation.tension_jacobian
         try:
             Z = factor.solve(np.column_stack([r, G]))
         except np.linalg.LinAlgError:
