@@ -10,7 +10,7 @@ affine in the step: :math:`e_0 + S \Delta\theta`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -23,6 +23,7 @@ from models import (
     StaticsSolver,
     TangentFactor,
 )
+from models.residual import Problem
 
 from .axial_prior import AxialPrior
 from .fit import FrameData
@@ -161,6 +162,9 @@ class Linearizer:
         self.prior = prior
         self._statics = StaticsSolver(chain)
         self._cache: tuple[tuple, Geometry] | None = None
+        #: The last validated statics problem, by its contacts' arc lengths: a frame's fits
+        #: keep their places (always, for known locations) and change the loads only.
+        self._problem: tuple[bytes, Problem] | None = None
 
     def forget(self) -> None:
         """Drop the cached geometry."""
@@ -231,9 +235,7 @@ class Linearizer:
         n_c = len(arc_lengths)
         layout = ParameterLayout(n_c, chain.catheter.n_tendons)
         try:
-            problem = self._statics.point_force_problem(
-                tensions, np.array(arc_lengths), np.array(forces).reshape(-1, 3), self.gravity
-            )
+            problem = self._point_forces(tensions, arc_lengths, forces)
             if clamp is not None:
                 # Set on the fresh problem, as the simulator does (no second validation).
                 problem.joint_stiffness = clamp.joint_stiffness
@@ -304,6 +306,35 @@ class Linearizer:
             CZ=model.jacobian_product(configuration, Z),
             exit_arc_length=0.0 if clamp is None else clamp.exit_arc_length,
         )
+
+    def _point_forces(
+        self, tensions: np.ndarray, arc_lengths: Sequence[float], forces: Sequence[np.ndarray]
+    ) -> Problem:
+        """The statics problem of these loads (the validated one of the same places, reloaded).
+
+        Raises:
+            ModelError: On loads the statics refuse (negative tensions, non-finite numbers).
+        """
+        s = np.array(arc_lengths, dtype=float)
+        f = np.array(forces, dtype=float).reshape(-1, 3)
+        key = s.tobytes()
+        last = self._problem
+        t = np.asarray(tensions, dtype=float)
+        if (
+            last is not None
+            and last[0] == key
+            and t.shape == last[1].tensions.shape
+            and np.all(t >= 0.0)  # (False for NaN)
+            and np.all(np.isfinite(t))
+            and np.all(np.isfinite(f))
+        ):
+            template = last[1]
+            loads = template.forces.copy()  # the contacts, then the links' weights
+            loads[: len(s)] = f
+            return replace(template, tensions=t.copy(), forces=loads)
+        problem = self._statics.point_force_problem(t, s, f, self.gravity)
+        self._problem = (key, problem)
+        return replace(problem)  # (the caller may set its joint stiffness: not on the template)
 
     def linearize(
         self,
