@@ -561,6 +561,8 @@ class ContactObserver:
         the fit ``stopped`` for the next frame.
         """
         fast = self._reuse.fit(frame, state, budget) if self._reuses(frame) else None
+        if fast is None and self._switches(frame):
+            fast = self._reuse.switched(frame, float(self.sites.candidates[0]), budget)
         if fast is not None:
             return fast[0], fast[1], True
         if budget.limited and self._reuse.relinearized_at is not None:
@@ -600,6 +602,22 @@ class ContactObserver:
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._exact.refine(frame, fit)
         return fit, iterations, False
+
+    def _switches(self, frame: FrameData) -> bool:
+        """Whether a rejected shortcut may try the other contact set of one known place.
+
+        With a single known place (a tip contact at ``[L]``), a fixed free length and the data
+        deciding whether it touches (:meth:`LinearizationReuse.switched`).
+        """
+        settings = self.settings
+        return (
+            self._reuses(frame)
+            and self.sites.fixed
+            and len(self.sites.candidates) == 1
+            and settings.max_contacts >= 1
+            and not settings.contacts_present
+            and settings.insertion_range == (0.0, 0.0)
+        )
 
     def _released(self, frame: FrameData, fit: Fit) -> bool:
         """Whether the warm fit asks to start over from no contact.

@@ -90,6 +90,14 @@ class LinearizationReuse:
         #: fit closer to this frame's data than the previous frame's fit (its linearization
         #: is the linearizer's cached one).
         self.relinearized_at: WarmStart | None = None
+        #: The last fit that passed its check but that the full search would change (its
+        #: chi-square, Wald or merge tests): what :meth:`switched` starts from.
+        self.rejected: Fit | None = None
+        #: Whether :meth:`switched` tries the other contact set of a single known place
+        #: (``False``: as before, for tests that compare).
+        self.switches = True
+        #: Linearizations the last :meth:`fit` evaluated (its relinearizations) [-].
+        self.spent = 0
 
     def reset(self) -> None:
         """Forget the recent linearizations (the check functions stay: they need the chain only)."""
@@ -105,7 +113,11 @@ class LinearizationReuse:
             self.check.function(model, n_c)
 
     def fit(
-        self, frame: FrameData, warm: WarmStart, budget: FrameBudget | None = None
+        self,
+        frame: FrameData,
+        warm: WarmStart,
+        budget: FrameBudget | None = None,
+        rounds: int | None = None,
     ) -> tuple[Fit, int] | None:
         """This frame's fit on a recent linearization and its linearizations, or ``None``.
 
@@ -124,8 +136,14 @@ class LinearizationReuse:
         cached, and one more), and a check function
         that is not built yet is not built in the frame (the shortcut is skipped; see
         :meth:`prepare`).
+
+        ``rounds``: relinearizations allowed (default :attr:`relinearizations`); given, the
+        set is a switched one (:meth:`switched`), whose rounds do not end at a refit that
+        does not explain the data.
         """
         self.relinearized_at = None
+        self.rejected = None
+        self.spent = 0
         s = np.array(warm.arc_lengths)
         anchor = self.anchors.usable(frame.model.structure, s)
         if anchor is None:
@@ -156,7 +174,7 @@ class LinearizationReuse:
             accepted, truth = self._check_affine(frame, anchor, fit)
             if accepted:
                 self.anchors.keep(anchor)
-                return (fit, 0) if self.search.holds(frame, fit) else None
+                return self._held(frame, fit, 0)
         if truth is not None:  # (the loads are close: a truth was evaluated)
             # Secant update: the check has just evaluated the true predictions at the fit;
             # an affine model through them, with the same sensitivities, costs no
@@ -166,12 +184,68 @@ class LinearizationReuse:
             shifted = self.systems.shifted(frame, system, secant)
             refit = self.systems.linear_fit(frame, secant, shifted)
             if refit is not None and self._check_affine(frame, secant, refit)[0]:
-                return (refit, 0) if self.search.holds(frame, refit) else None
+                return self._held(frame, refit, 0)
         if budget is not None:
             if not budget.allows(2):
                 return None
             budget.take()
-        return self._relinearized(frame, warm, fit, system, budget)
+        switched = rounds is not None
+        rounds = self.relinearizations if rounds is None else rounds
+        return self._relinearized(frame, warm, fit, system, budget, rounds, switched)
+
+    def _held(self, frame: FrameData, fit: Fit, linearizations: int) -> tuple[Fit, int] | None:
+        """``(fit, linearizations)`` if the full search would keep its contact set, else ``None``.
+
+        A checked fit that the search would change is kept as :attr:`rejected`.
+        """
+        if self.search.holds(frame, fit):
+            return fit, linearizations
+        self.rejected = fit
+        return None
+
+    def switched(
+        self, frame: FrameData, place: float, budget: FrameBudget | None = None
+    ) -> tuple[Fit, int] | None:
+        """The frame fitted with the other contact set of a single known place, or ``None``.
+
+        After :meth:`fit` rejected a checked fit because the search would change its set,
+        and a contact may act at one known place only (a tip contact at ``[L]``), the search
+        has one move: with no contact, a fit that does not explain the data gets the contact
+        at the place (it is proposed, fitted, and kept if its chi-square gain and its Wald
+        test pass); with the contact, one that explains the data but whose force is not
+        significant loses it. That set is fitted here on its own recent linearization (the
+        contact's, from when it last touched), relinearized and checked like any frame
+        (:meth:`fit`), and kept only if the search's tests would keep it: the tests of a
+        full fit, without its 5-7 linearizations (the frames where a tip contact appears or
+        vanishes). ``None``: the full fit decides.
+        """
+        rejected = self.rejected
+        if not self.switches or rejected is None or not self.fixed_locations:
+            return None
+        explains = self.search.explains(frame, rejected)
+        if rejected.arc_lengths:
+            if not explains:
+                return None  # more force than the place explains: the full fit decides
+            warm = WarmStart(rejected.q, rejected.tensions, [], [])
+        else:
+            if explains:
+                return None
+            anchor = self.anchors.usable(frame.model.structure, np.array([place]))
+            if anchor is None:
+                return None  # the place never touched in this stream: the full fit builds it
+            forces, _, _ = anchor.layout.unpack(anchor.theta)
+            warm = WarmStart(rejected.q, rejected.tensions, [place], [forces[0]])
+        relinearized_at, spent = self.relinearized_at, self.spent
+        # The contact's last linearization is frames old: up to the rounds of unknown places.
+        found = self.fit(frame, warm, budget, rounds=_RELINEARIZATIONS)
+        if found is not None and not rejected.arc_lengths:
+            gain = rejected.chi_square - found[0].chi_square
+            if gain < self.search.tests.threshold(self.search.tests.per_contact):
+                found = None  # the search would not add it
+        if found is None:
+            self.relinearized_at = relinearized_at  # where the full fit goes on from
+            return None
+        return found[0], found[1] + spent  # (the rejected set's linearizations too)
 
     def _relinearized(
         self,
@@ -180,20 +254,24 @@ class LinearizationReuse:
         fit: Fit,
         system: System,
         budget: FrameBudget | None,
+        rounds: int,
+        switched: bool = False,
     ) -> tuple[Fit, int] | None:
         """Relinearize at ``fit`` and fit the frame again on that, checked; or ``None``.
 
         A location that stopped at a joint goes onto the link beyond it (a point exactly at a
         joint belongs to the distal link). A refit that fails its check (a location stopped
         at a joint again, the loads moved beyond the new sensitivities, or the affine model's
-        error too large) is relinearized at in turn, up to :attr:`relinearizations` times in
-        all: Gauss-Newton steps, each checked against the true model, with the locations
-        kept on their links. With a ``budget``, each round after the first takes one of its
+        error too large) is relinearized at in turn, up to ``rounds`` times in all:
+        Gauss-Newton steps, each checked against the true model, with the locations kept on
+        their links. With a ``budget``, each round after the first takes one of its
         linearizations and needs three left. A refit that does not explain the data (its
-        chi-square beyond the threshold: the contact set must change) ends the rounds.
-        Returns the fit and its linearizations.
+        chi-square beyond the threshold: the contact set must change) ends the rounds, unless
+        the set is a switched one (``switched``: its first refit starts from an old
+        linearization, and only its converged fit tells). Returns the fit and its
+        linearizations.
         """
-        for done in range(self.relinearizations):
+        for done in range(rounds):
             if done and budget is not None:
                 if not budget.allows(3):
                     return None
@@ -205,6 +283,7 @@ class LinearizationReuse:
             ]
             fit.arc_lengths = at
             lin = self.linearizer.linearize(frame, fit.q, fit.tensions, at, fit.forces)
+            self.spent += 1
             if lin is None:
                 return None
             self.relinearized_at = WarmStart(fit.q, fit.tensions, list(at), list(fit.forces))
@@ -227,8 +306,8 @@ class LinearizationReuse:
                     kinks[:] = False
                 fit.search_incomplete = bool(np.any(second[~kinks]))
             if self._check_affine(frame, renewed, fit)[0]:
-                return (fit, done + 1) if self.search.holds(frame, fit) else None
-            if not self.search.explains(frame, fit):
+                return self._held(frame, fit, done + 1)
+            if not switched and not self.search.explains(frame, fit):
                 return None  # the contact set must change: the full fit's search decides
         return None
 

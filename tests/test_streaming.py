@@ -458,3 +458,59 @@ def test_remembered_prior_is_continuous_in_the_location():
     np.testing.assert_allclose(priors[0], [0.2, 0.05])
     np.testing.assert_allclose(priors[-1], [0.0, spread])
     assert np.max(np.abs(np.diff(priors, axis=0))) < 2e-3
+
+
+def _tip_on_off_stream(rng):
+    """A tip contact on Yaftian's catheter: off 4 frames, on 6, off 5, on 6, off 4.
+
+    The tension jumps by up to 20 % of 0-1.2 N every frame, the force's magnitude within
+    0.05-0.5 N and its direction turn as in the benchmark's tip stream.
+    """
+    catheter = presets.yaftian()
+    on = [False] * 4 + [True] * 6 + [False] * 5 + [True] * 6 + [False] * 4
+    tension, magnitude, angle = 0.6, 0.2, 0.0
+    tensions, contacts = [], []
+    for touching in on:
+        tension = float(np.clip(tension + rng.uniform(-0.24, 0.24), 0.0, 1.2))
+        magnitude = float(np.clip(magnitude + rng.uniform(-0.09, 0.09), 0.05, 0.5))
+        angle = float(np.clip(angle + rng.uniform(-0.2, 0.2), -0.5, 0.5))
+        direction = np.array([-np.cos(angle), np.sin(angle), -0.1])
+        force = magnitude * direction / np.linalg.norm(direction)
+        tensions.append([tension, 0.0])
+        contacts.append([(catheter.length, force)] if touching else [])
+    return catheter, prb_stream(catheter, tensions, contacts, rng)
+
+
+@pytest.mark.parametrize(("tip_cap", "seed", "least"), [("auto", 41, 2), ("open", 43, 1)])
+def test_switched_contact_set_matches_the_full_search(tip_cap, seed, least):
+    # Where the tip contact appears (its second time) or vanishes, the shortcut fits the
+    # other set on its own earlier linearization instead of running the full search. Switched
+    # off, those frames get the full fit: the same statuses and contact counts in every
+    # frame, and forces within 0.1 of the full fit's standard deviations (each path stops
+    # within the shortcut's 0.1-sd tolerance of the optimum, mostly far closer).
+    # (With the cap open, a vanishing contact's fit is more often not one the shortcut can
+    # check, and the switch is rarer: a seed where it is used.)
+    catheter, frames = _tip_on_off_stream(np.random.default_rng(seed))
+
+    def make() -> ContactObserver:
+        return ContactObserver(
+            catheter, max_contacts=1, contact_locations=[catheter.length], tip_cap=tip_cap
+        )
+
+    switching, full = make(), make()
+    full._reuse.switches = False
+    switched = 0
+    for i, (tensions, shape) in enumerate(frames):
+        a, b = switching.estimate(tensions, shape), full.estimate(tensions, shape)
+        assert a.status is b.status, f"frame {i}: {a.status} vs {b.status} ({tip_cap})"
+        assert len(a.contacts) == len(b.contacts), f"frame {i} ({tip_cap})"
+        switched += a.linearized and not b.linearized
+        if a.linearized and not b.linearized:
+            assert a.iterations < b.iterations, f"frame {i}: no linearization saved"
+        for x, y in zip(a.contacts, b.contacts, strict=True):
+            values, vectors = np.linalg.eigh(y.force_covariance)
+            kept = values > 1e-12 * values.max()  # (rank one on a frictionless surface)
+            z = vectors[:, kept].T @ (x.force - y.force) / np.sqrt(values[kept])
+            assert np.linalg.norm(z) <= 0.1, f"frame {i}: {np.linalg.norm(z):.3f} sd ({tip_cap})"
+    # The contact vanishes twice and appears once more after its first time.
+    assert switched >= least, f"the switched set was used in {switched} frames ({tip_cap})"
