@@ -299,6 +299,7 @@ class ContactObserver:
             sites.merge_distance,
             settings.linearization_tolerance,
             sites.fixed,
+            settings.max_contacts,
         )
         self._reporter = Reporter(settings, self._tests, cones, sites.fixed)
 
@@ -400,9 +401,9 @@ class ContactObserver:
         The streaming shortcut checks a fit on a reused linearization with a CasADi function
         built once per number of contacts and sensor layout (about 0.1 s each at 50 links,
         about 1 s at 400). Without a frame budget (``frame_budget``, ``frame_time``) the
-        first frame that needs one builds it; with a budget, frames never build one (they
-        fit in full instead), so call this
-        once before a budgeted stream to give them the shortcut. A no-op when the shortcut
+        first frame that needs one (the stream's second) builds those of every contact
+        count at once; with a budget, frames never build one (they fit in full instead), so
+        call this once before a budgeted stream to give them the shortcut. A no-op when the shortcut
         is off (``linearization_tolerance=0``, ``refinement="nlp"``) or the introducer
         clamps the chain at ``insertion``.
 
@@ -564,6 +565,8 @@ class ContactObserver:
         the fit ``stopped`` for the next frame.
         """
         fast = self._reuse.fit(frame, state, budget) if self._reuses(frame) else None
+        if fast is None and self._switches(frame):
+            fast = self._reuse.switched(frame, float(self.sites.candidates[0]), budget)
         if fast is not None:
             return fast[0], fast[1], True
         if budget.limited and self._reuse.relinearized_at is not None:
@@ -603,6 +606,22 @@ class ContactObserver:
         if self._exact is not None and not fit.failed and fit.converged and fit.arc_lengths:
             fit = self._exact.refine(frame, fit)
         return fit, iterations, False
+
+    def _switches(self, frame: FrameData) -> bool:
+        """Whether a rejected shortcut may try the other contact set of one known place.
+
+        With a single known place (a tip contact at ``[L]``), a fixed free length and the data
+        deciding whether it touches (:meth:`LinearizationReuse.switched`).
+        """
+        settings = self.settings
+        return (
+            self._reuses(frame)
+            and self.sites.fixed
+            and len(self.sites.candidates) == 1
+            and settings.max_contacts >= 1
+            and not settings.contacts_present
+            and settings.insertion_range == (0.0, 0.0)
+        )
 
     def _released(self, frame: FrameData, fit: Fit) -> bool:
         """Whether the warm fit asks to start over from no contact.
