@@ -43,7 +43,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from models import Catheter, PointLoad, PRBChain, StaticsSolver, joint_strain, tension_jacobian
-from models.kinematics import chain_kinematics, point_jacobians
+from models.kinematics import LinkFrames, chain_kinematics, point_jacobians
+from models.tangent import DENSE_LIMIT, StructuredTangent, TangentFactor
 
 from .actuators import ActuatorLayout
 
@@ -70,6 +71,19 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
+
+
+def _factor(tangent: StructuredTangent) -> TangentFactor:
+    """A factorization of the tangent for the step and the sensitivities.
+
+    A symmetric tangent (no channel friction, dead loads) near a stable equilibrium is
+    positive definite: its Cholesky factor costs half an LU's (about 65 against 120 us at
+    150 coordinates); an indefinite one falls back to the LU.
+    """
+    if tangent.symmetric and tangent.size <= DENSE_LIMIT:
+        factor, _ = tangent.factor_checked(structured=False)
+        return factor
+    return tangent.factor()
 
 
 def rotation_z(angle: float) -> np.ndarray:
@@ -191,11 +205,17 @@ def free_length_catheter(catheter: Catheter, insertion: float) -> Catheter:
 
 @dataclass
 class _FreeLengthModel:
-    """The chain of one free length, its solver and its warm start."""
+    """The chain of one free length, its solver and its warm start.
+
+    ``kinematics`` holds the joint axes and link frames at ``q`` (what
+    :meth:`models.StaticsSolver.evaluate` takes), from the linearization that left ``q``: the
+    next step's tangent is evaluated at that ``q`` without a second forward-kinematics pass.
+    """
 
     chain: PRBChain
     solver: StaticsSolver
     q: np.ndarray | None = None
+    kinematics: tuple[np.ndarray, LinkFrames] | None = None
 
 
 class PRBPrediction:
@@ -226,6 +246,7 @@ class PRBPrediction:
         """Forget the previous shapes (the next call solves from straight)."""
         for model in self._models.values():
             model.q = None
+            model.kinematics = None
             model.solver.reset()
 
     def _model(self, key: int) -> _FreeLengthModel:
@@ -290,6 +311,9 @@ class PRBPrediction:
         q, solve, dq_dt = self._equilibrium(model, tensions, loads)
         # One kinematics pass serves the points, their Jacobians and the base's turn.
         joint_jacobian, frames = chain_kinematics(chain, q)
+        # The axes are the Jacobian's lower rows (copied to the layout chain_frames makes).
+        axes = np.ascontiguousarray(joint_jacobian[3:].T).reshape(chain.n_links, -1, 3)
+        model.kinematics = (axes, frames)
         s_points = np.array([length, *[load.arc_length for load in loads]])
         points, link = frames.points(chain, s_points)  # model frame
         jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
@@ -383,16 +407,16 @@ class PRBPrediction:
         solver, chain = model.solver, model.chain
         problem = solver.problem(tensions, loads)
         if model.q is not None:
-            evaluation = solver.evaluate(model.q, problem, tangent=True)
+            evaluation = solver.evaluate(model.q, problem, True, model.kinematics)
             assert evaluation.tangent is not None  # asked for
-            factor = evaluation.tangent.factor()
+            factor = _factor(evaluation.tangent)
             rhs = np.column_stack([evaluation.residual, tension_jacobian(chain, model.q)])
             solved = factor.solve(rhs)
             step = -solved[:, 0]
             if float(np.max(np.abs(step))) <= _RTI_STEP:
-                model.q = model.q + step
+                model.q, model.kinematics = model.q + step, None
                 return model.q, factor.solve, -solved[:, 1:]
         equilibrium = solver.solve(tensions, loads, q0=model.q)
-        model.q = np.array(equilibrium.q)
+        model.q, model.kinematics = np.array(equilibrium.q), None
         dq_dt = -equilibrium.solve_tangent(tension_jacobian(chain, model.q))
         return model.q, equilibrium.solve_tangent, dq_dt
