@@ -23,6 +23,7 @@ tridiagonal.
 from __future__ import annotations
 
 import time
+from ctypes import c_int
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -164,9 +165,14 @@ class HorizonQP:
         N, n = horizon, n_inputs
         # delta_i - delta_{i-1} for every step (the first against the fixed last command).
         self._difference = np.eye(N * n) - np.eye(N * n, k=-n)
-        self._rates: dict[int, np.ndarray] = {}
-        self._moves_key: bytes | None = None
-        self._moves_matrix = np.zeros((N * n, N * n))
+        self._constraints: dict[tuple[int, int], np.ndarray] = {}
+        self._hessians: dict[int, tuple[tuple[bytes, float], np.ndarray]] = {}
+        self._steps = np.arange(N)
+        self._daqp = None
+        if solver == "daqp":
+            import daqp
+
+            self._daqp = daqp
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -187,6 +193,8 @@ class HorizonQP:
             if workspace is None:
                 workspace = self._osqp[groups] = _PersistentOSQP(N, n, groups)
             x = workspace.solve(P, q, G, h, low, high, initial)
+        elif self._daqp is not None:
+            x = self._solve_daqp(P, q, G, h, low, high, initial)
         else:
             try:
                 x = self._solve_qp(
@@ -210,71 +218,108 @@ class HorizonQP:
         slack = float(np.max(x[N * n :])) if n_slack else 0.0
         return QPSolution(inputs, tips, forces, max(slack, 0.0), elapsed)
 
-    def _rate_rows(self, n_slack: int) -> np.ndarray:
-        """The rate-limit rows ``[D, 0; -D, 0]`` for ``n_slack`` slacks (cached per count)."""
-        rows = self._rates.get(n_slack)
+    def _solve_daqp(self, P, q, G, h, low, high, initial):  # noqa: ANN001, ANN202
+        """DAQP called as qpsolvers calls it (the box first, then ``G``), without its wrapper.
+
+        The same arrays reach the solver (the same solution to the bit); qpsolvers' problem
+        checks and copies cost about as much as the solve of these small QPs.
+        """
+        size = len(q)
+        upper = np.concatenate([high, h])
+        lower = np.full(size + len(h), -1e30)
+        lower[:size] = low
+        sense = np.zeros(size + len(h), dtype=c_int)
+        try:
+            x, _, exitflag, _ = self._daqp.solve(P, q, G, upper, lower, sense, primal_start=initial)
+        except Exception:  # noqa: BLE001 - any backend failure is a failed solve
+            return None
+        return x if exitflag > 0 else None
+
+    def _constraint_rows(self, n_slack: int, groups: int) -> np.ndarray:
+        """``G`` without the force gradients: rates ``[D, 0; -D, 0]``, force rows ``[0, -I]``.
+
+        Built once per structure; :meth:`_assemble` copies it and writes the gradients.
+        """
+        key = (n_slack, groups)
+        rows = self._constraints.get(key)
         if rows is None:
+            N = self.horizon
             D = np.hstack([self._difference, np.zeros((len(self._difference), n_slack))])
-            rows = self._rates[n_slack] = np.vstack([D, -D])
+            force = np.zeros((groups * N, D.shape[1]))
+            for g in range(groups):
+                force[g * N : (g + 1) * N, -N:] = -np.eye(N)
+            rows = self._constraints[key] = np.vstack([D, -D, force])
         return rows
 
-    def _moves(self, weight: np.ndarray) -> np.ndarray:
-        """Hessian of the move cost, :math:`2 D^T R D` (cached: the weights rarely change)."""
-        key = weight.tobytes()
-        if self._moves_key != key:
-            D = self._difference
-            self._moves_matrix = 2.0 * (D.T * np.tile(weight, self.horizon)) @ D
-            self._moves_key = key
-        return self._moves_matrix
+    def _hessian_base(self, data: QPData, n_slack: int) -> np.ndarray:
+        """The Hessian's parts that change only with the weights: :math:`2 D^T R D`, the slacks'.
+
+        Cached per slack count and weights (they rarely change); the step blocks are added to
+        a copy.
+        """
+        key = (data.move_weight.tobytes(), data.force_weight)
+        cached = self._hessians.get(n_slack)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        N, n = self.horizon, self.n_inputs
+        D = self._difference
+        P = np.zeros((N * n + n_slack, N * n + n_slack))
+        P[: N * n, : N * n] = 2.0 * (D.T * np.tile(data.move_weight, N)) @ D
+        if n_slack:
+            P[N * n :, N * n :] = np.eye(N) * 2.0 * _SLACK_QUADRATIC * data.force_weight
+        self._hessians[n_slack] = (key, P)
+        return P
 
     def _assemble(self, data: QPData, n_slack: int):  # noqa: ANN202
         """Dense P, q, G, h, lb, ub of the step (tens of variables: dense is cheapest)."""
         N, n = self.horizon, self.n_inputs
+        Nn = N * n
         sigma = data.scale
-        size = N * n + n_slack
+        size = Nn + n_slack
         delta0 = (data.u_last - data.u_bar) / sigma
-        Js = data.tip_jacobian * sigma  # (3, n)
-        block = np.zeros((n, n))
+        block = None
         q = np.zeros(size)
         if data.targets is not None:
+            Js = data.tip_jacobian * sigma  # (3, n)
             W = data.position_weight
-            block += 2.0 * Js.T @ (W[:, None] * Js)
+            block = 2.0 * Js.T @ (W[:, None] * Js)
             error0 = data.y0 + data.tip_offsets - data.targets  # (N, 3)
-            q[: N * n] += (2.0 * (error0 * W) @ Js).ravel()
+            q[:Nn] += (2.0 * (error0 * W) @ Js).ravel()
         gs = data.force_gradient * sigma
         if data.force0 is not None and data.force_targets is not None:
-            block += 2.0 * data.force_weight * np.outer(gs, gs)
+            force_block = 2.0 * data.force_weight * np.outer(gs, gs)
+            block = force_block if block is None else block + force_block
             error = data.force0 + data.force_offsets - data.force_targets  # (N,)
-            q[: N * n] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
-        P = np.zeros((size, size))
-        P[: N * n, : N * n] = self._moves(data.move_weight)
-        for i in range(N):  # the step blocks on the diagonal
-            P[i * n : (i + 1) * n, i * n : (i + 1) * n] += block
+            q[:Nn] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
+        P = self._hessian_base(data, n_slack).copy()
+        if block is not None:  # the step blocks on the diagonal
+            steps = self._steps
+            P[:Nn, :Nn].reshape(N, n, N, n)[steps, :, steps, :] += block
         q[:n] += -2.0 * data.move_weight * delta0
-        q[: N * n] += np.tile(data.tension_cost * sigma, N)
-        G = self._rate_rows(n_slack)
-        h = np.ones(2 * N * n)  # |delta_i - delta_{i-1}| <= 1, the first from the last command
+        q[:Nn] += np.tile(data.tension_cost * sigma, N)
+        groups = data.force_groups if n_slack else 0
+        G = self._constraint_rows(n_slack, groups).copy()
+        h = np.ones(2 * Nn + groups * N)  # |delta_i - delta_{i-1}| <= 1, the first from the last
         h[:n] += delta0
-        h[N * n : N * n + n] -= delta0
+        h[Nn : Nn + n] -= delta0
         if n_slack:
             weight = data.force_weight
-            P[N * n :, N * n :] = np.eye(N) * 2.0 * _SLACK_QUADRATIC * weight
             limits = [data.force_limit, *data.body_limits]
             largest = max([1.0, *(float(x) for x in limits if np.isfinite(x))])
-            q[N * n :] = _SLACK_LINEAR * weight * largest
-            blocks, bounds = [], []
+            q[Nn:] = _SLACK_LINEAR * weight * largest
+            gradients = np.empty((groups, n))
+            bounds = h[2 * Nn :].reshape(groups, N)
+            first = 0
             if data.limits_distal:
                 force0 = 0.0 if data.force0 is None else data.force0
-                blocks.append(gs)
-                bounds.append(data.force_limit - force0 - data.force_offsets)
-            for g_body, f_body, limit in zip(
-                data.body_gradients, data.body_forces0, data.body_limits, strict=True
-            ):
-                blocks.append(g_body * sigma)
-                bounds.append(np.full(N, limit - f_body))
-            rows = [np.hstack([np.kron(np.eye(N), b[None, :]), -np.eye(N)]) for b in blocks]
-            G = np.vstack([G, *rows])
-            h = np.concatenate([h, *bounds])
+                gradients[0] = gs
+                bounds[0] = data.force_limit - force0 - data.force_offsets
+                first = 1
+            if groups > first:
+                gradients[first:] = data.body_gradients * sigma
+                bounds[first:] = (data.body_limits - data.body_forces0)[:, None]
+            steps = self._steps
+            G[2 * Nn :, :Nn].reshape(groups, N, N, n)[:, steps, steps, :] = gradients[:, None]
         low = np.tile(np.maximum((data.lower - data.u_bar) / sigma, -_BIG), N)
         high = np.tile(np.minimum((data.upper - data.u_bar) / sigma, _BIG), N)
         if n_slack:
