@@ -39,7 +39,7 @@ from .kinematics import LinkFrames, chain_frames, cross, hat
 from .loads import PointLoad
 from .strain import joint_strain
 from .tangent import StructuredTangent
-from .tendons import TendonRouting
+from .tendons import TendonRouting, TendonState
 
 __all__ = ["Assembler", "Evaluation", "Problem"]
 
@@ -105,12 +105,27 @@ class Evaluation:
     #: that the inner side of the bend has no length left (curvature 1 / offset); the tendon
     #: model, and the catheter, end there. 1 without tendons.
     tendon_clearance: float = 1.0
+    #: :math:`\partial r / \partial T`, (nv, n_tendons) [N*m/N], if asked for
+    #: (:func:`tension_columns`); the residual is linear in the proximal tensions.
+    tension_jacobian: np.ndarray | None = None
 
 
 @cache
 def _lower_triangle(d: int) -> np.ndarray:
     """Boolean lower triangle, diagonal included, of a (d, d) block."""
     return np.tri(d, dtype=bool)
+
+
+def tension_columns(dpsi: np.ndarray, tendons: TendonState) -> np.ndarray:
+    r"""Derivative of the residual by the proximal tensions, (nv, n_tendons).
+
+    :math:`\partial r / \partial T_j = A^T (w_j\, \partial \ell_j / \partial \psi)`, with
+    :math:`A` the strain Jacobians ``dpsi`` (n_links, 3, dof) and :math:`w_j` the friction
+    attenuation of ``tendons`` (:func:`models.tendons.tendon_state`).
+    """
+    weighted = tendons.attenuation[..., None] * tendons.gradients
+    columns = np.einsum("kci,jkc->jki", dpsi, weighted)
+    return columns.reshape(len(tendons.gradients), -1).T
 
 
 def _tendon_clearance(chain: PRBChain, axial: np.ndarray | None) -> float:
@@ -139,11 +154,14 @@ class Assembler:
         problem: Problem,
         tangent: bool,
         kinematics: tuple[np.ndarray, LinkFrames] | None = None,
+        tension_jacobian: bool = False,
     ) -> Evaluation:
-        """Residual at ``q`` and, if asked, the tangent as a structured matrix.
+        r"""Residual at ``q`` and, if asked, the tangent as a structured matrix.
 
         ``kinematics``: the joint axes (n_links, dof, 3) and link frames at ``q``, if the
         caller has them already (:func:`models.kinematics.chain_frames`).
+        ``tension_jacobian``: also return :math:`\partial r / \partial T` (from the strain
+        and tendon terms the residual computes anyway).
         """
         chain = self.chain
         n, d = chain.n_links, chain.dof_per_joint
@@ -194,8 +212,13 @@ class Assembler:
                 if Z is not None:
                     upper_left.append(moments)
                     upper_right.append(-Z)
+        columns = None
+        if tension_jacobian:
+            columns = (
+                tension_columns(dpsi, tendons) if problem.tensions.size else np.zeros((n * d, 0))
+            )
         if not tangent:
-            return Evaluation(residual, None, scale, clearance)
+            return Evaluation(residual, None, scale, clearance, columns)
         assert blocks is not None
 
         def stack(parts: list[np.ndarray]) -> np.ndarray:
@@ -212,7 +235,7 @@ class Assembler:
             stack(upper_right),
             symmetric,
         )
-        return Evaluation(residual, structured, scale, clearance)
+        return Evaluation(residual, structured, scale, clearance, columns)
 
     def _friction_generators(self, tendons, tension, dpsi):  # noqa: ANN001, ANN202
         """Per tendon: the pull on each coordinate and the wrap-angle rate, (nt, n, d) each."""

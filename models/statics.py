@@ -49,7 +49,7 @@ from .chain import PRBChain
 from .configuration import Configuration
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .residual import Assembler, Evaluation, Problem
+from .residual import Assembler, Evaluation, Problem, tension_columns
 from .strain import joint_strain
 from .tangent import TangentFactor
 from .tendons import tendon_state
@@ -90,10 +90,7 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
         return np.zeros((chain.nv, 0))
     psi, dpsi, _ = joint_strain(np.asarray(q).reshape(n, d), order=1)
     assert dpsi is not None  # order 1 asked for
-    tendons = tendon_state(chain, psi, second_order=False)
-    weighted = tendons.attenuation[..., None] * tendons.gradients
-    columns = np.einsum("kci,jkc->jki", dpsi, weighted)
-    return columns.reshape(chain.catheter.n_tendons, -1).T
+    return tension_columns(dpsi, tendon_state(chain, psi, second_order=False))
 
 
 class StaticsSolver:
@@ -151,13 +148,15 @@ class StaticsSolver:
         problem: Problem,
         tangent: bool = True,
         kinematics=None,  # noqa: ANN001
+        tension_jacobian: bool = False,
     ) -> Evaluation:
-        """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
+        r"""Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
 
         ``kinematics``: joint axes and link frames at ``q`` if at hand (see
-        :meth:`models.residual.Assembler.evaluate`).
+        :meth:`models.residual.Assembler.evaluate`); ``tension_jacobian``: also
+        :math:`\partial r / \partial T` (:func:`tension_jacobian`, from the same terms).
         """
-        return self._assembler.evaluate(q, problem, tangent, kinematics)
+        return self._assembler.evaluate(q, problem, tangent, kinematics, tension_jacobian)
 
     def reset(self) -> None:
         """Forget the warm start."""

@@ -140,3 +140,26 @@ def test_daqp_called_directly_solves_as_through_qpsolvers(distal, n_body, positi
         assert ours is not None and theirs is not None
         np.testing.assert_array_equal(ours, theirs)  # the same arrays reach DAQP
         qp.solve(data)  # the next trial warm-starts from this one
+
+
+# ------------------------------------------------------------- the shared models' outputs
+@pytest.mark.parametrize("friction", [0.0, 0.2])
+@pytest.mark.parametrize("tangent", [True, False])
+def test_evaluation_tension_jacobian_is_tension_jacobian(friction, tangent):
+    """The residual's tension derivative from the evaluation's terms: the same bits."""
+    from dataclasses import replace
+
+    from models import PointLoad, StaticsSolver, presets, tension_jacobian
+
+    rng = np.random.default_rng(5)
+    for nominal in (presets.back2016(), presets.yaftian()):
+        tendons = tuple(replace(t, friction_coefficient=friction) for t in nominal.tendons)
+        catheter = replace(nominal, tendons=tendons)
+        chain = catheter.discretize(30)
+        solver = StaticsSolver(chain)
+        load = PointLoad(catheter.length, force=[0.05, 0.0, 0.02])
+        problem = solver.problem(rng.uniform(0.0, 1.0, catheter.n_tendons), [load])
+        q = rng.normal(0.0, 0.05, chain.nv)
+        evaluation = solver.evaluate(q, problem, tangent, tension_jacobian=True)
+        np.testing.assert_array_equal(evaluation.tension_jacobian, tension_jacobian(chain, q))
+        assert solver.evaluate(q, problem, tangent).tension_jacobian is None  # not asked for
