@@ -407,10 +407,12 @@ class PRBPrediction:
         solver, chain = model.solver, model.chain
         problem = solver.problem(tensions, loads)
         if model.q is not None:
-            evaluation = solver.evaluate(model.q, problem, True, model.kinematics)
-            assert evaluation.tangent is not None  # asked for
+            evaluation = solver.evaluate(
+                model.q, problem, True, model.kinematics, tension_jacobian=True
+            )
+            assert evaluation.tangent is not None and evaluation.tension_jacobian is not None
             factor = _factor(evaluation.tangent)
-            rhs = np.column_stack([evaluation.residual, tension_jacobian(chain, model.q)])
+            rhs = np.column_stack([evaluation.residual, evaluation.tension_jacobian])
             solved = factor.solve(rhs)
             step = -solved[:, 0]
             if float(np.max(np.abs(step))) <= _RTI_STEP:
