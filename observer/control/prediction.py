@@ -61,6 +61,9 @@ __all__ = [
 _RTI_STEP = 2e-3
 
 
+_E_Z = np.array([0.0, 0.0, 1.0])
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` for (3,) vectors or rows of (k, 3) arrays (``np.cross`` costs ~20 us a call)."""
     return np.stack(
@@ -148,9 +151,15 @@ class BodyConstraint:
         """Each contact force per input, (m, 3, n_u)."""
         return self.normals[:, :, None] * self.gradient[:, None, :]
 
-    def held(self, rotation, jacobians, response):  # noqa: ANN001, ANN201
-        """Point ``i``'s response to the inputs with the contacts held, (3, n_u)."""
-        return lambda i: response(i) + rotation @ jacobians[i] @ self.joint_response @ self.gradient
+    def held(self, jacobians: np.ndarray, responses: np.ndarray):  # noqa: ANN201
+        """Point ``i``'s response with the contacts held, (3, n_u), as a function of ``i``.
+
+        Args:
+            jacobians: The points' Jacobians in the base frame, (k, 3, nv).
+            responses: Their free responses to the inputs, (k, 3, n_u).
+        """
+        carried = self.joint_response @ self.gradient  # (nv, n_u)
+        return lambda i: responses[i] + jacobians[i] @ carried
 
 
 @dataclass
@@ -294,68 +303,81 @@ class PRBPrediction:
         model = self._model(key)
         chain = model.chain
         rest = insertion - key * self.resolution  # extrapolated to first order
-        rotation = rotation_z(roll)
+        # No roll: the base frame is the model's (the identity's products skipped, exact).
+        rotation = rotation_z(roll) if roll else None
         length = chain.catheter.length
-        loads = []
-        if contact_arc_length is not None and contact_force is not None:
-            s = float(np.clip(contact_arc_length - rest, 0.0, length))
-            loads.append(PointLoad(s, force=rotation.T @ contact_force))
+        # The loads, the distal contact first: arc lengths in the model [m], model-frame [N].
+        arcs, forces = [], []
+        distal = contact_arc_length is not None and contact_force is not None
+        if distal:
+            arcs.append(contact_arc_length)
+            forces.append(contact_force)
         n_body = 0 if body_arc_lengths is None else len(body_arc_lengths)
-        for s_body, f_body in zip(
-            np.zeros(0) if body_arc_lengths is None else body_arc_lengths,
-            np.zeros((0, 3)) if body_forces is None else body_forces,
-            strict=True,
-        ):
-            s = float(np.clip(s_body - rest, 0.0, length))
-            loads.append(PointLoad(s, force=rotation.T @ np.asarray(f_body, dtype=float)))
-        q, solve, dq_dt = self._equilibrium(model, tensions, loads)
+        if n_body:
+            assert body_forces is not None  # with the arc lengths
+            if len(body_forces) != n_body:
+                raise ValueError("body_arc_lengths and body_forces differ in length")
+            arcs.extend(body_arc_lengths)  # type: ignore[arg-type]  # not None with n_body
+            forces.extend(body_forces)
+        s_loads = np.clip(np.array(arcs, dtype=float) - rest, 0.0, length)
+        f_loads = np.array(forces, dtype=float).reshape(-1, 3)
+        if rotation is not None:
+            f_loads = f_loads @ rotation  # rows: rotation.T @ f
+        q, solve, dq_dt = self._equilibrium(model, tensions, s_loads, f_loads)
         # One kinematics pass serves the points, their Jacobians and the base's turn.
         joint_jacobian, frames = chain_kinematics(chain, q)
         # The axes are the Jacobian's lower rows (copied to the layout chain_frames makes).
         axes = np.ascontiguousarray(joint_jacobian[3:].T).reshape(chain.n_links, -1, 3)
         model.kinematics = (axes, frames)
-        s_points = np.array([length, *[load.arc_length for load in loads]])
-        points, link = frames.points(chain, s_points)  # model frame
+        points, link = frames.points(chain, np.concatenate([[length], s_loads]))  # model frame
         jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
+        responses, moved = self._responses(chain, q, frames, points, jacobians, dq_dt, rest)
+        if rotation is not None:
+            jacobians = rotation @ jacobians
+            responses = rotation @ responses
+            moved = moved @ rotation.T
+        if layout.use_roll:
+            responses[:, :, layout.roll] = _cross(_E_Z, moved)
+        tip = moved[0]
+        body = None
+        if n_body:
+            assert body_forces is not None  # with the arc lengths
+            first = 1 + int(distal)  # index of the first body point
+            body, solve = self._body_constraint(
+                np.asarray(body_forces, dtype=float),
+                jacobians[first : first + n_body],
+                responses[first : first + n_body],
+                solve,
+            )
+        # Each point's response with the body contacts holding their walls.
+        held = (lambda i: responses[i]) if body is None else body.held(jacobians, responses)
+        tip_jacobian = held(0)
+        contact = None
+        if distal:
+            assert contact_force is not None  # distal
+            e = np.asarray(direction if direction is not None else contact_force, dtype=float)
+            e = e / np.linalg.norm(e)
+            contact = self._contact(e, jacobians, solve, held(1), moved[1], wall_compliance, stick)
+        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
+
+    def _responses(self, chain, q, frames, points, jacobians, dq_dt, rest):  # noqa: ANN001, ANN205, PLR0913
+        """Every point's free response to the inputs, (k, 3, n_u), and its extrapolated place.
+
+        Model frame (the roll's column is the caller's); ``rest``: the insertion beyond the
+        chain's free length [m].
+        """
+        layout = self.layout
+        responses = np.empty((len(points), 3, layout.size))
+        responses[:, :, layout.tensions] = jacobians @ dq_dt
+        if not layout.use_insertion:
+            return responses, points
         # Base curvature in the base frame (the first joint's strain over its segment): the
         # rigid turn of the shape per metre inserted.
         strain = joint_strain(q[: chain.dof_per_joint].reshape(1, -1), order=0)[0][0]
         omega = frames.rotations[0] @ (strain / chain.segment_lengths[0])
-        e_z = np.array([0.0, 0.0, 1.0])
-        # Points after the extrapolation by the rest of the insertion (model frame).
-        moved = points + rest * (e_z + _cross(omega, points))
-
-        def response(index: int) -> np.ndarray:
-            """(3, n_u) free response of point ``index`` in the base frame."""
-            columns = [rotation @ (jacobians[index] @ dq_dt)]
-            if layout.use_insertion:
-                columns.append((rotation @ (e_z + _cross(omega, points[index])))[:, None])
-            if layout.use_roll:
-                columns.append(_cross(e_z, rotation @ moved[index])[:, None])
-            return np.hstack(columns)
-
-        tip = rotation @ moved[0]
-        body = None
-        if n_body:
-            assert body_forces is not None  # with the arc lengths
-            first = len(loads) - n_body + 1  # index of the first body point
-            body, solve = self._body_constraint(
-                np.asarray(body_forces, dtype=float),
-                [rotation @ jacobians[i] for i in range(first, first + n_body)],
-                [response(i) for i in range(first, first + n_body)],
-                solve,
-            )
-        # Each point's response with the body contacts holding their walls.
-        held = (lambda i: response(i)) if body is None else body.held(rotation, jacobians, response)
-        tip_jacobian = held(0)
-        contact = None
-        if len(loads) > n_body:
-            e = np.asarray(direction if direction is not None else contact_force, dtype=float)
-            e = e / np.linalg.norm(e)
-            contact = self._contact(
-                e, rotation, jacobians, solve, held(1), moved[1], wall_compliance, stick
-            )
-        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
+        rate = _E_Z + _cross(omega, points)  # (k, 3): each point per metre inserted
+        responses[:, :, layout.insertion] = rate
+        return responses, points + rest * rate
 
     @staticmethod
     def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205
@@ -376,10 +398,10 @@ class PRBPrediction:
         return constraint, held_solve
 
     @staticmethod
-    def _contact(e, rotation, jacobians, solve, free, position, wall_compliance, stick):  # noqa: ANN001, ANN205, PLR0913
-        """The contact's force response (:class:`ContactLinearization`)."""
-        J_c = rotation @ jacobians[1]  # (3, nv) base frame
-        J_t = rotation @ jacobians[0]
+    def _contact(e, jacobians, solve, free, position, wall_compliance, stick):  # noqa: ANN001, ANN205, PLR0913
+        """The contact's force response (:class:`ContactLinearization`); base frame."""
+        J_c = jacobians[1]  # (3, nv)
+        J_t = jacobians[0]
         X = solve(J_c.T)  # dq/df, (nv, 3)
         C_cc, C_tc = J_c @ X, J_t @ X
         C = C_cc + wall_compliance * np.outer(e, e)
@@ -388,7 +410,7 @@ class PRBPrediction:
         else:
             K = np.outer(e, e) / max(float(e @ C @ e), 1e-12)  # along e only
         return ContactLinearization(
-            position=rotation @ position,
+            position=position,
             direction=e,
             force_jacobian=-K @ free,
             force_per_wall=K @ e,
@@ -396,17 +418,18 @@ class PRBPrediction:
         )
 
     def _equilibrium(
-        self, model: _FreeLengthModel, tensions: np.ndarray, loads: list
-    ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray], np.ndarray]:
+        self, model: _FreeLengthModel, tensions: np.ndarray, s_loads: np.ndarray, forces
+    ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray], np.ndarray]:  # noqa: ANN001
         """Joint angles at the inputs, a solve with the tangent there, and :math:`dq/dT`.
 
         Real-time iteration: one Newton step from the previous angles, the tangent's
         factorization serving the step and the sensitivities; a full warm-started solve when
-        the step is too large to trust.
+        the step is too large to trust. The loads: dead point forces at ``s_loads`` [m],
+        ``forces`` (k, 3) [N] in the model frame.
         """
         solver, chain = model.solver, model.chain
-        problem = solver.problem(tensions, loads)
         if model.q is not None:
+            problem = solver.point_force_problem(tensions, s_loads, forces)
             evaluation = solver.evaluate(
                 model.q, problem, True, model.kinematics, tension_jacobian=True
             )
@@ -418,6 +441,7 @@ class PRBPrediction:
             if float(np.max(np.abs(step))) <= _RTI_STEP:
                 model.q, model.kinematics = model.q + step, None
                 return model.q, factor.solve, -solved[:, 1:]
+        loads = [PointLoad(float(s), force=f) for s, f in zip(s_loads, forces, strict=True)]
         equilibrium = solver.solve(tensions, loads, q0=model.q)
         model.q, model.kinematics = np.array(equilibrium.q), None
         dq_dt = -equilibrium.solve_tangent(tension_jacobian(chain, model.q))
