@@ -7,8 +7,9 @@ delay; :mod:`observer.control.setups`). Figures are counted after the settle tim
 tracking, 0.5 s for force regulation; the step from free space counts from the start). Each
 controller is checked at every step: tensions, insertion within their bounds and rates, the
 plant's true contact force below the limit. The speed table times one controller step
-(linearization + QP) with ``time.thread_time`` (CPU time of this thread, so a loaded machine
-does not inflate it), median and 99th percentile, per QP backend. Run on one core::
+(linearization + QP) with ``time.thread_time`` (CPU time of this thread, so other processes'
+time is not counted), median, 99th percentile and largest, in free space per QP backend and in
+contact (force regulation, the vessel). Run on one core::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/control.py
 
@@ -314,31 +315,81 @@ def observability_table(quick: bool) -> None:
         )
 
 
+class ContactTimed(Timed):
+    """A timed controller that also notes whether each step predicted with contacts."""
+
+    def __init__(self, controller) -> None:  # noqa: ANN001
+        super().__init__(controller)
+        self.layout = controller.layout
+        self.force_limit = controller.force_limit
+        self.in_contact: list[bool] = []
+
+    def step(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        """The controller's step, timed; whether its linearization held a contact."""
+        command = super().step(*args, **kwargs)
+        lin = self.controller.last_linearization
+        self.in_contact.append(lin is not None and (lin.contact or lin.body) is not None)
+        return command
+
+
 def speed_table(quick: bool) -> None:
     import qpsolvers
 
-    print("\nController step (linearization + QP), horizon 10, square tracking;")
-    print("CPU time of the thread (the machine may be loaded), over the run's steps")
+    print("\nController step (linearization + QP), horizon 10: free space (square tracking, per")
+    print("backend) and in contact (force regulation on the rigid moving wall: the distal")
+    print("contact's force response and its limit; the vessel: body contacts held, their")
+    print("limits, insertion); CPU time of the thread over the steps of one closed-loop run")
+    print("(the plant's solve between steps; the machine may be loaded); steps 'contact': those")
+    print("whose prediction held a contact; QP: wall time of the backend's call")
     header = (
-        f"{'backend':>8} | {'links':>5} | {'step med [ms]':>13} {'p99 [ms]':>8} | "
+        f"{'case':>19} | {'steps':>7} {'n':>4} | {'backend':>7} | {'links':>5} | "
+        f"{'step med [ms]':>13} {'p99 [ms]':>8} {'max [ms]':>8} | "
         f"{'QP med [ms]':>11} {'p99 [ms]':>8}"
     )
     print(header)
     print("-" * len(header))
     backends = [b for b in ("osqp", "daqp", "proxqp", "quadprog", "clarabel", "piqp")]
-    cases = [(b, 50) for b in backends if b in qpsolvers.available_solvers] + [("daqp", 30)]
-    for backend, links in cases:
-        setup = setups.tip_tracking(
-            "square", duration=0.5 if quick else 2.0, qp_solver=backend, n_links=links
+    tracking = 0.5 if quick else 2.0
+    cases: list[tuple[str, str, int, Callable[[], setups.ClosedLoopSetup]]] = [
+        (
+            "free space (square)",
+            b,
+            links,
+            lambda b=b, links=links: setups.tip_tracking(
+                "square", duration=tracking, qp_solver=b, n_links=links
+            ),
         )
-        result, times = run(setup)
-        qp = result.qp_times  # wall time of the backend call
-        step_ms = 1e3 * np.array([np.median(times), np.percentile(times, 99)])
-        qp_ms = 1e3 * np.array([np.median(qp), np.percentile(qp, 99)])
-        print(
-            f"{backend:>8} | {links:5d} | {step_ms[0]:13.3f} {step_ms[1]:8.3f} | "
-            f"{qp_ms[0]:11.3f} {qp_ms[1]:8.3f}"
-        )
+        for b, links in [(b, 50) for b in backends if b in qpsolvers.available_solvers]
+        + [("daqp", 30)]
+    ]
+    cases += [
+        (
+            "force regulation",
+            "daqp",
+            50,
+            lambda: setups.force_regulation(duration=1.0 if quick else 3.0),
+        ),
+        ("vessel", "daqp", 50, lambda: setups.vessel_navigation(duration=1.0 if quick else 5.0)),
+    ]
+    for name, backend, links, build in cases:
+        setup = build()
+        timed = ContactTimed(setup.controller)
+        setup.controller = timed  # type: ignore[assignment]  # duck-typed controller
+        result = setup.run(np.random.default_rng(0))
+        times, qp = np.array(timed.times), np.asarray(result.qp_times)  # qp: backend wall time
+        rows = [("all", np.ones(len(times), dtype=bool))]
+        if "free" not in name:
+            rows.append(("contact", np.array(timed.in_contact)))
+        for label, chosen in rows:
+            if not np.any(chosen):
+                continue
+            step_ms = 1e3 * times[chosen]
+            qp_ms = 1e3 * qp[chosen]
+            print(
+                f"{name:>19} | {label:>7} {int(chosen.sum()):4d} | {backend:>7} | {links:5d} | "
+                f"{np.median(step_ms):13.3f} {np.percentile(step_ms, 99):8.3f} "
+                f"{step_ms.max():8.3f} | {np.median(qp_ms):11.3f} {np.percentile(qp_ms, 99):8.3f}"
+            )
 
 
 def main(argv: list[str] | None = None) -> int:
