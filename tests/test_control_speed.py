@@ -1,8 +1,9 @@
 """The controller step's speed-ups give the same numbers as the direct formulations.
 
-The horizon QP's cached assembly (constant rows and Hessian parts built once per structure)
-against the assembly written out here term by term, and DAQP called directly against DAQP
-through qpsolvers.
+Recorded steps of the force regulation and the vessel (``tests/control_steps.py``) replayed
+against the commands of the formulation before the speed-ups; the horizon QP's cached
+assembly (constant rows and Hessian parts built once per structure) against the assembly
+written out here term by term; DAQP called directly against DAQP through qpsolvers.
 """
 
 from __future__ import annotations
@@ -12,8 +13,43 @@ import pytest
 import qpsolvers
 
 from observer.control.horizon_qp import _SLACK_LINEAR, _SLACK_QUADRATIC, HorizonQP, QPData
+from tests.control_steps import DATA, RUNS, decode, replay
 
 N, N_U = 10, 5  # horizon, inputs (four tensions and the insertion)
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict[str, np.ndarray]:
+    with np.load(DATA) as data:
+        return dict(data)
+
+
+@pytest.mark.parametrize("run", sorted(RUNS))
+def test_recorded_steps_replay_to_the_recorded_commands(recorded, run):
+    """Every step's command, status and predicted tip path as recorded, within rounding.
+
+    The recorded commands come from the formulation before the speed-ups (LU of the tangent,
+    a kinematics pass per use, per-point responses, the QP rebuilt every step). Summation
+    orders differ since (Cholesky, batched products): the QP data move by ~1e-16 relative,
+    its solution by that times its conditioning; 1e-9 N and 1e-11 m are far below anything
+    the loop feels and far above what was seen (2e-13 N).
+    """
+    build, _ = RUNS[run]
+    controller = build().controller
+    got = replay(controller, decode(recorded, run))
+    expected = {key: recorded[f"{run}/expected.{key}"] for key in got}
+    n_t = controller.layout.n_tendons
+    np.testing.assert_array_equal(got["statuses"], expected["statuses"])
+    np.testing.assert_array_equal(got["held"], expected["held"])  # the same contacts held
+    np.testing.assert_allclose(
+        got["commands"][:, :n_t], expected["commands"][:, :n_t], rtol=0, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        got["commands"][:, n_t:], expected["commands"][:, n_t:], rtol=0, atol=1e-11
+    )
+    np.testing.assert_allclose(got["tips"], expected["tips"], rtol=0, atol=1e-10)
+    if run == "vessel":  # the replay covers steps with body contacts held
+        assert np.count_nonzero(got["held"] >= 2) >= 40
 
 
 def _data(rng: np.random.Generator, distal: str, n_body: int, position: bool) -> QPData:
