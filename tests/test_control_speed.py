@@ -199,3 +199,28 @@ def test_evaluation_tension_jacobian_is_tension_jacobian(friction, tangent):
         evaluation = solver.evaluate(q, problem, tangent, tension_jacobian=True)
         np.testing.assert_array_equal(evaluation.tension_jacobian, tension_jacobian(chain, q))
         assert solver.evaluate(q, problem, tangent).tension_jacobian is None  # not asked for
+
+
+def test_controller_problem_is_the_statics_problem():
+    """The controller's unvalidated point-force problem equals the statics' field by field."""
+    from models import StaticsSolver, presets
+    from observer.control.prediction import point_force_problem
+
+    catheter = presets.back2016()
+    chain = catheter.discretize(30)
+    solver = StaticsSolver(chain)
+    tensions = np.array([1.0, 0.0, 0.5, 0.2])
+    # The tip, a point on a joint, one on the base stub (at 0): the three branches.
+    arc_lengths = np.array([catheter.length, chain.joint_arc_lengths[3], 0.0])
+    forces = np.array([[0.1, 0.0, 0.0], [0.0, -0.05, 0.01], [0.02, 0.0, 0.0]])
+    ours = point_force_problem(chain, tensions, arc_lengths, forces)
+    theirs = solver.point_force_problem(tensions, arc_lengths, forces)
+    for name in theirs.__dataclass_fields__:
+        a, b = getattr(ours, name), getattr(theirs, name)
+        if isinstance(b, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+            assert a.dtype == b.dtype, name
+        else:
+            assert a == b, name
+    for name in ("order", "count_distal", "has_follower", "has_couples", "conservative"):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)

@@ -225,9 +225,9 @@ class HorizonQP:
         checks and copies cost about as much as the solve of these small QPs.
         """
         size = len(q)
-        upper = np.concatenate([high, h])
-        lower = np.full(size + len(h), -1e30)
-        lower[:size] = low
+        upper, lower = np.empty(size + len(h)), np.empty(size + len(h))
+        upper[:size], upper[size:] = high, h
+        lower[:size], lower[size:] = low, -1e30
         sense = np.zeros(size + len(h), dtype=c_int)
         try:
             x, _, exitflag, _ = self._daqp.solve(P, q, G, upper, lower, sense, primal_start=initial)
@@ -287,7 +287,7 @@ class HorizonQP:
             q[:Nn] += (2.0 * (error0 * W) @ Js).ravel()
         gs = data.force_gradient * sigma
         if data.force0 is not None and data.force_targets is not None:
-            force_block = 2.0 * data.force_weight * np.outer(gs, gs)
+            force_block = 2.0 * data.force_weight * (gs[:, None] * gs)
             block = force_block if block is None else block + force_block
             error = data.force0 + data.force_offsets - data.force_targets  # (N,)
             q[:Nn] += (2.0 * data.force_weight * error[:, None] * gs).ravel()
@@ -296,7 +296,7 @@ class HorizonQP:
             steps = self._steps
             P[:Nn, :Nn].reshape(N, n, N, n)[steps, :, steps, :] += block
         q[:n] += -2.0 * data.move_weight * delta0
-        q[:Nn] += np.tile(data.tension_cost * sigma, N)
+        q[:Nn].reshape(N, n)[:] += data.tension_cost * sigma
         groups = data.force_groups if n_slack else 0
         G = self._constraint_rows(n_slack, groups).copy()
         h = np.ones(2 * Nn + groups * N)  # |delta_i - delta_{i-1}| <= 1, the first from the last
@@ -320,11 +320,10 @@ class HorizonQP:
                 bounds[first:] = (data.body_limits - data.body_forces0)[:, None]
             steps = self._steps
             G[2 * Nn :, :Nn].reshape(groups, N, N, n)[:, steps, steps, :] = gradients[:, None]
-        low = np.tile(np.maximum((data.lower - data.u_bar) / sigma, -_BIG), N)
-        high = np.tile(np.minimum((data.upper - data.u_bar) / sigma, _BIG), N)
-        if n_slack:
-            low = np.concatenate([low, np.zeros(N)])
-            high = np.concatenate([high, np.full(N, _BIG)])
+        low, high = np.zeros(size), np.empty(size)  # the slacks: [0, _BIG]
+        low[:Nn].reshape(N, n)[:] = np.maximum((data.lower - data.u_bar) / sigma, -_BIG)
+        high[:Nn].reshape(N, n)[:] = np.minimum((data.upper - data.u_bar) / sigma, _BIG)
+        high[Nn:] = _BIG
         return P, q, G, h, low, high
 
     def _warm_start(self, data: QPData, n_slack: int) -> np.ndarray | None:
@@ -332,13 +331,15 @@ class HorizonQP:
         if self._previous is None:
             return None
         inputs, slack = self._previous
-        shifted = np.vstack([inputs[1:], inputs[-1:]])
-        delta = ((shifted - data.u_bar) / data.scale).ravel()
-        if slack.size == n_slack:
-            slack = np.concatenate([slack[1:], slack[-1:]])
-        else:
-            slack = np.zeros(n_slack)
-        return np.concatenate([delta, slack])
+        N, n = inputs.shape
+        initial = np.zeros(N * n + n_slack)
+        delta = initial[: N * n].reshape(N, n)
+        delta[:-1], delta[-1] = inputs[1:], inputs[-1]
+        delta -= data.u_bar
+        delta /= data.scale
+        if slack.size == n_slack and n_slack:
+            initial[N * n : -1], initial[-1] = slack[1:], slack[-1]
+        return initial
 
 
 class _PersistentOSQP:

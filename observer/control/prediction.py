@@ -44,6 +44,7 @@ import numpy as np
 
 from models import Catheter, PointLoad, PRBChain, StaticsSolver, joint_strain, tension_jacobian
 from models.kinematics import LinkFrames, chain_kinematics, point_jacobians
+from models.residual import Problem
 from models.tangent import DENSE_LIMIT, StructuredTangent, TangentFactor
 
 from .actuators import ActuatorLayout
@@ -66,14 +67,11 @@ _E_Z = np.array([0.0, 0.0, 1.0])
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` for (3,) vectors or rows of (k, 3) arrays (``np.cross`` costs ~20 us a call)."""
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _factor(tangent: StructuredTangent) -> TangentFactor:
@@ -87,6 +85,36 @@ def _factor(tangent: StructuredTangent) -> TangentFactor:
         factor, _ = tangent.factor_checked(structured=False)
         return factor
     return tangent.factor()
+
+
+def point_force_problem(
+    chain: PRBChain, tensions: np.ndarray, arc_lengths: np.ndarray, forces: np.ndarray
+) -> Problem:
+    """:meth:`models.StaticsSolver.point_force_problem` without its validation, field by field.
+
+    The controller's loads are its own (clipped into the chain, finite): the statics'
+    per-call checks are a fifth of a real-time iteration's cost when its caches are cold.
+
+    Args:
+        chain: The chain.
+        tensions: Proximal tensions [N], (n_tendons,).
+        arc_lengths: Where the dead point forces act [m], (k,), in [0, L].
+        forces: The forces, model frame [N], (k, 3).
+    """
+    link = chain.link_index(arc_lengths)
+    along = arc_lengths - np.where(link >= 0, chain.joint_arc_lengths[np.maximum(link, 0)], 0.0)
+    return Problem(
+        tensions,
+        (),
+        arc_lengths,
+        None,
+        forces,
+        np.zeros_like(forces),
+        np.zeros(len(arc_lengths), dtype=bool),
+        link,
+        along,
+        chain.n_links,
+    )
 
 
 def rotation_z(angle: float) -> np.ndarray:
@@ -319,7 +347,7 @@ class PRBPrediction:
                 raise ValueError("body_arc_lengths and body_forces differ in length")
             arcs.extend(body_arc_lengths)  # type: ignore[arg-type]  # not None with n_body
             forces.extend(body_forces)
-        s_loads = np.clip(np.array(arcs, dtype=float) - rest, 0.0, length)
+        s_loads = np.minimum(np.maximum(np.array(arcs, dtype=float) - rest, 0.0), length)
         f_loads = np.array(forces, dtype=float).reshape(-1, 3)
         if rotation is not None:
             f_loads = f_loads @ rotation  # rows: rotation.T @ f
@@ -356,7 +384,7 @@ class PRBPrediction:
         if distal:
             assert contact_force is not None  # distal
             e = np.asarray(direction if direction is not None else contact_force, dtype=float)
-            e = e / np.linalg.norm(e)
+            e = e / np.sqrt(e @ e)
             contact = self._contact(e, jacobians, solve, held(1), moved[1], wall_compliance, stick)
         return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
 
@@ -382,7 +410,8 @@ class PRBPrediction:
     @staticmethod
     def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205
         """The body contacts as sliding constraints, and the tangent solve that holds them."""
-        normals = forces / np.maximum(np.linalg.norm(forces, axis=1, keepdims=True), 1e-12)
+        norms = np.sqrt(np.add.reduce(forces * forces, axis=1, keepdims=True))
+        normals = forces / np.maximum(norms, 1e-12)
         E = np.array([e @ J for e, J in zip(normals, point_jacobians, strict=True)])  # (m, nv)
         X = solve(E.T)  # (nv, m)
         M = E @ X
@@ -404,11 +433,12 @@ class PRBPrediction:
         J_t = jacobians[0]
         X = solve(J_c.T)  # dq/df, (nv, 3)
         C_cc, C_tc = J_c @ X, J_t @ X
-        C = C_cc + wall_compliance * np.outer(e, e)
+        ee = e[:, None] * e  # e e^T
+        C = C_cc + wall_compliance * ee
         if stick:
             K = np.linalg.inv(C)  # the contact point held: f = K (e dw - J_u du)
         else:
-            K = np.outer(e, e) / max(float(e @ C @ e), 1e-12)  # along e only
+            K = ee / max(float(e @ C @ e), 1e-12)  # along e only
         return ContactLinearization(
             position=position,
             direction=e,
@@ -429,13 +459,14 @@ class PRBPrediction:
         """
         solver, chain = model.solver, model.chain
         if model.q is not None:
-            problem = solver.point_force_problem(tensions, s_loads, forces)
+            problem = point_force_problem(chain, tensions, s_loads, forces)
             evaluation = solver.evaluate(
                 model.q, problem, True, model.kinematics, tension_jacobian=True
             )
             assert evaluation.tangent is not None and evaluation.tension_jacobian is not None
             factor = _factor(evaluation.tangent)
-            rhs = np.column_stack([evaluation.residual, evaluation.tension_jacobian])
+            rhs = np.empty((chain.nv, 1 + evaluation.tension_jacobian.shape[1]))
+            rhs[:, 0], rhs[:, 1:] = evaluation.residual, evaluation.tension_jacobian
             solved = factor.solve(rhs)
             step = -solved[:, 0]
             if float(np.max(np.abs(step))) <= _RTI_STEP:
