@@ -82,8 +82,9 @@ def _factor(tangent: StructuredTangent) -> TangentFactor:
     150 coordinates); an indefinite one falls back to the LU.
     """
     if tangent.symmetric and tangent.size <= DENSE_LIMIT:
-        factor, _ = tangent.factor_checked(structured=False)
-        return factor
+        factor = tangent.cholesky()
+        if factor is not None:
+            return factor
     return tangent.factor()
 
 
