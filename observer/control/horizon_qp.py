@@ -23,7 +23,6 @@ tridiagonal.
 from __future__ import annotations
 
 import time
-from ctypes import c_int
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -228,7 +227,7 @@ class HorizonQP:
         upper, lower = np.empty(size + len(h)), np.empty(size + len(h))
         upper[:size], upper[size:] = high, h
         lower[:size], lower[size:] = low, -1e30
-        sense = np.zeros(size + len(h), dtype=c_int)
+        sense = np.zeros(size + len(h), dtype=np.intc)  # C int, as qpsolvers passes it
         try:
             x, _, exitflag, _ = self._daqp.solve(P, q, G, upper, lower, sense, primal_start=initial)
         except Exception:  # noqa: BLE001 - any backend failure is a failed solve
