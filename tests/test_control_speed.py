@@ -28,11 +28,12 @@ def recorded() -> dict[str, np.ndarray]:
 def test_recorded_steps_replay_to_the_recorded_commands(recorded, run):
     """Every step's command, status and predicted tip path as recorded, within rounding.
 
-    The recorded commands come from the formulation before the speed-ups (LU of the tangent,
-    a kinematics pass per use, per-point responses, the QP rebuilt every step). Summation
-    orders differ since (Cholesky, batched products): the QP data move by ~1e-16 relative,
-    its solution by that times its conditioning; 1e-9 N and 1e-11 m are far below anything
-    the loop feels and far above what was seen (2e-13 N).
+    The recorded commands come from the formulation before the speed-ups (a kinematics pass
+    per use, dr/dT apart, per-point responses, the QP rebuilt every step through qpsolvers).
+    On this machine the replay is bitwise the same; elsewhere BLAS may round differently:
+    1e-9 N and 1e-11 m are far below anything one step feels. (Bitwise matters for the
+    closed-loop figures: a 1e-14 N change of the commands flips the observer's estimate of
+    a phantom contact 2.43 s into the vessel run and moves its RMSE from 0.16 to 0.30 mm.)
     """
     build, _ = RUNS[run]
     controller = build().controller

@@ -45,7 +45,6 @@ import numpy as np
 from models import Catheter, PointLoad, PRBChain, StaticsSolver, joint_strain, tension_jacobian
 from models.kinematics import LinkFrames, chain_kinematics, point_jacobians
 from models.residual import Problem
-from models.tangent import DENSE_LIMIT, StructuredTangent, TangentFactor
 
 from .actuators import ActuatorLayout
 
@@ -72,20 +71,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
-
-
-def _factor(tangent: StructuredTangent) -> TangentFactor:
-    """A factorization of the tangent for the step and the sensitivities.
-
-    A symmetric tangent (no channel friction, dead loads) near a stable equilibrium is
-    positive definite: its Cholesky factor costs half an LU's (about 65 against 120 us at
-    150 coordinates); an indefinite one falls back to the LU.
-    """
-    if tangent.symmetric and tangent.size <= DENSE_LIMIT:
-        factor = tangent.cholesky()
-        if factor is not None:
-            return factor
-    return tangent.factor()
 
 
 def point_force_problem(
@@ -187,8 +172,7 @@ class BodyConstraint:
             jacobians: The points' Jacobians in the base frame, (k, 3, nv).
             responses: Their free responses to the inputs, (k, 3, n_u).
         """
-        carried = self.joint_response @ self.gradient  # (nv, n_u)
-        return lambda i: responses[i] + jacobians[i] @ carried
+        return lambda i: responses[i] + jacobians[i] @ self.joint_response @ self.gradient
 
 
 @dataclass
@@ -465,7 +449,7 @@ class PRBPrediction:
                 model.q, problem, True, model.kinematics, tension_jacobian=True
             )
             assert evaluation.tangent is not None and evaluation.tension_jacobian is not None
-            factor = _factor(evaluation.tangent)
+            factor = evaluation.tangent.factor()
             rhs = np.empty((chain.nv, 1 + evaluation.tension_jacobian.shape[1]))
             rhs[:, 0], rhs[:, 1:] = evaluation.residual, evaluation.tension_jacobian
             solved = factor.solve(rhs)
