@@ -181,30 +181,6 @@ class StructuredTangent:
             return _BlockFactor(self)
         return _DenseFactor(self.dense())
 
-    def cholesky(self) -> TangentFactor | None:
-        """The dense Cholesky factor of a symmetric matrix, or ``None`` if it is not definite.
-
-        :meth:`factor_checked`'s factor of a symmetric matrix, read from the lower triangle
-        alone (the entries below the diagonal blocks and the blocks): the upper generators'
-        product is not formed. The same factor to the bit. O(n^2) memory, like :meth:`dense`.
-
-        Raises:
-            ValueError: If the matrix is not marked symmetric.
-        """
-        if not self.symmetric:
-            raise ValueError("cholesky: the tangent is not symmetric (use factor)")
-        n, d, _ = self.blocks.shape
-        if self.lower_left.shape[2]:
-            U = self.lower_left.reshape(n * d, -1)
-            V = self.lower_right.reshape(n * d, -1)
-            lower = U @ V.T  # right below the diagonal blocks; above it is not read
-        else:
-            lower = np.zeros((n * d, n * d))
-        index = np.arange(n)
-        lower.reshape(n, d, n, d)[index, :, index, :] = self.blocks
-        cholesky, info = scipy.linalg.lapack.dpotrf(lower, lower=1, clean=0)
-        return _CholeskyFactor(cholesky) if info == 0 else None
-
     def factor_checked(self, structured: bool | None = None) -> tuple[TangentFactor, bool]:
         """Factorize, and tell whether the symmetric part is positive definite.
 

@@ -143,39 +143,3 @@ def test_own_kinematics_match_pinocchio(torsion, rng):
     np.testing.assert_allclose(J, data.J, atol=1e-12 * chain.catheter.length)
     np.testing.assert_allclose(frames.origins, reference.origins, atol=1e-12 * 0.08)
     np.testing.assert_allclose(frames.rotations, reference.rotations, atol=1e-13)
-
-
-@pytest.mark.parametrize("shift", [-2.0, 0.5, 3.0, 30.0])
-def test_cholesky_from_the_lower_triangle_is_factor_checked(rng, shift):
-    # The factor read from the lower triangle alone: None exactly when the matrix is not
-    # definite (the eigenvalues' sign), and otherwise solves as factor_checked's Cholesky does,
-    # to the bit (the same lower triangle reaches the same LAPACK call).
-    for _ in range(5):
-        tangent = _random_structured(rng, 9, 3, 2, 2, shift)
-        smallest = np.linalg.eigvalsh(tangent.dense())[0]
-        if abs(smallest) < 1e-6:
-            continue  # too close to call in floating point
-        factor = tangent.cholesky()
-        assert (factor is not None) == (smallest > 0), smallest
-        if factor is not None:
-            checked, stable = tangent.factor_checked(structured=False)
-            assert stable
-            rhs = rng.normal(size=(tangent.size, 3))
-            np.testing.assert_array_equal(factor.solve(rhs), checked.solve(rhs))
-            # It solves: the residual is rounding times the conditioning (shifts near 0).
-            np.testing.assert_allclose(tangent.matvec(factor.solve(rhs)), rhs, rtol=0, atol=1e-8)
-
-
-def test_cholesky_of_a_statics_tangent_and_refusal_of_an_unsymmetric_one(setting):
-    solver, problem, q, symmetric = setting
-    tangent = solver.evaluate(q, problem).tangent
-    if not symmetric:
-        with pytest.raises(ValueError, match="not symmetric"):
-            tangent.cholesky()
-        return
-    factor = tangent.cholesky()
-    checked, stable = tangent.factor_checked(structured=False)
-    assert (factor is not None) == stable
-    if factor is not None:
-        rhs = np.eye(tangent.size)[:, :4]
-        np.testing.assert_array_equal(factor.solve(rhs), checked.solve(rhs))
