@@ -49,7 +49,7 @@ from .chain import PRBChain
 from .configuration import Configuration
 from .exceptions import ConvergenceError, ParameterError
 from .loads import PointLoad, check_loads
-from .residual import Assembler, Evaluation, Problem, _tension_columns
+from .residual import Assembler, Evaluation, Problem, tension_columns
 from .strain import joint_strain
 from .tangent import TangentFactor
 from .tendons import tendon_state
@@ -83,16 +83,14 @@ def tension_jacobian(chain: PRBChain, q: np.ndarray) -> np.ndarray:
 
     The residual is linear in the proximal tensions:
     :math:`\partial r / \partial T_j = A^T (w_j\, \partial \ell_j / \partial \psi)`,
-    with :math:`w_j` the friction attenuation. (:meth:`StaticsSolver.evaluate` gives the
-    same numbers with the residual, ``with_tension_jacobian=True``.)
+    with :math:`w_j` the friction attenuation.
     """
     n, d = chain.n_links, chain.dof_per_joint
     if chain.catheter.n_tendons == 0:  # a passive catheter
         return np.zeros((chain.nv, 0))
     psi, dpsi, _ = joint_strain(np.asarray(q).reshape(n, d), order=1)
     assert dpsi is not None  # order 1 asked for
-    tendons = tendon_state(chain, psi, second_order=False)
-    return _tension_columns(chain, dpsi, tendons.attenuation, tendons.gradients)
+    return tension_columns(dpsi, tendon_state(chain, psi, second_order=False))
 
 
 class StaticsSolver:
@@ -150,16 +148,15 @@ class StaticsSolver:
         problem: Problem,
         tangent: bool = True,
         kinematics=None,  # noqa: ANN001
-        with_tension_jacobian: bool = False,
+        tension_jacobian: bool = False,
     ) -> Evaluation:
-        """Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
+        r"""Residual and structured tangent (:class:`models.tangent.StructuredTangent`) at ``q``.
 
         ``kinematics``: joint axes and link frames at ``q`` if at hand (see
-        :meth:`models.residual.Assembler.evaluate`). ``with_tension_jacobian``: also
-        :func:`tension_jacobian` at ``q`` (``Evaluation.tension_jacobian``), from the
-        strains and tendon state the residual computes anyway.
+        :meth:`models.residual.Assembler.evaluate`); ``tension_jacobian``: also
+        :math:`\partial r / \partial T` (:func:`tension_jacobian`, from the same terms).
         """
-        return self._assembler.evaluate(q, problem, tangent, kinematics, with_tension_jacobian)
+        return self._assembler.evaluate(q, problem, tangent, kinematics, tension_jacobian)
 
     def reset(self) -> None:
         """Forget the warm start."""

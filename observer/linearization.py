@@ -244,7 +244,7 @@ class Linearizer:
             jacobian = configuration.joint_jacobian
             kinematics = (jacobian[3:].T.reshape(chain.n_links, -1, 3), configuration.frames)
             evaluation = self._statics.evaluate(
-                q, problem, kinematics=kinematics, with_tension_jacobian=True
+                q, problem, kinematics=kinematics, tension_jacobian=True
             )
             r = evaluation.residual
             assert evaluation.tangent is not None  # asked for

@@ -1,7 +1,7 @@
 """Pure speed-ups of the statics evaluation give the numbers of the code they replace.
 
 The equilibrium's tension Jacobian is taken from the residual's own strains and tendon
-state (``StaticsSolver.evaluate(..., with_tension_jacobian=True)``) instead of computing them
+state (``StaticsSolver.evaluate(..., tension_jacobian=True)``) instead of computing them
 again: it must equal :func:`models.tension_jacobian` exactly, and the derivative of the
 residual by the tensions (central differences, step 10 mN: the residual is linear in the
 tensions, so only rounding remains, about 1e-12 relative; tolerance 1e-9 relative).
@@ -37,7 +37,7 @@ def test_evaluation_tension_jacobian_is_the_function(chain, rng, tangent):
     problem = solver.problem(tensions, [PointLoad(0.03, force=[0.05, -0.1, 0.02])])
     for _ in range(3):
         q = rng.normal(scale=0.1, size=chain.nv)
-        evaluation = solver.evaluate(q, problem, tangent=tangent, with_tension_jacobian=True)
+        evaluation = solver.evaluate(q, problem, tangent=tangent, tension_jacobian=True)
         assert evaluation.tension_jacobian is not None
         np.testing.assert_array_equal(evaluation.tension_jacobian, tension_jacobian(chain, q))
         step = 1e-2  # [N]: the residual is linear in T, a large step only cuts rounding
