@@ -12,6 +12,7 @@ from .command import ControlStatus, SteeringCommand
 from .contact_filter import ContactSmoothing, ContactTracker
 from .mpc import SteeringMPC, tip_measurement
 from .target import TipTarget
+from .tension_gains import TensionCalibration, TensionGains
 
 __all__ = [
     "ActuatorLayout",
@@ -20,6 +21,8 @@ __all__ = [
     "ControlStatus",
     "SteeringCommand",
     "SteeringMPC",
+    "TensionCalibration",
+    "TensionGains",
     "TipTarget",
     "tip_measurement",
 ]

@@ -38,6 +38,7 @@ from .horizon_qp import HorizonQP, QPData
 from .nlp_mpc import NLPHorizon
 from .prediction import Linearization, PRBPrediction
 from .target import TipTarget
+from .tension_gains import TensionCalibration, TensionGains, in_command_space
 
 __all__ = ["SteeringMPC", "tip_measurement"]
 
@@ -146,6 +147,12 @@ class SteeringMPC:
         body_contacts: Predict with the body contacts (every estimated contact but the
             most distal) as loads holding their walls; ``False``: the most distal only (an
             ablation).
+        tension_calibration: Linearize about the measured shape: an effective tension gain
+            per tendon (an input disturbance) fitted each step to the shape measurement with
+            the estimated contacts as loads (:mod:`observer.control.tension_gains`), so that
+            the prediction's shape and sensitivities are the plant's; the output
+            disturbance removes what is left. ``None`` (default): linearize at the commanded
+            inputs. Not with ``prediction="nlp"``.
 
     Raises:
         InputError: On invalid settings.
@@ -182,6 +189,7 @@ class SteeringMPC:
         nlp_options: dict | None = None,
         contact_smoothing: ContactSmoothing | None = None,
         body_contacts: bool = True,
+        tension_calibration: TensionCalibration | None = None,
     ) -> None:
         if not isinstance(catheter, Catheter):
             raise InputError(f"catheter: expected a models.Catheter, got {type(catheter).__name__}")
@@ -247,6 +255,23 @@ class SteeringMPC:
             None if contact_smoothing is None else ContactTracker(contact_smoothing, self.dt)
         )
         self.use_body_contacts = flag(body_contacts, "body_contacts")
+        if tension_calibration is not None:
+            if not isinstance(tension_calibration, TensionCalibration):
+                raise InputError(
+                    "tension_calibration: expected an observer.control.TensionCalibration or "
+                    f"None, got {type(tension_calibration).__name__}"
+                )
+            if self.nlp is not None:
+                raise InputError(
+                    "tension_calibration: the NLP prediction solves at the commanded tensions; "
+                    "use prediction='linear'"
+                )
+        #: The effective tension gains (``None``: the model's tensions are the commanded ones).
+        self.tension_gains = (
+            None
+            if tension_calibration is None
+            else TensionGains(catheter.n_tendons, tension_calibration)
+        )
         #: The linearization of the last step (``None`` before the first, or if it failed).
         self.last_linearization: Linearization | None = None
         self._last: np.ndarray | None = None
@@ -266,6 +291,8 @@ class SteeringMPC:
             self.nlp.reset()
         self._disturbance.reset()
         self._wall.reset()
+        if self.tension_gains is not None:
+            self.tension_gains.reset()
 
     @property
     def last_command(self) -> np.ndarray | None:
@@ -475,9 +502,15 @@ class SteeringMPC:
         contacts = self.frame_contacts(estimate)
         contact, direction, measured_force = self._contact(contacts, target, y_meas, free_length)
         body_arcs, body_forces = self.body_contacts(contacts, contact)
+        gains = self.tension_gains
+        u_model, sampled = u_last, None
+        if gains is not None:
+            u_model = u_last.copy()
+            u_model[self.layout.tensions] = gains.effective(u_last[self.layout.tensions])
+            sampled = gains.sampling(shape, free_length, insertion, roll)
         try:
             lin = self.model.linearize(
-                u_last,
+                u_model,
                 None if contact is None else contact.arc_length,
                 None if contact is None else contact.force,
                 direction,
@@ -485,12 +518,24 @@ class SteeringMPC:
                 self.stick,
                 body_arcs,
                 body_forces,
+                None if sampled is None else sampled[0],
             )
         except (ConvergenceError, ModelError) as error:
             self.last_linearization = None
             return self._hold(
                 u_last, insertion, roll, y_meas, start, ControlStatus.MODEL_FAILED, str(error)
             )
+        if gains is not None:
+            used = gains.value.copy()
+            if sampled is not None and lin.samples is not None:
+                gains.update(
+                    lin.samples,
+                    sampled[1],
+                    sampled[2],
+                    u_meas[self.layout.tensions],
+                    u_model[self.layout.tensions],
+                )
+            lin = in_command_space(lin, used, u_last, self.layout)
         self.last_linearization = lin
         return _Step(u_meas, y_meas, u_last, contact, measured_force, lin)
 

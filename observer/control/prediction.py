@@ -52,6 +52,8 @@ __all__ = [
     "ContactLinearization",
     "Linearization",
     "PRBPrediction",
+    "ShapeSamples",
+    "ShapeSampling",
     "free_length_catheter",
 ]
 
@@ -139,6 +141,35 @@ class BodyConstraint:
         return lambda i: response(i) + rotation @ jacobians[i] @ self.joint_response @ self.gradient
 
 
+@dataclass(frozen=True)
+class ShapeSampling:
+    """Where to sample the model's shape: the points of a shape measurement.
+
+    Attributes:
+        arc_lengths: Arc lengths of the points from the introducer's exit [m], (k,).
+        insertion: Insertion at which they were measured [m].
+        roll: Roll at which they were measured [rad].
+    """
+
+    arc_lengths: np.ndarray
+    insertion: float = 0.0
+    roll: float = 0.0
+
+
+@dataclass
+class ShapeSamples:
+    r"""The model's shape at the sampled points (:class:`ShapeSampling`), loads held.
+
+    Attributes:
+        positions: The points in the base frame at the linearization's tensions and the
+            sampling's insertion and roll [m], (k, 3).
+        tension_response: :math:`\partial p / \partial T` of each point, (k, 3, n_t) [m/N].
+    """
+
+    positions: np.ndarray
+    tension_response: np.ndarray
+
+
 @dataclass
 class Linearization:
     r"""The model at the linearization inputs.
@@ -150,6 +181,7 @@ class Linearization:
             contacts holding their walls), (3, n_u).
         contact: The contact, or ``None``.
         body: The body contacts held (:class:`BodyConstraint`), or ``None``.
+        samples: The shape at the points asked for (:class:`ShapeSamples`), or ``None``.
     """
 
     inputs: np.ndarray
@@ -157,6 +189,7 @@ class Linearization:
     tip_jacobian: np.ndarray
     contact: ContactLinearization | None
     body: BodyConstraint | None = None
+    samples: ShapeSamples | None = None
 
     def contact_tip_jacobian(self) -> np.ndarray:
         """Tip response to the inputs with the contact holding its wall, (3, n_u)."""
@@ -247,6 +280,7 @@ class PRBPrediction:
         stick: bool = True,
         body_arc_lengths: np.ndarray | None = None,
         body_forces: np.ndarray | None = None,
+        sampling: ShapeSampling | None = None,
     ) -> Linearization:
         r"""Linearize at ``inputs`` (with the estimated contact force as a load, if any).
 
@@ -262,6 +296,8 @@ class PRBPrediction:
                 (m,); they are loads at their estimated forces and hold their walls, sliding
                 (:meth:`_body_constraint`).
             body_forces: Their estimated forces on the catheter, base frame [N], (m, 3).
+            sampling: Points at which to sample the shape as well (:class:`ShapeSampling`:
+                a shape measurement's points at its insertion and roll), or ``None``.
 
         Raises:
             models.ConvergenceError: If the statics do not converge at these inputs.
@@ -331,7 +367,31 @@ class PRBPrediction:
             contact = self._contact(
                 e, rotation, jacobians, solve, held(1), moved[1], wall_compliance, stick
             )
-        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
+        samples = None
+        if sampling is not None:
+            rest_sampled = (
+                sampling.insertion - key * self.resolution if layout.use_insertion else 0.0
+            )
+            samples = self._samples(
+                chain, joint_jacobian, frames, sampling, rest_sampled, omega, dq_dt
+            )
+        return Linearization(
+            np.array(inputs, dtype=float), tip, tip_jacobian, contact, body, samples
+        )
+
+    @staticmethod
+    def _samples(chain, joint_jacobian, frames, sampling, rest, omega, dq_dt):  # noqa: ANN001, ANN205, PLR0913
+        """The chain's points at the sampled arc lengths, first order in the insertion's rest."""
+        length = chain.catheter.length
+        s = np.clip(np.asarray(sampling.arc_lengths, dtype=float) - rest, 0.0, length)
+        points, link = frames.points(chain, s)
+        jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
+        moved = points + rest * (np.array([0.0, 0.0, 1.0]) + _cross(omega, points))
+        rotation = rotation_z(sampling.roll)
+        return ShapeSamples(
+            positions=moved @ rotation.T,
+            tension_response=np.einsum("ij,kjl->kil", rotation, jacobians @ dq_dt),
+        )
 
     @staticmethod
     def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205

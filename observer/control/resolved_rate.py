@@ -30,6 +30,7 @@ from .command import ControlStatus, SteeringCommand
 from .contact_filter import ContactSmoothing
 from .mpc import SteeringMPC
 from .target import TipTarget
+from .tension_gains import TensionCalibration
 
 __all__ = ["ResolvedRateController"]
 
@@ -39,8 +40,8 @@ class ResolvedRateController:
 
     Args:
         catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
-            insertion_rate, roll_rate, force_limit, delay, contact_smoothing, body_contacts: As
-            :class:`observer.SteeringMPC`
+            insertion_rate, roll_rate, force_limit, delay, contact_smoothing, body_contacts,
+            tension_calibration: As :class:`observer.SteeringMPC`
             (``horizon`` only sets how many target rows are read).
         gain: Share of the position error corrected per step [-], in (0, 1].
         force_gain: Share of the force error corrected per step [-], in (0, 1].
@@ -68,6 +69,7 @@ class ResolvedRateController:
         wall_stiffness: float = np.inf,
         contact_smoothing: ContactSmoothing | None = None,
         body_contacts: bool = True,
+        tension_calibration: TensionCalibration | None = None,
     ) -> None:
         # The input checks, the model and the contact selection are the MPC's.
         self._mpc = SteeringMPC(
@@ -88,6 +90,7 @@ class ResolvedRateController:
             disturbance_gain=1.0,
             contact_smoothing=contact_smoothing,
             body_contacts=body_contacts,
+            tension_calibration=tension_calibration,
         )
         self.horizon = integer(horizon, "horizon", 1)
         self.dt = self._mpc.dt

@@ -49,6 +49,7 @@ from .loop import (
 )
 from .mpc import SteeringMPC
 from .resolved_rate import ResolvedRateController
+from .tension_gains import TensionCalibration
 
 __all__ = [
     "CONTROLLERS",
@@ -391,6 +392,7 @@ def vessel_navigation(
     disturbance_gain: float = 1.0,
     body_contacts: bool = True,
     move_weight: float = 30.0,
+    tension_calibration: TensionCalibration | None = TensionCalibration(),
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -426,6 +428,7 @@ def vessel_navigation(
         contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
         body_contacts=body_contacts,
+        tension_calibration=tension_calibration,
         # [-]: a full-rate move (0.2 N, 0.2 mm per step) costs as much as a 0.55 mm tip
         # error. In the bend the plant's tip answers a tendon up to twice, or an eighth of,
         # what the model says (perturbing the plant's tensions): a plan that moves at full

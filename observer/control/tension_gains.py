@@ -1,0 +1,192 @@
+r"""Input disturbance: an effective tension gain per tendon, fitted to the measured shape.
+
+The output disturbance (:class:`observer.control.feedback.OutputDisturbance`) removes the
+offset between the model's tip and the plant's, but not the error of the sensitivities: a
+model linearized at the commanded inputs has the shape the model gives them, and where it
+bends differently from the plant (a stiffer plant, tendon channel friction the model does
+not know, a tension sensor's scale) its tip answers the inputs along another direction.
+Linearizing about the *measured* shape instead takes an input disturbance: the tendon
+:math:`j` of the model pulls with the effective tension :math:`g_j T_j`, the gains fitted
+each step to the shape measurement with the estimated contacts as loads.
+
+A multiplicative gain is the common form of the differences a model leaves unmodelled in
+the tendons: a bending stiffness off by a factor :math:`k` acts on the tendon-driven shape as
+the gain :math:`1/k`, channel friction attenuates a tendon's tension by
+:math:`e^{-\mu \theta}` (the capstan equation, :math:`\theta` the wrap angle), and
+a load cell's scale is a gain. It also scales the sensitivities, :math:`\partial y / \partial T
+= g\, \partial y / \partial (gT)`, so the prediction answers the inputs with the plant's gain.
+
+One damped Gauss-Newton step per control step, from the shape the linearization already
+computed (no extra solve of the statics): with :math:`P` the model points' response to the
+effective tensions at the linearization :math:`\bar T` and :math:`W` the measurement's
+whitening,
+
+.. math::
+
+    r = W\,(p_{meas} - \bar p - P (g \circ T - \bar T)), \qquad
+    A = W P\, \mathrm{diag}(T),
+
+    \Delta g = (A^T A + I / \sigma^2)^{-1} A^T r, \qquad g \leftarrow g + \alpha\, \Delta g,
+
+clipped to ``bounds``. The damping :math:`\sigma` keeps the gain of a tendon that the shape
+does not see (a slack one; the common mode of an antagonistic pair) where it is, and the
+filter gain :math:`\alpha` smooths the measurement noise over steps (the iteration continues
+on the next step, from the new linearization: a real-time iteration of the fit). What the
+gains do not explain, the output disturbance still removes (offset-free MPC).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .._checks import number
+from ..exceptions import InputError
+from ..measurement import ShapeMeasurement
+from .actuators import ActuatorLayout
+from .prediction import Linearization, ShapeSamples, ShapeSampling
+
+__all__ = ["TensionCalibration", "TensionGains", "in_command_space"]
+
+
+@dataclass(frozen=True)
+class TensionCalibration:
+    """Settings of the effective tension gains (:class:`TensionGains`).
+
+    Attributes:
+        filter_gain: Share of a step's Gauss-Newton update taken [-], in (0, 1].
+        step_std: Prior standard deviation of a step's update of each gain [-], > 0 (the
+            damping: an update the shape does not determine stays near zero).
+        bounds: (lower, upper) of the gains [-], 0 < lower < 1 < upper.
+        min_tension: Tendons pulling less than this are not updated [N], >= 0 (their gain
+            is not seen in the shape).
+    """
+
+    filter_gain: float = 0.3
+    step_std: float = 0.1
+    bounds: tuple[float, float] = (0.3, 2.0)
+    min_tension: float = 0.1
+
+    def __post_init__(self) -> None:
+        number(self.filter_gain, "filter_gain", low=0.0, high=1.0, low_open=True)
+        number(self.step_std, "step_std", low=0.0, low_open=True)
+        number(self.min_tension, "min_tension", low=0.0, unit="[N]")
+        try:
+            lower, upper = (float(b) for b in self.bounds)
+        except (TypeError, ValueError) as error:
+            raise InputError(
+                f"bounds: expected (lower, upper) gains, got {self.bounds!r}"
+            ) from error
+        if not (0.0 < lower < 1.0 < upper < np.inf):
+            raise InputError(f"bounds: expected 0 < lower < 1 < upper, got {self.bounds!r}")
+
+
+class TensionGains:
+    """The effective tension gain of each tendon, filtered over steps.
+
+    Args:
+        n_tendons: Number of tendons.
+        settings: :class:`TensionCalibration`.
+    """
+
+    def __init__(self, n_tendons: int, settings: TensionCalibration) -> None:
+        self.settings = settings
+        self.value = np.ones(n_tendons)
+
+    def reset(self) -> None:
+        """Back to the model's tensions (every gain 1)."""
+        self.value = np.ones_like(self.value)
+
+    def effective(self, tensions: np.ndarray) -> np.ndarray:
+        r"""The model's tensions for the actual ``tensions`` [N]: :math:`g \circ T`."""
+        return self.value * tensions
+
+    @staticmethod
+    def sampling(shape: ShapeMeasurement, free_length: float, insertion: float, roll: float):  # noqa: ANN205
+        """The points of ``shape`` to sample the model at, and their values and stds.
+
+        Returns:
+            ``(sampling, measured (k, 3) [m], std (k, 3) [m])``, or ``None`` if the shape
+            has no position (curvatures only).
+        """
+        arcs, points, stds = [], [], []
+        if shape.arc_lengths is not None and shape.positions is not None:
+            arcs.append(np.asarray(shape.arc_lengths, dtype=float))
+            points.append(np.asarray(shape.positions, dtype=float))
+            stds.append(np.broadcast_to(shape.position_std, points[-1].shape))
+        if shape.tip_position is not None:
+            arcs.append(np.array([free_length]))
+            points.append(np.asarray(shape.tip_position, dtype=float)[None, :])
+            std = 1e-4 if shape.tip_position_std is None else shape.tip_position_std
+            stds.append(np.broadcast_to(std, (1, 3)))
+        if not arcs:
+            return None
+        sampling = ShapeSampling(np.concatenate(arcs), insertion, roll)
+        return sampling, np.concatenate(points), np.concatenate(stds)
+
+    def update(
+        self,
+        samples: ShapeSamples,
+        measured: np.ndarray,
+        std: np.ndarray,
+        tensions: np.ndarray,
+        model_tensions: np.ndarray,
+    ) -> np.ndarray:
+        """One damped Gauss-Newton step of the gains toward the measured shape.
+
+        Args:
+            samples: The model's points at ``model_tensions`` (the linearization), loads held.
+            measured: The measured points, base frame [m], (k, 3).
+            std: Their noise [m], (k, 3) (``np.inf``: not observed).
+            tensions: The measured tensions [N], (n_t,).
+            model_tensions: The effective tensions of the linearization [N], (n_t,).
+
+        Returns:
+            The gains after the step, (n_t,).
+        """
+        settings = self.settings
+        P = samples.tension_response  # (k, 3, n_t)
+        weight = 1.0 / np.asarray(std, dtype=float)  # 0 where not observed
+        predicted = samples.positions + P @ (self.value * tensions - model_tensions)
+        r = ((measured - predicted) * weight).reshape(-1)
+        active = tensions > settings.min_tension
+        if not np.any(active) or not np.all(np.isfinite(r)):
+            return self.value
+        A = (P[:, :, active] * tensions[active] * weight[:, :, None]).reshape(len(r), -1)
+        normal = A.T @ A + np.eye(A.shape[1]) / settings.step_std**2
+        step = np.linalg.solve(normal, A.T @ r)
+        lower, upper = settings.bounds
+        self.value[active] = np.clip(self.value[active] + settings.filter_gain * step, lower, upper)
+        return self.value
+
+
+def in_command_space(
+    lin: Linearization, gains: np.ndarray, inputs: np.ndarray, layout: ActuatorLayout
+) -> Linearization:
+    """A linearization taken at the effective tensions, as a function of the commands.
+
+    The model was linearized at the effective inputs (tensions ``gains * T``); per newton
+    of the commanded tension every response is ``gains`` times the model's.
+
+    Args:
+        lin: The linearization at the effective inputs.
+        gains: The gains it was taken with, (n_t,).
+        inputs: The commanded inputs it stands for (:class:`ActuatorLayout` order).
+        layout: The inputs' layout.
+    """
+    scale = np.ones(layout.size)
+    scale[layout.tensions] = gains
+    contact = lin.contact
+    if contact is not None:
+        contact = replace(contact, force_jacobian=contact.force_jacobian * scale)
+    body = lin.body
+    if body is not None:
+        body = replace(body, gradient=body.gradient * scale)
+    return replace(
+        lin,
+        inputs=np.array(inputs, dtype=float),
+        tip_jacobian=lin.tip_jacobian * scale,
+        contact=contact,
+        body=body,
+    )
