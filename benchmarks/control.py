@@ -93,31 +93,48 @@ def pull_wire_table(quick: bool) -> None:
         )
 
 
-def vessel_table(quick: bool) -> None:
+#: Length of the vessel runs [s]: the target at 5 mm/s from 15 mm above the exit reaches the
+#: bend at 1 s, 30 mm (143 degrees) into its 180-degree arc at 7 s, its end at 8.5 s. Beyond
+#: 7 s the plant's body forces exceed the 0.4 N limit (see docs/control.md).
+VESSEL_DURATION = 7.0
+
+
+def vessel_table(
+    quick: bool, only_seed: int | None = None, only_cases: list[str] | None = None
+) -> None:
     print("\nNavigation through the curved vessel (models.scenarios.vessel_insertion: Back")
     print("et al.'s catheter, a 12 mm bend, lumen 2.5 mm wider than the catheter, wall friction")
     print("0.1); the tip's target along the centreline at 5 mm/s while the controller inserts and")
     print("steers, contacts from the observer (Yu et al.: 1.909 mm RMSE in a simulated aorta);")
-    print("figures after 0.5 s; both controllers filter the observer's contacts across frames")
-    print("(ContactSmoothing); 'unfiltered': each frame's contacts as they are; 'distal only':")
-    print("the body contacts left out of the prediction")
+    print("figures after 0.5 s ('to 5 s': the straight part and 20 mm of the arc); both")
+    print("controllers linearize about the measured shape (effective tension gains, 'gain': the")
+    print("common one at the end) and filter the observer's contacts (ContactSmoothing);")
+    print("'no gains': linearized at the commanded inputs; 'unfiltered': each frame's contacts")
+    print("as they are; 'distal only': the body contacts left out of the prediction")
     header = (
-        f"{'controller':>21} | {'seed':>4} | {'RMSE [mm]':>9} {'max [mm]':>8} | "
-        f"{'force max [N]':>13} | {'body contacts':>13} | {'step med/p99 [ms]':>17} | "
-        f"{'plant':>16} | {'constraints':>12}"
+        f"{'controller':>21} | {'seed':>4} | {'run [s]':>7} | {'RMSE [mm]':>9} {'max [mm]':>8} "
+        f"{'to 5 s':>6} | {'force max [N]':>13} | {'body contacts':>13} | {'gain':>5} | "
+        f"{'step med/p99 [ms]':>17} | {'plant':>16} | {'constraints':>12}"
     )
     print(header)
     print("-" * len(header))
-    duration = 1.5 if quick else 5.0
+    long = 1.5 if quick else VESSEL_DURATION
+    short = 1.5 if quick else 5.0
     seeds = (0,) if quick else (0, 1, 2)
+    if only_seed is not None:
+        seeds = (only_seed,)
     cases = [
-        *[("mpc", {}, seed) for seed in seeds],
-        *[("jacobian", {}, seed) for seed in seeds],
-        ("mpc, unfiltered", {"contact_smoothing": None}, 0),
-        ("jacobian, unfiltered", {"contact_smoothing": None}, 0),
-        ("mpc, distal only", {"body_contacts": False}, 0),
+        *[("mpc", {}, seed, long) for seed in seeds],
+        *[("jacobian", {}, seed, long) for seed in seeds],
+        *[
+            ("mpc, no gains", {"tension_calibration": None}, 0, long),
+            ("mpc, unfiltered", {"contact_smoothing": None}, 0, short),
+            ("mpc, distal only", {"body_contacts": False}, 0, short),
+        ][: 3 if only_seed in (None, 0) else 0],
     ]
-    for name, options, seed in cases:
+    if only_cases:
+        cases = [case for case in cases if case[0] in only_cases]
+    for name, options, seed, duration in cases:
         kind = name.split(",")[0]
         setup = setups.vessel_navigation(kind, duration=duration, **options)
         counter = BodyCount(setup.controller)
@@ -127,12 +144,16 @@ def vessel_table(quick: bool) -> None:
         setup.controller = counter.controller
         counted = result.times >= setup.settle_time
         errors = result.tip_errors()[counted]
+        early = result.tip_errors()[counted & (result.times < 5.0)]
         failure = result.plant_failure
         plant = "all steps" if failure is None else f"failed at {failure.time:.2f} s"
+        gains = getattr(setup.controller, "_mpc", setup.controller).tension_gains
+        gain = "-" if gains is None else f"{gains.common:5.3f}"
         print(
-            f"{name:>21} | {seed:>4} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} "
-            f"{1e3 * errors.max():8.3f} | "
+            f"{name:>21} | {seed:>4} | {duration:7.1f} | {1e3 * np.sqrt(np.mean(errors**2)):9.3f} "
+            f"{1e3 * errors.max():8.3f} {1e3 * np.sqrt(np.mean(early**2)):6.3f} | "
             f"{result.max_contact_forces.max():13.3f} | {np.mean(counter.counts):13.2f} | "
+            f"{gain:>5} | "
             f"{1e3 * np.median(times):7.2f} {1e3 * np.percentile(times, 99):9.2f} | "
             f"{plant:>16} | {why:>12}"
         )
@@ -349,6 +370,18 @@ def main(argv: list[str] | None = None) -> int:
         choices=("tracking", "pullwire", "vessel", "force", "speed", "observability"),
         help="one of the tables",
     )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="the vessel table's rows of this noise seed only (to run them in parallel)",
+    )
+    parser.add_argument(
+        "--case",
+        action="append",
+        default=None,
+        help="the vessel table's rows of this controller name only (repeatable)",
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     if args.only in (None, "speed"):
@@ -358,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "tracking", "pullwire"):
         pull_wire_table(args.quick)
     if args.only in (None, "vessel"):
-        vessel_table(args.quick)
+        vessel_table(args.quick, args.seed, args.case)
     if args.only in (None, "force"):
         force_table(args.quick)
     if args.only in (None, "observability"):

@@ -75,9 +75,9 @@ def test_model_tip_at_the_measured_inputs_is_the_measured_tip(plant, calibrated)
         assert miss < 1.5e-3, miss
         gains = mpc.tension_gains.value
         # The stiffness alone is a gain of 1/1.2; the friction lowers it further; the
-        # slack tendons keep theirs.
+        # slack tendons take the catheter's common gain.
         assert 0.5 < gains[0] < 1 / 1.2, gains
-        assert gains[1] == 1.0 and gains[3] == 1.0, gains
+        assert gains[1] == gains[3] == mpc.tension_gains.common, gains
     else:
         assert miss > 10e-3, miss
 

@@ -16,23 +16,31 @@ the gain :math:`1/k`, channel friction attenuates a tendon's tension by
 a load cell's scale is a gain. It also scales the sensitivities, :math:`\partial y / \partial T
 = g\, \partial y / \partial (gT)`, so the prediction answers the inputs with the plant's gain.
 
+The gains are one common gain :math:`c` of the catheter (a stiffness error and the channels'
+friction act on every tendon alike) plus a deviation :math:`\delta_j` per tendon with the prior
+:math:`\delta_j \sim N(0, \sigma_\delta^2)`: :math:`g_j = c + \delta_j`. A tendon that hardly
+pulls is seen little in the shape, and keeps the catheter's common gain instead of absorbing
+what the model leaves unexplained elsewhere.
+
 One damped Gauss-Newton step per control step, from the shape the linearization already
 computed (no extra solve of the statics): with :math:`P` the model points' response to the
-effective tensions at the linearization :math:`\bar T` and :math:`W` the measurement's
-whitening,
+effective tensions at the linearization :math:`\bar T`, :math:`W` the measurement's whitening
+and :math:`\theta = (c, \delta)`,
 
 .. math::
 
     r = W\,(p_{meas} - \bar p - P (g \circ T - \bar T)), \qquad
-    A = W P\, \mathrm{diag}(T),
+    A = W P\, \mathrm{diag}(T)\, \frac{\partial g}{\partial \theta},
 
-    \Delta g = (A^T A + I / \sigma^2)^{-1} A^T r, \qquad g \leftarrow g + \alpha\, \Delta g,
+    \Delta\theta = (A^T A + I / \sigma^2 + D)^{-1} (A^T r - D \theta), \qquad
+    \theta \leftarrow \theta + \alpha\, \Delta\theta,
 
-clipped to ``bounds``. The damping :math:`\sigma` keeps the gain of a tendon that the shape
-does not see (a slack one; the common mode of an antagonistic pair) where it is, and the
-filter gain :math:`\alpha` smooths the measurement noise over steps (the iteration continues
-on the next step, from the new linearization: a real-time iteration of the fit). What the
-gains do not explain, the output disturbance still removes (offset-free MPC).
+with :math:`D` the deviations' prior precision :math:`1/\sigma_\delta^2` (zero for :math:`c`),
+and :math:`g` clipped to ``bounds``. The damping :math:`\sigma` keeps what the shape does not
+determine where it is, and the filter gain :math:`\alpha` smooths the measurement noise over
+steps (the iteration continues on the next step, from the new linearization: a real-time
+iteration of the fit). What the gains do not explain, the output disturbance still removes
+(offset-free MPC).
 """
 
 from __future__ import annotations
@@ -58,6 +66,8 @@ class TensionCalibration:
         filter_gain: Share of a step's Gauss-Newton update taken [-], in (0, 1].
         step_std: Prior standard deviation of a step's update of each gain [-], > 0 (the
             damping: an update the shape does not determine stays near zero).
+        deviation_std: Prior standard deviation of a tendon's gain from the common one [-],
+            > 0.
         bounds: (lower, upper) of the gains [-], 0 < lower < 1 < upper.
         min_tension: Tendons pulling less than this are not updated [N], >= 0 (their gain
             is not seen in the shape).
@@ -65,12 +75,14 @@ class TensionCalibration:
 
     filter_gain: float = 0.3
     step_std: float = 0.1
+    deviation_std: float = 0.05
     bounds: tuple[float, float] = (0.3, 2.0)
     min_tension: float = 0.1
 
     def __post_init__(self) -> None:
         number(self.filter_gain, "filter_gain", low=0.0, high=1.0, low_open=True)
         number(self.step_std, "step_std", low=0.0, low_open=True)
+        number(self.deviation_std, "deviation_std", low=0.0, low_open=True)
         number(self.min_tension, "min_tension", low=0.0, unit="[N]")
         try:
             lower, upper = (float(b) for b in self.bounds)
@@ -92,11 +104,19 @@ class TensionGains:
 
     def __init__(self, n_tendons: int, settings: TensionCalibration) -> None:
         self.settings = settings
-        self.value = np.ones(n_tendons)
+        self.common = 1.0
+        self.deviations = np.zeros(n_tendons)
+
+    @property
+    def value(self) -> np.ndarray:
+        """The gain of each tendon [-], (n_t,)."""
+        lower, upper = self.settings.bounds
+        return np.clip(self.common + self.deviations, lower, upper)
 
     def reset(self) -> None:
         """Back to the model's tensions (every gain 1)."""
-        self.value = np.ones_like(self.value)
+        self.common = 1.0
+        self.deviations = np.zeros_like(self.deviations)
 
     def effective(self, tensions: np.ndarray) -> np.ndarray:
         r"""The model's tensions for the actual ``tensions`` [N]: :math:`g \circ T`."""
@@ -154,10 +174,14 @@ class TensionGains:
         if not np.any(active) or not np.all(np.isfinite(r)):
             return self.value
         A = (P[:, :, active] * tensions[active] * weight[:, :, None]).reshape(len(r), -1)
-        normal = A.T @ A + np.eye(A.shape[1]) / settings.step_std**2
-        step = np.linalg.solve(normal, A.T @ r)
+        B = np.column_stack([A.sum(axis=1), A])  # per (common, deviations of the active)
+        prior = np.concatenate([[0.0], np.full(A.shape[1], 1.0 / settings.deviation_std**2)])
+        theta = np.concatenate([[self.common], self.deviations[active]])
+        normal = B.T @ B + np.diag(1.0 / settings.step_std**2 + prior)
+        step = np.linalg.solve(normal, B.T @ r - prior * theta)
         lower, upper = settings.bounds
-        self.value[active] = np.clip(self.value[active] + settings.filter_gain * step, lower, upper)
+        self.common = float(np.clip(self.common + settings.filter_gain * step[0], lower, upper))
+        self.deviations[active] += settings.filter_gain * step[1:]
         return self.value
 
 
