@@ -386,12 +386,13 @@ def test_force_regulation_meets_the_issue():
 def test_vessel_navigation_meets_the_issue():
     """Through the curved vessel with body contacts: tip RMSE <= 0.5 mm, forces <= 0.4 N.
 
-    The whole run (5 s: the straight part and 25 mm of the bend) against the finer plant,
-    contacts from the observer; every constraint in every step, and no plant failure.
+    The whole run (7 s: the straight part and 30 mm, 143 degrees, of the arc) against the
+    finer plant, contacts from the observer, linearized about the measured shape; every
+    constraint in every step, and no plant failure.
     """
     from observer.control import setups
 
-    setup = setups.vessel_navigation(duration=5.0)
+    setup = setups.vessel_navigation(duration=7.0)
     used = []
     step = setup.controller.step
 
@@ -601,9 +602,46 @@ def test_vessel_navigation_mpc_beats_the_resolved_rate_baseline():
 
     rmse = {}
     for kind in setups.CONTROLLERS:
-        setup = setups.vessel_navigation(kind, duration=5.0)
+        setup = setups.vessel_navigation(kind, duration=7.0)
         result = setup.run()
         assert result.completed, (kind, result.plant_failure)
         errors = result.tip_errors()[result.times >= setup.settle_time]
         rmse[kind] = float(np.sqrt(np.mean(errors**2)))
     assert rmse["mpc"] < rmse["jacobian"], rmse
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("calibrated", [True, False])
+def test_vessel_model_tip_follows_the_plant_along_the_arch(calibrated):
+    """Linearized about the measured shape, the model's tip stays at the plant's in the arch.
+
+    The model's tip at the measured inputs (the linearization's tip, first order to the
+    measured inputs) against the measured tip, 3-7 s (the body on the wall, up to 143
+    degrees into the arc): with the tension gains within 2 mm (median; what one gain per
+    tendon leaves of the channel friction's distribution and of the contacts' errors); at the
+    commanded inputs the model's tip is 13-19 mm from the plant's (5-6 s), so more than 5 mm.
+    """
+    from observer.control import setups, tip_measurement
+
+    options = {} if calibrated else {"tension_calibration": None}
+    setup = setups.vessel_navigation(duration=7.0, **options)
+    mpc = setup.controller
+    misses = []
+    step = mpc.step
+
+    def recorded_step(tensions, shape, insertion=0.0, roll=0.0, target=None, estimate=None):
+        command = step(tensions, shape, insertion, roll, target, estimate)
+        lin = mpc.last_linearization
+        u = mpc.layout.stack(tensions, insertion, roll)
+        model = lin.tip + lin.contact_tip_jacobian() @ (u - lin.inputs)
+        misses.append(float(np.linalg.norm(model - tip_measurement(shape))))
+        return command
+
+    mpc.step = recorded_step
+    result = setup.run()
+    assert result.completed, result.plant_failure
+    in_arch = np.median(np.array(misses)[result.times >= 3.0])
+    if calibrated:
+        assert in_arch < 2e-3, in_arch
+    else:
+        assert in_arch > 5e-3, in_arch
