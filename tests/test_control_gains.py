@@ -136,3 +136,43 @@ def test_reset_forgets_the_gains(plant):
     assert not np.allclose(mpc.tension_gains.value, 1.0)
     mpc.reset()
     assert np.allclose(mpc.tension_gains.value, 1.0)
+
+
+def test_sampled_shape_response_matches_finite_differences():
+    """The sampled points' tension response against central differences of the statics.
+
+    Seeded random tensions, a load on the body (held fixed: the fit's loads), points along
+    the whole length; step 1e-4 N (the response is smooth: the truncation error is ~1e-8 of
+    the response), tolerance 1e-5 relative (the equilibria are converged to ~1e-12 by
+    repeated Newton steps).
+    """
+    from observer.control.actuators import ActuatorLayout
+    from observer.control.prediction import PRBPrediction, ShapeSampling
+
+    catheter = controller_catheter(presets.back2016())
+    layout = ActuatorLayout.build(4, (0.0, 5.0), 20.0, None, 0.01, None, None)
+    rng = np.random.default_rng(3)
+    sampling = ShapeSampling(np.linspace(0.0, catheter.length, 9), roll=0.3)
+    body_arc, body_force = np.array([0.03]), np.array([[0.02, -0.01, 0.0]])
+
+    def converged(tensions):  # noqa: ANN001, ANN202
+        model = PRBPrediction(catheter, 20, layout)
+        for _ in range(6):
+            lin = model.linearize(
+                tensions, body_arc_lengths=body_arc, body_forces=body_force, sampling=sampling
+            )
+        return lin
+
+    for _ in range(2):
+        tensions = rng.uniform(0.0, 1.5, 4)
+        samples = converged(tensions).samples
+        h = 1e-4
+        for j in range(4):
+            e = h * np.eye(4)[j]
+            plus = converged(tensions + e).samples.positions
+            minus = converged(tensions - e).samples.positions
+            numeric = (plus - minus) / (2 * h)
+            scale = np.abs(numeric).max()
+            np.testing.assert_allclose(
+                samples.tension_response[:, :, j], numeric, atol=1e-5 * scale, rtol=0
+            )

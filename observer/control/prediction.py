@@ -381,17 +381,24 @@ class PRBPrediction:
 
     @staticmethod
     def _samples(chain, joint_jacobian, frames, sampling, rest, omega, dq_dt):  # noqa: ANN001, ANN205, PLR0913
-        """The chain's points at the sampled arc lengths, first order in the insertion's rest."""
+        r"""The chain's points at the sampled arc lengths, first order in the insertion's rest.
+
+        A point moves with the coordinates proximal to it, :math:`\dot p = \sum_{j < n_p}
+        (m_j - p \times a_j)\, \dot q_j` (``joint_jacobian``'s rows: moments, axes), so its
+        tension response is a prefix sum over the coordinates: O(nv) for all the points.
+        """
         length = chain.catheter.length
         s = np.clip(np.asarray(sampling.arc_lengths, dtype=float) - rest, 0.0, length)
         points, link = frames.points(chain, s)
-        jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
         moved = points + rest * (np.array([0.0, 0.0, 1.0]) + _cross(omega, points))
+        # Prefix sums of (m_j, a_j) dq_j/dT over the coordinates, (nv + 1, 6, n_t).
+        weighted = joint_jacobian.T[:, :, None] * dq_dt[:, None, :]
+        prefix = np.concatenate([np.zeros((1, *weighted.shape[1:])), np.cumsum(weighted, 0)])
+        moving = prefix[(np.asarray(link) + 1) * chain.dof_per_joint]  # (k, 6, n_t)
+        moment, axis = moving[:, :3], moving[:, 3:]
+        response = moment - _cross(points[:, None, :], axis.transpose(0, 2, 1)).transpose(0, 2, 1)
         rotation = rotation_z(sampling.roll)
-        return ShapeSamples(
-            positions=moved @ rotation.T,
-            tension_response=np.einsum("ij,kjl->kil", rotation, jacobians @ dq_dt),
-        )
+        return ShapeSamples(positions=moved @ rotation.T, tension_response=rotation @ response)
 
     @staticmethod
     def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205

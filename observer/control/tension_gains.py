@@ -166,14 +166,15 @@ class TensionGains:
             The gains after the step, (n_t,).
         """
         settings = self.settings
-        P = samples.tension_response  # (k, 3, n_t)
-        weight = 1.0 / np.asarray(std, dtype=float)  # 0 where not observed
-        predicted = samples.positions + P @ (self.value * tensions - model_tensions)
-        r = ((measured - predicted) * weight).reshape(-1)
+        n_t = len(tensions)
+        P = samples.tension_response.reshape(-1, n_t)  # (3k, n_t)
+        weight = 1.0 / np.asarray(std, dtype=float).reshape(-1)  # 0 where not observed
+        predicted = samples.positions.reshape(-1) + P @ (self.value * tensions - model_tensions)
+        r = (np.asarray(measured, dtype=float).reshape(-1) - predicted) * weight
         active = tensions > settings.min_tension
         if not np.any(active) or not np.all(np.isfinite(r)):
             return self.value
-        A = (P[:, :, active] * tensions[active] * weight[:, :, None]).reshape(len(r), -1)
+        A = P[:, active] * (weight[:, None] * tensions[active])
         B = np.column_stack([A.sum(axis=1), A])  # per (common, deviations of the active)
         prior = np.concatenate([[0.0], np.full(A.shape[1], 1.0 / settings.deviation_std**2)])
         theta = np.concatenate([[self.common], self.deviations[active]])
