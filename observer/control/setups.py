@@ -404,7 +404,9 @@ def vessel_navigation(
     body rests on the vessel's wall in the bend: the contact observer (no known surfaces,
     ``max_contacts`` point contacts, the insertion given) reports every contact, and the
     controller predicts with all of them, filtered across frames by ``contact_smoothing``
-    (the same for both controllers; ``None``: each frame's contacts as they are).
+    (the same for both controllers; ``None``: each frame's contacts as they are). Both
+    controllers linearize about the measured shape with ``tension_calibration`` (effective
+    tension gains, :mod:`observer.control.tension_gains`; ``None``: at the commanded inputs).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
