@@ -53,6 +53,8 @@ __all__ = [
     "ContactLinearization",
     "Linearization",
     "PRBPrediction",
+    "ShapeSamples",
+    "ShapeSampling",
     "free_length_catheter",
 ]
 
@@ -175,6 +177,35 @@ class BodyConstraint:
         return lambda i: responses[i] + jacobians[i] @ self.joint_response @ self.gradient
 
 
+@dataclass(frozen=True)
+class ShapeSampling:
+    """Where to sample the model's shape: the points of a shape measurement.
+
+    Attributes:
+        arc_lengths: Arc lengths of the points from the introducer's exit [m], (k,).
+        insertion: Insertion at which they were measured [m].
+        roll: Roll at which they were measured [rad].
+    """
+
+    arc_lengths: np.ndarray
+    insertion: float = 0.0
+    roll: float = 0.0
+
+
+@dataclass
+class ShapeSamples:
+    r"""The model's shape at the sampled points (:class:`ShapeSampling`), loads held.
+
+    Attributes:
+        positions: The points in the base frame at the linearization's tensions and the
+            sampling's insertion and roll [m], (k, 3).
+        tension_response: :math:`\partial p / \partial T` of each point, (k, 3, n_t) [m/N].
+    """
+
+    positions: np.ndarray
+    tension_response: np.ndarray
+
+
 @dataclass
 class Linearization:
     r"""The model at the linearization inputs.
@@ -186,6 +217,7 @@ class Linearization:
             contacts holding their walls), (3, n_u).
         contact: The contact, or ``None``.
         body: The body contacts held (:class:`BodyConstraint`), or ``None``.
+        samples: The shape at the points asked for (:class:`ShapeSamples`), or ``None``.
     """
 
     inputs: np.ndarray
@@ -193,6 +225,7 @@ class Linearization:
     tip_jacobian: np.ndarray
     contact: ContactLinearization | None
     body: BodyConstraint | None = None
+    samples: ShapeSamples | None = None
 
     def contact_tip_jacobian(self) -> np.ndarray:
         """Tip response to the inputs with the contact holding its wall, (3, n_u)."""
@@ -290,6 +323,7 @@ class PRBPrediction:
         stick: bool = True,
         body_arc_lengths: np.ndarray | None = None,
         body_forces: np.ndarray | None = None,
+        sampling: ShapeSampling | None = None,
     ) -> Linearization:
         r"""Linearize at ``inputs`` (with the estimated contact force as a load, if any).
 
@@ -305,6 +339,8 @@ class PRBPrediction:
                 (m,); they are loads at their estimated forces and hold their walls, sliding
                 (:meth:`_body_constraint`).
             body_forces: Their estimated forces on the catheter, base frame [N], (m, 3).
+            sampling: Points at which to sample the shape as well (:class:`ShapeSampling`:
+                a shape measurement's points at its insertion and roll), or ``None``.
 
         Raises:
             models.ConvergenceError: If the statics do not converge at these inputs.
@@ -344,7 +380,8 @@ class PRBPrediction:
         model.kinematics = (axes, frames)
         points, link = frames.points(chain, np.concatenate([[length], s_loads]))  # model frame
         jacobians = point_jacobians(chain, joint_jacobian, points, link)  # (k, 3, nv)
-        responses, moved = self._responses(chain, q, frames, points, jacobians, dq_dt, rest)
+        omega = self._base_turn(chain, q, frames)
+        responses, moved = self._responses(points, jacobians, dq_dt, rest, omega)
         if rotation is not None:
             jacobians = rotation @ jacobians
             responses = rotation @ responses
@@ -371,26 +408,64 @@ class PRBPrediction:
             e = np.asarray(direction if direction is not None else contact_force, dtype=float)
             e = e / np.sqrt(e @ e)
             contact = self._contact(e, jacobians, solve, held(1), moved[1], wall_compliance, stick)
-        return Linearization(np.array(inputs, dtype=float), tip, tip_jacobian, contact, body)
+        samples = None
+        if sampling is not None:
+            rest_sampled = (
+                sampling.insertion - key * self.resolution if layout.use_insertion else 0.0
+            )
+            samples = self._samples(
+                chain, joint_jacobian, frames, sampling, rest_sampled, omega, dq_dt
+            )
+        return Linearization(
+            np.array(inputs, dtype=float), tip, tip_jacobian, contact, body, samples
+        )
 
-    def _responses(self, chain, q, frames, points, jacobians, dq_dt, rest):  # noqa: ANN001, ANN205, PLR0913
+    def _base_turn(self, chain, q, frames):  # noqa: ANN001, ANN202
+        """The rigid turn of the shape per metre inserted [rad/m], (3,); zeros without insertion.
+
+        The base curvature in the base frame (the first joint's strain over its segment).
+        """
+        if not self.layout.use_insertion:
+            return np.zeros(3)
+        strain = joint_strain(q[: chain.dof_per_joint].reshape(1, -1), order=0)[0][0]
+        return frames.rotations[0] @ (strain / chain.segment_lengths[0])
+
+    def _responses(self, points, jacobians, dq_dt, rest, omega):  # noqa: ANN001, ANN202
         """Every point's free response to the inputs, (k, 3, n_u), and its extrapolated place.
 
         Model frame (the roll's column is the caller's); ``rest``: the insertion beyond the
-        chain's free length [m].
+        chain's free length [m]; ``omega``: the base's turn per metre inserted
+        (:meth:`_base_turn`).
         """
         layout = self.layout
         responses = np.empty((len(points), 3, layout.size))
         responses[:, :, layout.tensions] = jacobians @ dq_dt
         if not layout.use_insertion:
             return responses, points
-        # Base curvature in the base frame (the first joint's strain over its segment): the
-        # rigid turn of the shape per metre inserted.
-        strain = joint_strain(q[: chain.dof_per_joint].reshape(1, -1), order=0)[0][0]
-        omega = frames.rotations[0] @ (strain / chain.segment_lengths[0])
         rate = _E_Z + _cross(omega, points)  # (k, 3): each point per metre inserted
         responses[:, :, layout.insertion] = rate
         return responses, points + rest * rate
+
+    @staticmethod
+    def _samples(chain, joint_jacobian, frames, sampling, rest, omega, dq_dt):  # noqa: ANN001, ANN205, PLR0913
+        r"""The chain's points at the sampled arc lengths, first order in the insertion's rest.
+
+        A point moves with the coordinates proximal to it, :math:`\dot p = \sum_{j < n_p}
+        (m_j - p \times a_j)\, \dot q_j` (``joint_jacobian``'s rows: moments, axes), so its
+        tension response is a prefix sum over the coordinates: O(nv) for all the points.
+        """
+        length = chain.catheter.length
+        s = np.clip(np.asarray(sampling.arc_lengths, dtype=float) - rest, 0.0, length)
+        points, link = frames.points(chain, s)
+        moved = points + rest * (np.array([0.0, 0.0, 1.0]) + _cross(omega, points))
+        # Prefix sums of (m_j, a_j) dq_j/dT over the coordinates, (nv + 1, 6, n_t).
+        weighted = joint_jacobian.T[:, :, None] * dq_dt[:, None, :]
+        prefix = np.concatenate([np.zeros((1, *weighted.shape[1:])), np.cumsum(weighted, 0)])
+        moving = prefix[(np.asarray(link) + 1) * chain.dof_per_joint]  # (k, 6, n_t)
+        moment, axis = moving[:, :3], moving[:, 3:]
+        response = moment - _cross(points[:, None, :], axis.transpose(0, 2, 1)).transpose(0, 2, 1)
+        rotation = rotation_z(sampling.roll)
+        return ShapeSamples(positions=moved @ rotation.T, tension_response=rotation @ response)
 
     @staticmethod
     def _body_constraint(forces, point_jacobians, responses, solve):  # noqa: ANN001, ANN205
