@@ -79,6 +79,19 @@ STREAMS = {
 }
 
 
+def count_evaluations(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Count the statics evaluations from here on: a one-element list, the count so far."""
+    evaluations = [0]
+    evaluate = StaticsSolver.evaluate
+
+    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
+        evaluations[0] += 1
+        return evaluate(self, *args, **kwargs)
+
+    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    return evaluations
+
+
 @pytest.mark.parametrize("name", sorted(STREAMS))
 def test_prediction_changes_no_state(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     fast = run(STREAMS[name]())
@@ -123,14 +136,7 @@ def test_refined_qp_step_changes_no_state(monkeypatch: pytest.MonkeyPatch) -> No
     sample, so the QP decides often); switched off, the QP's step (Tresca bound lagging) is
     taken.
     """
-    evaluations = [0]
-    evaluate = StaticsSolver.evaluate
-
-    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
-        evaluations[0] += 1
-        return evaluate(self, *args, **kwargs)
-
-    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    evaluations = count_evaluations(monkeypatch)
     stream = lambda: scenarios.vessel_insertion(steps=48)  # noqa: E731
     fast = run(stream())
     fast_count, evaluations[0] = evaluations[0], 0
@@ -328,14 +334,7 @@ def test_cubic_prediction_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -> 
 
     Switched off, the prediction uses three states (the parabola) for shapes and forces.
     """
-    evaluations = [0]
-    evaluate = StaticsSolver.evaluate
-
-    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
-        evaluations[0] += 1
-        return evaluate(self, *args, **kwargs)
-
-    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    evaluations = count_evaluations(monkeypatch)
     stream = lambda: scenarios.press_wall(steps=31)  # noqa: E731
     fast = run(stream())
     fast_count, evaluations[0] = evaluations[0], 0
@@ -376,14 +375,7 @@ def test_frictionless_start_saves_evaluations(monkeypatch: pytest.MonkeyPatch) -
     Without the turn the first Newton step from an extrapolated start often lands about as
     far from the state as it began (2420 evaluations, 2037 with it, when written).
     """
-    evaluations = [0]
-    evaluate = StaticsSolver.evaluate
-
-    def counted(self: StaticsSolver, *args: object, **kwargs: object):  # noqa: ANN202
-        evaluations[0] += 1
-        return evaluate(self, *args, **kwargs)
-
-    monkeypatch.setattr(StaticsSolver, "evaluate", counted)
+    evaluations = count_evaluations(monkeypatch)
     stream = lambda: scenarios.atrium(steps=1001)  # noqa: E731
     fast = run(stream())
     fast_count, evaluations[0] = evaluations[0], 0
