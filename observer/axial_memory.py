@@ -222,9 +222,13 @@ def lateral_directions(fit: Fit, cones: Cones, prior: AxialPrior | None = None) 
     frame; its angle's variance is that of the lateral force across its own direction (the
     force covariance along b = t x d) over its squared magnitude. ``None`` where
     :func:`axial_ratios` has no ratio (no axial prior there, or a vanishing lateral force).
+    Computed once per fit (the memory's test and its update ask for the same).
     """
+    if fit.lateral_directions is not None:
+        return fit.lateral_directions
     ratios = axial_ratios(fit, cones, prior)
     directions: Directions = [None] * len(ratios)
+    fit.lateral_directions = directions
     if fit.tangents is None:
         return directions
     covariance = fit.covariance_matrix()

@@ -115,6 +115,8 @@ class Fit:
         tangents: Backbone tangents at the contacts (n_c, 3).
         covariance: Inverse of ``normal_matrix``, once computed.
         axial_ratios: Per contact (axial/lateral, its variance), once computed.
+        lateral_directions: Per contact (lateral force direction, its angle's sd), once
+            computed.
         exit_arc_length: Chain arc length of the introducer's exit [m]: ``positions`` are in
             the base frame at the exit, the chain's frame shifted by it along z.
     """
@@ -145,6 +147,7 @@ class Fit:
     tangents: np.ndarray | None = None
     covariance: np.ndarray | None = None
     axial_ratios: list | None = None
+    lateral_directions: list | None = None
     exit_arc_length: float = 0.0
 
     @classmethod
