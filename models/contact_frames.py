@@ -86,7 +86,11 @@ def law_terms(step: ContactStep, keys, geometry, slack, lam_hat, sliding):  # no
 
     A tissue's linearized law on the normal (compliance 1/k, offset depth - F/k); on t2 of
     a sliding contact, the rotation of its friction direction with the slip s,
-    :math:`f_{t2} = -\mu \lambda w_{t2} / |s|` (a compliance :math:`|s| / (\mu \lambda)`).
+    :math:`f_{t2} = -\mu \lambda w_{t2} / |s|` (a compliance :math:`|s| / (\mu \lambda)`);
+    on both tangents of a sticking contact, the wall's tangential compliance
+    ``step.stick_compliance``: the catheter is inextensible, so two sticking contacts a few
+    sample points apart carry equal and opposite axial forces that nothing else decides (the
+    Newton iteration would move them by the same amount at every step, never converging).
     """
     m = len(keys)
     compliance = np.zeros(3 * m)
@@ -100,7 +104,10 @@ def law_terms(step: ContactStep, keys, geometry, slack, lam_hat, sliding):  # no
             compliance[3 * j] = 1.0 / stiffness
             offset[3 * j] = depth - law / stiffness if depth > 0.0 else 0.0
         mu = obstacle.friction_coefficient
-        if mu == 0.0 or lam_hat[j] <= 0.0 or key not in sliding:
+        if mu == 0.0 or lam_hat[j] <= 0.0:
+            continue
+        if key not in sliding:
+            compliance[3 * j + 1 : 3 * j + 3] = step.stick_compliance
             continue
         slip_norm = float(np.hypot(slack[3 * j + 1], slack[3 * j + 2]))
         if slip_norm > 0.0:

@@ -28,7 +28,8 @@ def state_solution(step: ContactStep, keys, states, A, linear, compliance, offse
     """Contact forces from the contact laws as equations in the given states, or None.
 
     Rows per contact (its frame: normal, t1, t2, t1 along a sliding friction force):
-    off, f = 0; sticking, w = 0 (no gap, no slip; a tissue's law on the normal); sliding,
+    off, f = 0; sticking, w = 0 (no gap, no slip but the wall's tangential compliance; a
+    tissue's law on the normal); sliding,
     w_n = 0, f_t1 = mu lambda and w_t2 + c f_t2 = 0. ``w = A f + linear`` is the
     linearized gap and slip after the step. None when the system is singular or its
     answer leaves the states; ``pulling``, a list, then collects the contacts that would
@@ -51,6 +52,8 @@ def state_solution(step: ContactStep, keys, states, A, linear, compliance, offse
             E[3 * j + 1, 3 * j + 1] = E[3 * j + 2, 3 * j + 2] = 1.0
         elif state == "stick":
             E[3 * j + 1 : 3 * j + 3] = A[3 * j + 1 : 3 * j + 3]
+            E[3 * j + 1, 3 * j + 1] += step.stick_compliance
+            E[3 * j + 2, 3 * j + 2] += step.stick_compliance
             h[3 * j + 1 : 3 * j + 3] = -linear[3 * j + 1 : 3 * j + 3]
         else:
             E[3 * j + 1, 3 * j + 1], E[3 * j + 1, 3 * j] = 1.0, -mu

@@ -78,7 +78,7 @@ def qp_step(  # noqa: PLR0913
             # No friction without a normal force (Tresca bound of the last iterate).
             lower[3 * j + 1 : 3 * j + 3] = upper[3 * j + 1 : 3 * j + 3] = 0.0
             continue
-        if compliance[3 * j + 2] > 0.0:
+        if key in sliding and compliance[3 * j + 2] > 0.0:
             # Sliding: friction -mu lambda s/|s| against the slip s, linearized: up to
             # mu lambda along the last direction, and across it the rotation of that
             # direction (law_terms). A polygon edge would instead let it lean sideways by

@@ -32,6 +32,9 @@ from .normal_gradients import NormalGradients
 
 __all__ = ["ContactStep"]
 
+#: Tangential compliance of sticking contacts relative to the catheter's L^3 / EI [-].
+_STICK_COMPLIANCE = 1e-7
+
 
 class ContactStep:
     """The contact laws of one iteration (see the module docstring).
@@ -61,6 +64,11 @@ class ContactStep:
         self.radius = radius
         self.force_scale = force_scale
         self.qp_solver = qp_solver
+        # [m/N]: tangential compliance of a sticking contact, 1e-7 of the free catheter's tip
+        # compliance L^3 / EI (a 1 N friction force slips a fraction of a micrometre on
+        # Back's catheter): it decides how two sticking contacts share an axial load.
+        stiffness = min(s.bending_stiffness for s in self.catheter.sections)
+        self.stick_compliance = _STICK_COMPLIANCE * self.catheter.length**3 / stiffness
 
     def metrics(self, keys, geometry, forces) -> tuple[float, float]:  # noqa: ANN001
         """Complementarity [m] and friction-cone [N] violations of the current iterate.
