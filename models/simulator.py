@@ -146,7 +146,10 @@ class ContactSimulator:
         samples_per_link: Candidate contact points per link (plus the tip).
         tolerance: Relative tolerance of the equilibrium residual (as
             :class:`models.StaticsSolver`).
-        max_iterations: Newton-QP iterations per call.
+        max_iterations: Newton-QP iterations per call. A call that stalls converges
+            linearly from then on (half steps): two sliding contacts two sample points apart
+            in the vessel's arch, their friction forces on the cone in opposite directions
+            (their slip at rounding level), took 65.
         qp_solver: qpsolvers backend for the contact QP (dense, small).
     """
 
@@ -160,7 +163,7 @@ class ContactSimulator:
         gravity: Sequence[float] | np.ndarray | None = None,
         samples_per_link: int = 2,
         tolerance: float = 1e-9,
-        max_iterations: int = 60,
+        max_iterations: int = 100,
         qp_solver: str = "daqp",
     ) -> None:
         if not isinstance(catheter, Catheter):
