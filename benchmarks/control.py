@@ -96,7 +96,7 @@ def pull_wire_table(quick: bool) -> None:
 
 #: Length of the vessel runs [s]: the target at 5 mm/s from 15 mm above the exit reaches the
 #: bend at 1 s, 30 mm (143 degrees) into its 180-degree arc at 7 s, its end at 8.5 s. Beyond
-#: 7 s the plant's body forces exceed the 0.4 N limit (see docs/control.md).
+#: 7 s the plant's body forces exceed the 0.4 N limit (0.43-0.53 N; see docs/control.md).
 VESSEL_DURATION = 7.0
 
 
@@ -111,7 +111,9 @@ def vessel_table(
     print("controllers linearize about the measured shape (effective tension gains, 'gain': the")
     print("common one at the end) and filter the observer's contacts (ContactSmoothing);")
     print("'no gains': linearized at the commanded inputs; 'unfiltered': each frame's contacts")
-    print("as they are; 'distal only': the body contacts left out of the prediction")
+    print("as they are; 'distal only': the body contacts left out of the prediction; the plan")
+    print("keeps 0.1 N below the limit (force_margin); 'force max': the plant's largest patch")
+    print("(contacts within 1 mm summed: its 0.3 mm sample spacing splits one contact)")
     header = (
         f"{'controller':>21} | {'seed':>4} | {'run [s]':>7} | {'RMSE [mm]':>9} {'max [mm]':>8} "
         f"{'to 5 s':>6} | {'force max [N]':>13} | {'body contacts':>13} | {'gain':>5} | "

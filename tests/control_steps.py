@@ -26,17 +26,26 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from observer import ContactEstimate, EstimateStatus, ShapeMeasurement, TipTarget  # noqa: E402
-from observer.control import setups  # noqa: E402
+from observer.control import ContactSmoothing, setups  # noqa: E402
 from observer.estimate import Contact  # noqa: E402
 
 DATA = Path(__file__).parent / "data" / "control_steps.npz"
 #: Recorded runs: name -> (set-up builder, steps [-]). The vessel's body contacts enter the
 #: prediction from about 3.6 s. The vessel was recorded linearized at the commanded inputs
-#: (``tension_calibration=None``, the set-up's default when it was recorded); the tension
-#: gains' own tests are in ``tests/test_control_gains.py``.
+#: (``tension_calibration=None``, the set-up's default when it was recorded), without a force
+#: margin and with the contact filter's forces decaying over 0.2 s through failed frames (the
+#: defaults then); the tension gains' own tests are in ``tests/test_control_gains.py``.
 RUNS = {
     "force": (lambda: setups.force_regulation(duration=0.6), 60),
-    "vessel": (lambda: setups.vessel_navigation(duration=4.5, tension_calibration=None), 450),
+    "vessel": (
+        lambda: setups.vessel_navigation(
+            duration=4.5,
+            tension_calibration=None,
+            force_margin=0.0,
+            contact_smoothing=ContactSmoothing(hold_time=0.2),
+        ),
+        450,
+    ),
 }
 _SHAPE = ShapeMeasurement.__dataclass_fields__
 _MAX_CONTACTS = 3

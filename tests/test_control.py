@@ -12,6 +12,7 @@ from observer.control.loop import (
     PlantDifferences,
     Reference,
     controller_catheter,
+    patch_forces,
     plant_catheter,
     run_closed_loop,
 )
@@ -51,6 +52,8 @@ STRAIGHT_TIP = [0.0, 0.0, 0.05625]
         ({"insertion_bounds": (-0.01, 0.01), "insertion_rate": -1.0}, "insertion_rate"),
         ({"roll_rate": 0.0}, "roll_rate"),
         ({"force_limit": 0.0}, "force_limit"),
+        ({"force_margin": -0.01}, "force_margin"),
+        ({"force_margin": 0.4}, "below force_limit"),
         ({"qp_solver": "no_such_solver"}, "unknown backend"),
         ({"delay": -1}, "delay"),
     ],
@@ -388,7 +391,9 @@ def test_vessel_navigation_meets_the_issue():
 
     The whole run (7 s: the straight part and 30 mm, 143 degrees, of the arc) against the
     finer plant, contacts from the observer, linearized about the measured shape; every
-    constraint in every step, and no plant failure.
+    constraint in every step, and no plant failure. The force is the plant's largest patch
+    (neighbouring samples summed), noise seed 0: with seed 1 it reaches 0.402 N
+    (docs/control.md).
     """
     from observer.control import setups
 
@@ -645,3 +650,18 @@ def test_vessel_model_tip_follows_the_plant_along_the_arch(calibrated):
         assert in_arch < 2e-3, in_arch
     else:
         assert in_arch > 5e-3, in_arch
+
+
+def test_a_contact_spread_over_neighbouring_points_counts_as_one_patch():
+    """The plant's fine chain splits a body contact over sample points 0.3 mm apart."""
+    from models.simulation_state import SimulatedContact
+
+    def contact(s, force, obstacle=0):
+        f = np.array([force, 0.0, 0.0])
+        return SimulatedContact(s, np.zeros(3), f, np.array([1.0, 0, 0]), 0.0, False, obstacle)
+
+    spread = [contact(0.0298, 0.18), contact(0.0295, 0.18), contact(0.0440, 0.05)]
+    assert sorted(patch_forces(spread)) == pytest.approx([0.05, 0.36])
+    # Apart by more than a patch, or on two obstacles: separate contacts.
+    assert sorted(patch_forces([contact(0.029, 0.2), contact(0.031, 0.2)])) == [0.2, 0.2]
+    assert patch_forces([contact(0.03, 0.2, 0), contact(0.0302, 0.2, 1)]) == [0.2, 0.2]

@@ -52,7 +52,10 @@ class ContactSmoothing:
         gate: Largest arc-length distance between a track and an estimated contact that
             are the same contact [m], > 0.
         hold_time: Time constant of the decay of the forces through frames that are not
-            used [s], > 0.
+            used [s], > 0. Long: a contact does not go away because the observer's frame
+            failed, and the force limit stands on the held force (deep in the vessel's arch
+            4 frames in 10 do not converge; a 0.2 s decay took a fifth off a body contact's
+            force there, and the plant's force passed the limit).
         report_force: Tracks whose force is below this are kept but not reported [N], >= 0
             (once reported, until below half of it):
             they cannot be told from the estimates' scatter, and a controller that held a
@@ -64,7 +67,7 @@ class ContactSmoothing:
     time_constant: float = 0.05
     force_std: float = 0.02
     gate: float = 4e-3
-    hold_time: float = 0.2
+    hold_time: float = 1.0
     report_force: float = 0.02
 
     def __post_init__(self) -> None:

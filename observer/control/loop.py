@@ -188,8 +188,9 @@ class LoopResult:
         qp_times: QP solve wall times [s], (K,).
         predicted_tips: The controller's predicted tip paths, (K, horizon, 3) [m].
         insertions: Applied insertions [m], (K,).
-        max_contact_forces: Largest true contact force norm, (K,) [N]: any single contact,
-            or the sum of those near the tip (a compliant wall spreads the tip's force).
+        max_contact_forces: Largest true contact force norm, (K,) [N]: any patch of contacts
+            (:func:`patch_forces`), or the sum of those near the tip (a compliant wall spreads
+            the tip's force).
         states: The plant states, if kept.
         estimated_contacts: The observer's contacts at each step, as (position [m],
             force [N]) pairs in the base frame (an empty list without an observer).
@@ -345,12 +346,38 @@ def read_sensors(state, count: int, differences: PlantDifferences, rng: np.rando
     return ShapeMeasurement(**fields), readings  # type: ignore[arg-type]  # its keywords
 
 
+#: Plant contacts on one obstacle closer than this along the catheter are one patch [m]: the
+#: plant's 0.3 mm sample spacing splits one contact over neighbouring points.
+PATCH_LENGTH = 1e-3
+
+
+def patch_forces(contacts) -> list[float]:  # noqa: ANN001
+    """The force of each contact patch of a plant state [N] (norm of the patch's summed force).
+
+    A patch: contacts on the same obstacle whose arc lengths follow each other within
+    :data:`PATCH_LENGTH`. A body contact that the plant's discretization spreads over two
+    neighbouring sample points presses the wall with their sum, not with either alone.
+    """
+    ordered = sorted(contacts, key=lambda c: (c.obstacle, c.arc_length))
+    patches: list[np.ndarray] = []
+    last = None
+    for c in ordered:
+        if last is not None and c.obstacle == last.obstacle:
+            if c.arc_length - last.arc_length < PATCH_LENGTH:
+                patches[-1] = patches[-1] + c.force
+                last = c
+                continue
+        patches.append(np.array(c.force, dtype=float))
+        last = c
+    return [float(np.linalg.norm(f)) for f in patches]
+
+
 def _record(records, t, state, reference, estimate, command, applied, insertion, horizon) -> None:  # noqa: ANN001
     nan3 = np.full(3, np.nan)
     tip = state.equilibrium.tip_position
     free = state.equilibrium.free_length
     near = [c.force for c in state.contacts if c.arc_length >= free - 0.1 * free]
-    forces = [float(np.linalg.norm(c.force)) for c in state.contacts]
+    forces = patch_forces(state.contacts)
     estimated = nan3
     if estimate is not None and estimate.contacts:
         distal = max(estimate.contacts, key=lambda c: c.arc_length)
@@ -376,6 +403,6 @@ def _record(records, t, state, reference, estimate, command, applied, insertion,
     records["predicted_tips"].append(np.array(command.predicted_tip_positions)[:horizon])
     records["insertions"].append(insertion)
     # The safety limit is on what the tissue feels: a compliant wall spreads the tip's force
-    # over neighbouring points of the cap, so their sum counts, as does any single contact.
+    # over neighbouring points of the cap, so their sum counts, as does each patch.
     tip_total = float(np.linalg.norm(np.sum(near, axis=0))) if near else 0.0
     records["max_contact_forces"].append(max([tip_total, *forces]))

@@ -103,6 +103,11 @@ class SteeringMPC:
         roll_bounds: (lower, upper) roll [rad], or ``None`` for no bounds.
         force_limit: Largest contact force [N], > 0 (``np.inf``: none). Hard in the QP while
             feasible; softened with an exact penalty otherwise (status ``force_limited``).
+        force_margin: Force held in reserve below ``force_limit`` [N], in [0, force_limit):
+            the plan keeps every predicted contact force below ``force_limit - force_margin``
+            (force targets above that are held there), so that a plant force that scatters
+            about its estimate (the estimate's error, the plant's response to its noise
+            between steps) stays below the limit.
         delay: Extra steps of latency between a command and the measurement that shows it.
         qp_solver: qpsolvers backend; ``None`` picks the first installed of
             :data:`observer.control.horizon_qp.DEFAULT_SOLVERS` (fastest first, as
@@ -185,6 +190,7 @@ class SteeringMPC:
         wall_window: int = 14,
         accept_poor_fit: bool = True,
         stick: bool = False,
+        force_margin: float = 0.0,
         prediction: str = "linear",
         nlp_options: dict | None = None,
         contact_smoothing: ContactSmoothing | None = None,
@@ -211,6 +217,14 @@ class SteeringMPC:
         self.force_limit = number(
             force_limit, "force_limit", low=0.0, low_open=True, finite=False, unit="[N]"
         )
+        self.force_margin = number(force_margin, "force_margin", low=0.0, unit="[N]")
+        if self.force_margin >= self.force_limit:
+            raise InputError(
+                f"force_margin: must lie below force_limit ({self.force_limit:g} N), "
+                f"got {self.force_margin!r}"
+            )
+        # [N]: the bound of the plan's forces
+        self.planned_force_limit = self.force_limit - self.force_margin
         self.position_scale = number(
             position_scale, "position_scale", low=0.0, low_open=True, unit="[m]"
         )
@@ -570,7 +584,9 @@ class SteeringMPC:
                 if np.any(force_targets > limit):
                     status = ControlStatus.FORCE_LIMITED
                     message = (
-                        f"force target above the limit {self.force_limit:g} N: held at the limit"
+                        f"force target above the limit {self.planned_force_limit:g} N "
+                        f"(force_limit {self.force_limit:g} N less force_margin "
+                        f"{self.force_margin:g} N): held at the limit"
                     )
                     force_targets = np.minimum(force_targets, limit)
                 # Approach the force target along a first-order path from the estimate: the
@@ -628,7 +644,7 @@ class SteeringMPC:
         return {
             "body_forces0": measured + body.gradient @ (lin.inputs - u_meas),
             "body_gradients": body.gradient,
-            "body_limits": np.full(len(measured), self.force_limit),
+            "body_limits": np.full(len(measured), self.planned_force_limit),
         }
 
     def _force_bound(self, direction: np.ndarray, along: float, force: np.ndarray) -> float:
@@ -638,7 +654,7 @@ class SteeringMPC:
         """
         tangential = float(np.linalg.norm(force - along * direction))
         share = tangential / along if along > 0 else 0.0
-        return self.force_limit / float(np.sqrt(1.0 + share**2))
+        return self.planned_force_limit / float(np.sqrt(1.0 + share**2))
 
     def _judge(self, solution, data: QPData) -> tuple[ControlStatus, str]:  # noqa: ANN001
         if solution.slack > _SLACK_TOLERANCE:

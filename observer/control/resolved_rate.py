@@ -41,7 +41,7 @@ class ResolvedRateController:
     Args:
         catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
             insertion_rate, roll_rate, force_limit, delay, contact_smoothing, body_contacts,
-            tension_calibration: As :class:`observer.SteeringMPC`
+            tension_calibration, force_margin: As :class:`observer.SteeringMPC`
             (``horizon`` only sets how many target rows are read).
         gain: Share of the position error corrected per step [-], in (0, 1].
         force_gain: Share of the force error corrected per step [-], in (0, 1].
@@ -70,6 +70,7 @@ class ResolvedRateController:
         contact_smoothing: ContactSmoothing | None = None,
         body_contacts: bool = True,
         tension_calibration: TensionCalibration | None = None,
+        force_margin: float = 0.0,
     ) -> None:
         # The input checks, the model and the contact selection are the MPC's.
         self._mpc = SteeringMPC(
@@ -91,6 +92,7 @@ class ResolvedRateController:
             contact_smoothing=contact_smoothing,
             body_contacts=body_contacts,
             tension_calibration=tension_calibration,
+            force_margin=force_margin,
         )
         self.horizon = integer(horizon, "horizon", 1)
         self.dt = self._mpc.dt
@@ -128,7 +130,7 @@ class ResolvedRateController:
         forces = target.forces(self.horizon)
         if lin.contact is not None and forces is not None and measured is not None:
             c = lin.contact
-            wanted = min(float(forces[0] @ c.direction), mpc.force_limit)
+            wanted = min(float(forces[0] @ c.direction), mpc.planned_force_limit)
             g = c.normal_gradient
             move = g * self.force_gain * (wanted - measured) / max(float(g @ g), 1e-18)
         else:

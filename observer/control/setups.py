@@ -393,6 +393,9 @@ def vessel_navigation(
     body_contacts: bool = True,
     move_weight: float = 30.0,
     tension_calibration: TensionCalibration | None = TensionCalibration(),
+    calibrate: bool = False,
+    seed: int = 5,
+    force_margin: float = 0.1,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -407,6 +410,12 @@ def vessel_navigation(
     (the same for both controllers; ``None``: each frame's contacts as they are). Both
     controllers linearize about the measured shape with ``tension_calibration`` (effective
     tension gains, :mod:`observer.control.tension_gains`; ``None``: at the commanded inputs).
+    The plan keeps the contact forces ``force_margin`` [N] below the 0.4 N limit: in the
+    arch the plant's body force scatters about the observer's estimate by several hundredths
+    of a newton from frame to frame. ``calibrate``: give the controller and the observer the
+    stiffness fitted on bench trials of the plant (:func:`calibrate_stiffness`, trials'
+    noise from ``seed``), as in :func:`force_regulation`; off by default (the tension
+    gains absorb the stiffness in free space).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
@@ -416,6 +425,8 @@ def vessel_navigation(
     bounds = scenario.insertion_range  # [m]
     simulator = _plant(plant, scenario.environment, n_links, differences, bounds)
     told = controller_catheter(nominal)
+    if calibrate:
+        told = calibrate_stiffness(plant, told, np.random.default_rng(seed))
     settings = dict(
         n_links=n_links,
         horizon=10,
@@ -426,6 +437,7 @@ def vessel_navigation(
         insertion_rate=0.02,  # [m/s]: four times the path's speed
         delay=differences.delay,
         force_limit=0.4,
+        force_margin=force_margin,
         qp_solver=qp_solver,
         contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
