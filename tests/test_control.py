@@ -545,7 +545,7 @@ def test_a_failed_plant_step_ends_the_run_and_is_reported(catheter):
 
 
 def test_body_contact_forces_are_bounded_in_the_plan(catheter):
-    """A body contact's predicted force stays below the limit in the plan.
+    """A body contact's predicted force stays below the limit (less the margin) in the plan.
 
     The target presses the body on its wall: without a limit the same plan exceeds it.
     """
@@ -559,8 +559,15 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
     )
     target = TipTarget(position=[-15e-3, 0.0, 0.05])  # toward the wall: presses the body on it
     peaks = {}
-    for limit in (0.4, np.inf):
-        mpc = SteeringMPC(catheter, n_links=20, horizon=10, qp_solver="daqp", force_limit=limit)
+    for limit, margin in ((0.4, 0.0), (0.4, 0.1), (np.inf, 0.0)):
+        mpc = SteeringMPC(
+            catheter,
+            n_links=20,
+            horizon=10,
+            qp_solver="daqp",
+            force_limit=limit,
+            force_margin=margin,
+        )
         for _ in range(3):
             command = mpc.step(
                 np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate=_estimate([body, tip])
@@ -570,9 +577,10 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
         u_meas = mpc.layout.clip(np.zeros(4))
         start = float(np.linalg.norm(body.force)) + lin.body.gradient @ (lin.inputs - u_meas)
         predicted = start + (command.inputs_trajectory - lin.inputs) @ lin.body.gradient.T
-        peaks[limit] = float(predicted.max())
-    assert peaks[0.4] <= 0.4 + 1e-6, peaks
-    assert peaks[np.inf] > 0.45, f"the target must press the body beyond the limit: {peaks}"
+        peaks[limit, margin] = float(predicted.max())
+    assert 0.39 <= peaks[0.4, 0.0] <= 0.4 + 1e-6, peaks
+    assert 0.29 <= peaks[0.4, 0.1] <= 0.3 + 1e-6, peaks  # the margin held in reserve
+    assert peaks[np.inf, 0.0] > 0.45, f"the target must press the body beyond the limit: {peaks}"
 
 
 def test_a_distal_contact_below_the_noise_floor_is_not_held(catheter):
