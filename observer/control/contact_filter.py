@@ -54,8 +54,8 @@ class ContactSmoothing:
         hold_time: Time constant of the decay of the forces through frames that are not
             used [s], > 0. Long: a contact does not go away because the observer's frame
             failed, and the force limit stands on the held force (deep in the vessel's arch
-            4 frames in 10 do not converge; a 0.2 s decay took a fifth off a body contact's
-            force there, and the plant's force passed the limit).
+            up to 4 frames in 10 do not converge; a 0.2 s decay took a fifth off a body contact's
+            force there).
         report_force: Tracks whose force is below this are kept but not reported [N], >= 0
             (once reported, until below half of it):
             they cannot be told from the estimates' scatter, and a controller that held a

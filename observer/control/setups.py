@@ -411,8 +411,10 @@ def vessel_navigation(
     controllers linearize about the measured shape with ``tension_calibration`` (effective
     tension gains, :mod:`observer.control.tension_gains`; ``None``: at the commanded inputs).
     The plan keeps the contact forces ``force_margin`` [N] below the 0.4 N limit: in the
-    arch the plant's body force scatters about the observer's estimate by several hundredths
-    of a newton from frame to frame. ``calibrate``: give the controller and the observer the
+    arch the plant's body force runs above the observer's filtered estimate by up to about
+    0.1 N (the estimate's bias where the model differs from the plant, frames that fail),
+    and even so the limit is missed by a few millinewtons on one seed (docs/control.md).
+    ``calibrate``: give the controller and the observer the
     stiffness fitted on bench trials of the plant (:func:`calibrate_stiffness`, trials'
     noise from ``seed``), as in :func:`force_regulation`; off by default (the tension
     gains absorb the stiffness in free space).
