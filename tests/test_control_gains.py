@@ -130,6 +130,30 @@ def test_calibration_is_refused_with_the_nlp_prediction_and_wrong_types():
         )
 
 
+def test_a_gain_at_its_bound_is_reported_on_the_command(plant):
+    """The plant answers a tendon at about 0.8 of the model: gains bounded above 0.95 stop."""
+    rng = np.random.default_rng(4)
+    state = plant.solve(BEND)
+    reported = {}
+    for bounds in ((0.3, 2.0), (0.95, 2.0)):
+        mpc = SteeringMPC(
+            controller_catheter(presets.back2016()),
+            n_links=N_LINKS,
+            tension_rate=20.0,
+            tension_calibration=TensionCalibration(bounds=bounds),
+        )
+        for _ in range(8):
+            shape, readings = read_sensors(state, 16, PlantDifferences(), rng)
+            command = mpc.step(readings.tensions, shape, target=TipTarget(shape.tip_position))
+        reported[bounds] = command.gains_at_bound
+    assert reported[0.3, 2.0] == ()
+    pulled = tuple(int(i) for i in np.flatnonzero(BEND > 0))
+    assert set(pulled) <= set(reported[0.95, 2.0]), reported
+    assert _controller(False).step(
+        np.zeros(4), shape, target=TipTarget(shape.tip_position)
+    ).gains_at_bound == ()
+
+
 def test_reset_forgets_the_gains(plant):
     mpc = _controller(True)
     _hold(mpc, plant, 5, np.random.default_rng(2))

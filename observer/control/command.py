@@ -52,6 +52,9 @@ class SteeringCommand:
         message: Why the status is not ``ok``, if it is not.
         force_slack: Largest softening of the force limit over the horizon [N] (0 when the
             hard constraint held).
+        gains_at_bound: Tendons whose effective tension gain (``tension_calibration``) sits
+            at its bound: the gains no longer explain the measured shape for them, and the
+            output disturbance carries what is left (empty without the gains).
     """
 
     tensions: np.ndarray
@@ -64,4 +67,5 @@ class SteeringCommand:
     qp_time: float = 0.0
     message: str = ""
     force_slack: float = 0.0
+    gains_at_bound: tuple[int, ...] = ()
     inputs_trajectory: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))

@@ -375,6 +375,7 @@ class SteeringMPC:
             qp_time=solution.solve_time,
             message=message,
             force_slack=solution.slack,
+            gains_at_bound=() if self.tension_gains is None else self.tension_gains.at_bound,
             inputs_trajectory=solution.inputs,
         )
 

@@ -166,4 +166,5 @@ class ResolvedRateController:
             predicted_contact_forces=None,
             status=status,
             solve_time=time.perf_counter() - start,
+            gains_at_bound=() if mpc.tension_gains is None else mpc.tension_gains.at_bound,
         )

@@ -113,6 +113,13 @@ class TensionGains:
         lower, upper = self.settings.bounds
         return np.clip(self.common + self.deviations, lower, upper)
 
+    @property
+    def at_bound(self) -> tuple[int, ...]:
+        """The tendons whose gain sits at one of ``bounds`` (the shape asks for more)."""
+        lower, upper = self.settings.bounds
+        g = self.common + self.deviations
+        return tuple(int(i) for i in np.flatnonzero((g <= lower) | (g >= upper)))
+
     def reset(self) -> None:
         """Back to the model's tensions (every gain 1)."""
         self.common = 1.0
