@@ -149,9 +149,12 @@ def test_a_gain_at_its_bound_is_reported_on_the_command(plant):
     assert reported[0.3, 2.0] == ()
     pulled = tuple(int(i) for i in np.flatnonzero(BEND > 0))
     assert set(pulled) <= set(reported[0.95, 2.0]), reported
-    assert _controller(False).step(
-        np.zeros(4), shape, target=TipTarget(shape.tip_position)
-    ).gains_at_bound == ()
+    assert (
+        _controller(False)
+        .step(np.zeros(4), shape, target=TipTarget(shape.tip_position))
+        .gains_at_bound
+        == ()
+    )
 
 
 def test_reset_forgets_the_gains(plant):
