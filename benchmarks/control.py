@@ -112,7 +112,7 @@ def vessel_table(
     print("common one at the end) and filter the observer's contacts (ContactSmoothing);")
     print("'no gains': linearized at the commanded inputs; 'unfiltered': each frame's contacts")
     print("as they are; 'distal only': the body contacts left out of the prediction; the plan")
-    print("keeps 0.1 N below the limit (force_margin); 'force max': the plant's largest patch")
+    print("keeps 0.12 N below the limit (force_margin); 'force max': the plant's largest patch")
     print("(contacts within 1 mm summed: its 0.3 mm sample spacing splits one contact)")
     header = (
         f"{'controller':>21} | {'seed':>4} | {'run [s]':>7} | {'RMSE [mm]':>9} {'max [mm]':>8} "

@@ -395,7 +395,7 @@ def vessel_navigation(
     tension_calibration: TensionCalibration | None = TensionCalibration(),
     calibrate: bool = False,
     seed: int = 5,
-    force_margin: float = 0.1,
+    force_margin: float = 0.12,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -411,9 +411,10 @@ def vessel_navigation(
     controllers linearize about the measured shape with ``tension_calibration`` (effective
     tension gains, :mod:`observer.control.tension_gains`; ``None``: at the commanded inputs).
     The plan keeps the contact forces ``force_margin`` [N] below the 0.4 N limit: in the
-    arch the plant's body force runs above the observer's filtered estimate by up to about
-    0.1 N (the estimate's bias where the model differs from the plant, frames that fail),
-    and even so the limit is missed by a few millinewtons on one seed (docs/control.md).
+    arch the observer's body force is 0.77 (0.76-0.79) of the plant's, its model softer
+    than the plant and without the channels' friction (given the plant's catheter it is
+    1.00), so a plant force at the limit is estimated 0.09 N under it; the rest is the
+    estimates' scatter and the plant's force moving between frames (docs/control.md).
     ``calibrate``: give the controller and the observer the
     stiffness fitted on bench trials of the plant (:func:`calibrate_stiffness`, trials'
     noise from ``seed``), as in :func:`force_regulation`; off by default (the tension
