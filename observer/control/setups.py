@@ -415,10 +415,10 @@ def vessel_navigation(
     than the plant and without the channels' friction (given the plant's catheter it is
     1.00), so a plant force at the limit is estimated 0.09 N under it; the rest is the
     estimates' scatter and the plant's force moving between frames (docs/control.md).
-    ``calibrate``: give the controller and the observer the
-    stiffness fitted on bench trials of the plant (:func:`calibrate_stiffness`, trials'
-    noise from ``seed``), as in :func:`force_regulation`; off by default (the tension
-    gains absorb the stiffness in free space).
+    ``calibrate``: give the controller and the observer the stiffness fitted on bench
+    trials of the plant (:func:`calibrate_stiffness`, trials' noise from ``seed``), as in
+    :func:`force_regulation`; off by default (the tension gains absorb the stiffness in free
+    space, and with it the peaks over 7 s were no lower).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
