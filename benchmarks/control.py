@@ -96,7 +96,7 @@ def pull_wire_table(quick: bool) -> None:
 
 #: Length of the vessel runs [s]: the target at 5 mm/s from 15 mm above the exit reaches the
 #: bend at 1 s, 30 mm (143 degrees) into its 180-degree arc at 7 s, its end at 8.5 s. Beyond
-#: 7 s the plant's body forces exceed the 0.4 N limit (0.43-0.53 N; see docs/control.md).
+#: 7 s the plant's body forces exceed the 0.4 N limit (0.43-0.58 N; see docs/control.md).
 VESSEL_DURATION = 7.0
 
 
