@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,23 @@ def two_section_catheter() -> Catheter:
             Tendon(offset=1.2e-3, angle=2.2, anchor=0.045),
         ],
     )
+
+
+@pytest.fixture(params=[True, False], ids=["torsion", "no_torsion"])
+def frictional_chain(request, two_section_catheter):
+    """The two-section catheter's 12-link chain, with and without torsion.
+
+    Its tendons have channel friction (0.2 and 0.1) and the second one is helical: every
+    term of the statics.
+    """
+    catheter = replace(
+        two_section_catheter,
+        tendons=(
+            Tendon(1.2e-3, 0.3, friction_coefficient=0.2),
+            Tendon(1.2e-3, 2.2, anchor=0.045, friction_coefficient=0.1, helix_pitch=0.03),
+        ),
+    )
+    return catheter.discretize(12, torsion=request.param)
 
 
 @pytest.fixture

@@ -49,20 +49,9 @@ def test_joint_strain_is_quaternion_vector():
     np.testing.assert_allclose(joint_strain(q, 0)[0], 2 * quaternion[:, :3], atol=1e-14)
 
 
-@pytest.fixture(params=[True, False], ids=["torsion", "no_torsion"])
-def setting(request, two_section_catheter):
-    from dataclasses import replace
-
-    from models import Tendon
-
-    cat = replace(
-        two_section_catheter,
-        tendons=(
-            Tendon(1.2e-3, 0.3, friction_coefficient=0.2),
-            Tendon(1.2e-3, 2.2, anchor=0.045, friction_coefficient=0.1, helix_pitch=0.03),
-        ),
-    )
-    chain = cat.discretize(12, torsion=request.param)
+@pytest.fixture
+def setting(frictional_chain):
+    chain = frictional_chain
     loads = [
         PointLoad(0.0237, force=[0.05, -0.1, 0.02], moment=[1e-3, 0, 2e-3]),
         PointLoad(0.06, force=[0.0, 0.1, -0.1], moment=[0, 1e-3, 0], follower=True),

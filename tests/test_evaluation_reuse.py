@@ -14,20 +14,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from models import PointLoad, StaticsSolver, Tendon, tension_jacobian
+from models import PointLoad, StaticsSolver, tension_jacobian
 
 
-@pytest.fixture(params=[True, False], ids=["torsion", "no_torsion"])
-def chain(request, two_section_catheter):
+@pytest.fixture
+def chain(frictional_chain):
     # Channel friction (the attenuation enters the Jacobian) and a helical, shorter tendon.
-    catheter = replace(
-        two_section_catheter,
-        tendons=(
-            Tendon(1.2e-3, 0.3, friction_coefficient=0.2),
-            Tendon(1.2e-3, 2.2, anchor=0.045, friction_coefficient=0.1, helix_pitch=0.03),
-        ),
-    )
-    return catheter.discretize(12, torsion=request.param)
+    return frictional_chain
 
 
 @pytest.mark.parametrize("tangent", [True, False], ids=["with_tangent", "residual_only"])
