@@ -3,10 +3,12 @@ r"""Calibration of a catheter model from bench data, each estimate with its stan
 Four identifications, each a function returning a typed result:
 
 - :func:`fit_section_stiffness`: bending (and optionally torsional) stiffness of every section
-  from load-deflection trials. Khan et al. identify one joint stiffness from planar trials by a
-  pseudo-inverse of joint angles against joint torques (Khan et al., Eq. 6); here the unknowns are
-  the stiffnesses of the physical sections, and the model is the library's own large-deflection
-  statics, fitted to the measured positions of tracked points by nonlinear least squares.
+  from load-deflection trials, and optionally one friction coefficient of the tendon channels
+  from trials that pull the tendons. Khan et al. identify one joint stiffness from planar
+  trials by a pseudo-inverse of joint angles against joint torques (Khan et al., Eq. 6); here
+  the unknowns are the stiffnesses of the physical sections (and the friction), and the model
+  is the library's own large-deflection statics, fitted to the measured positions of tracked
+  points by nonlinear least squares.
 - :func:`fit_motor_constant`: the motor constant :math:`K_m` from the motor current against a
   load cell, :math:`T = 2 K_m I / D_p` (Yaftian, thesis, Eq. 27).
 - :func:`fit_channel_friction`: the tendon-channel friction coefficient from the hysteresis of
@@ -69,6 +71,9 @@ _IDENTIFIABLE = 1e-6
 #: 1e-5 moves the positions by about 1e-5 of the deflection, far above the 1e-10 relative
 #: tolerance of the statics, and its truncation error (1e-10 relative) is far below the noise.
 _DIFF_STEP = 1e-5
+#: Smallest initial guess of the channel friction coefficient [-]: PTFE-lined channels are
+#: about 0.05-0.2 (Kato et al. 2015).
+_FRICTION_START = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,8 +125,9 @@ class StiffnessEstimate:
             when torsion was not fitted).
         torsional_stiffness_std: Its standard deviation [N*m^2]; ``None`` when not fitted.
         covariance: Covariance of the fitted parameters (EI of each section, then GJ of each
-            section when fitted) [N^2*m^4].
-        catheter: The catheter with the fitted stiffnesses.
+            section when fitted, then the channel friction when fitted) [N^2*m^4, and N*m^2
+            and [-] for the friction's rows].
+        catheter: The catheter with the fitted stiffnesses (and channel friction).
         residual_rms: RMS of the whitened residuals at the solution [-] (about 1 when the
             given noise level is right; [m] when it was not given).
         success: Whether the least-squares solver reported convergence.
@@ -137,14 +143,24 @@ class StiffnessEstimate:
     residual_rms: float
     success: bool
     message: str
+    #: The tendon channels' friction coefficient, one for every tendon [-]; ``None`` when not
+    #: fitted (the catheter keeps its own).
+    channel_friction: float | None = None
+    #: Its standard deviation [-]; ``None`` when not fitted.
+    channel_friction_std: float | None = None
 
 
-def _with_stiffness(catheter: Catheter, ei: np.ndarray, gj: np.ndarray) -> Catheter:
+def _with_stiffness(
+    catheter: Catheter, ei: np.ndarray, gj: np.ndarray, friction: float | None = None
+) -> Catheter:
     sections = tuple(
         replace(section, bending_stiffness=float(b), torsional_stiffness=float(t))
         for section, b, t in zip(catheter.sections, ei, gj, strict=True)
     )
-    return replace(catheter, sections=sections)
+    tendons = catheter.tendons
+    if friction is not None:
+        tendons = tuple(replace(t, friction_coefficient=friction) for t in tendons)
+    return replace(catheter, sections=sections, tendons=tendons)
 
 
 def _check_trials(chain: PRBChain, trials: object) -> tuple[LoadDeflectionTrial, ...]:
@@ -181,16 +197,27 @@ def fit_section_stiffness(  # noqa: PLR0913
     *,
     n_links: int = 30,
     fit_torsion: bool = False,
+    fit_friction: bool = False,
     gravity: Sequence[float] | np.ndarray | None = None,
     max_evaluations: int = 200,
 ) -> StiffnessEstimate:
     r"""Identify the bending (and torsional) stiffness of each section from trials.
 
     Minimizes :math:`\sum_{trials} \sum_i \|p_i(\theta) - y_i\|^2 / \sigma^2` over
-    :math:`\theta = \log(EI_k / EI_k^0)` (and :math:`\log GJ`), with :math:`p_i` the positions
-    of the equilibrium of the chain of ``n_links`` links (:mod:`models.statics`), by
-    ``scipy.optimize.least_squares``. The stiffnesses of ``catheter`` are the initial guess;
-    the other fields (lengths, tendons) are taken as known.
+    :math:`\theta = \log(EI_k / EI_k^0)` (and :math:`\log GJ`, and the channel friction
+    coefficient :math:`\mu \ge 0`), with :math:`p_i` the positions of the equilibrium of the
+    chain of ``n_links`` links (:mod:`models.statics`), by ``scipy.optimize.least_squares``.
+    The stiffnesses (and the tendons' mean friction coefficient, at least 0.05) of
+    ``catheter`` are the initial guess; the other fields (lengths, tendon routing) are taken as
+    known.
+
+    The channel friction (``fit_friction``) is one coefficient shared by every tendon: the
+    capstan law of :mod:`models.tendons` lowers a pulled tendon's tension along its bend, so
+    a catheter bent by its tendons bends less near the tip than the same tensions without
+    friction would; the tip loads with the tendons slack see the stiffness alone. Trials of
+    both kinds separate the two (a bend of about 0.5 and 1 rad per tendon, with the
+    stiffness fitted on weights, gives the coefficient to about 0.005 at 0.1 mm tracker
+    noise).
 
     Args:
         catheter: The catheter, its stiffnesses the initial guess [N*m^2].
@@ -198,6 +225,8 @@ def fit_section_stiffness(  # noqa: PLR0913
             that bend every section).
         n_links: Links of the model's chain.
         fit_torsion: Also fit GJ of each section (needs trials that twist the catheter).
+        fit_friction: Also fit the tendon channels' friction coefficient (needs trials that
+            bend the catheter with its tendons).
         gravity: Gravity in the base frame during the trials [m/s^2], or ``None``.
         max_evaluations: Largest number of residual evaluations.
 
@@ -206,13 +235,15 @@ def fit_section_stiffness(  # noqa: PLR0913
 
     Raises:
         ParameterError: On invalid inputs, or if the trials do not identify a parameter (the
-            message names the section).
+            message names the section, or the friction).
         ConvergenceError: If the statics of a trial fails at the initial guess.
     """
     from scipy.optimize import least_squares
 
     if not isinstance(catheter, Catheter):
         raise ParameterError(f"catheter: expected a Catheter, got {brief(catheter)}")
+    if fit_friction and not catheter.tendons:
+        raise ParameterError("fit_friction: the catheter has no tendons, so no channel friction")
     checked = _check_trials(catheter.discretize(n_links, fit_torsion), trials)
     n_sections = len(catheter.sections)
     ei0 = np.array([section.bending_stiffness for section in catheter.sections])
@@ -220,6 +251,9 @@ def fit_section_stiffness(  # noqa: PLR0913
     names = [f"sections[{k}].bending_stiffness" for k in range(n_sections)]
     if fit_torsion:
         names += [f"sections[{k}].torsional_stiffness" for k in range(n_sections)]
+    n_stiffness = len(names)
+    if fit_friction:
+        names.append("tendons[].friction_coefficient (the channel friction)")
     n_params = len(names)
     n_residuals = sum(3 * len(trial.arc_lengths) for trial in checked)
     known_noise = checked[0].position_std is not None
@@ -232,11 +266,15 @@ def fit_section_stiffness(  # noqa: PLR0913
 
     def stiffness(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ei = ei0 * np.exp(theta[:n_sections])
-        gj = gj0 * np.exp(theta[n_sections:]) if fit_torsion else gj0
+        gj = gj0 * np.exp(theta[n_sections:n_stiffness]) if fit_torsion else gj0
         return ei, gj
 
+    def friction(theta: np.ndarray) -> float | None:
+        return float(theta[n_stiffness]) if fit_friction else None
+
     def residuals(theta: np.ndarray) -> np.ndarray:
-        chain = _with_stiffness(catheter, *stiffness(theta)).discretize(n_links, fit_torsion)
+        model = _with_stiffness(catheter, *stiffness(theta), friction(theta))
+        chain = model.discretize(n_links, fit_torsion)
         parts = []
         for trial, sigma in zip(checked, scale, strict=True):
             eq = chain.solve_statics(trial.tensions, trial.loads, gravity=gravity)
@@ -244,6 +282,13 @@ def fit_section_stiffness(  # noqa: PLR0913
         return np.concatenate(parts)
 
     theta0 = np.zeros(n_params)
+    lower = np.full(n_params, -np.inf)
+    if fit_friction:
+        # A start on the bound (no friction) stalls the bounded solver there whenever the
+        # first step would lower the friction: start at least at a typical channel's.
+        given = float(np.mean([t.friction_coefficient for t in catheter.tendons]))
+        theta0[-1] = max(given, _FRICTION_START)
+        lower[-1] = 0.0  # friction only holds a tendon back
     try:
         residuals(theta0)
     except ConvergenceError as error:
@@ -254,27 +299,37 @@ def fit_section_stiffness(  # noqa: PLR0913
             iterations=error.iterations,
         ) from error
     solution = least_squares(
-        residuals, theta0, method="trf", diff_step=_DIFF_STEP, max_nfev=max_evaluations
+        residuals,
+        theta0,
+        method="trf",
+        diff_step=_DIFF_STEP,
+        max_nfev=max_evaluations,
+        bounds=(lower, np.inf),
     )
     J = solution.jac
     _check_identified(J, names)
     dof = n_residuals - n_params
     variance = 1.0 if known_noise else 2.0 * float(solution.cost) / dof
-    covariance_log = variance * np.linalg.inv(J.T @ J)
+    covariance_theta = variance * np.linalg.inv(J.T @ J)
     ei, gj = stiffness(solution.x)
+    mu = friction(solution.x)
     values = np.concatenate([ei, gj]) if fit_torsion else ei
-    covariance = covariance_log * np.outer(values, values)  # d(value)/d(theta) = value
+    # d(value)/d(theta) = value for the stiffnesses (log), 1 for the friction.
+    factors = np.concatenate([values, [1.0]]) if fit_friction else values
+    covariance = covariance_theta * np.outer(factors, factors)
     std = np.sqrt(np.diag(covariance))
     return StiffnessEstimate(
         bending_stiffness=ei,
         bending_stiffness_std=std[:n_sections],
         torsional_stiffness=gj,
-        torsional_stiffness_std=std[n_sections:] if fit_torsion else None,
+        torsional_stiffness_std=std[n_sections:n_stiffness] if fit_torsion else None,
         covariance=covariance,
-        catheter=_with_stiffness(catheter, ei, gj),
+        catheter=_with_stiffness(catheter, ei, gj, mu),
         residual_rms=float(np.sqrt(2.0 * solution.cost / n_residuals)),
         success=bool(solution.success),
         message=str(solution.message),
+        channel_friction=mu,
+        channel_friction_std=float(std[-1]) if fit_friction else None,
     )
 
 

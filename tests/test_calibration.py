@@ -46,18 +46,21 @@ CASES = [
 ]
 
 
-def _catheter(scale: float = 1.0) -> Catheter:
+def _catheter(scale: float = 1.0, friction: float = 0.0) -> Catheter:
     ei = (EI_SHAFT * scale, EI_TIP * scale)
     return Catheter(
         length=0.06,
         outer_diameter=3e-3,
         sections=[Section(0.025, ei[0], ei[0] / 1.3), Section(0.035, ei[1], ei[1] / 1.3)],
-        tendons=[Tendon(offset=1.2e-3, angle=0.3), Tendon(offset=1.2e-3, angle=2.2, anchor=0.045)],
+        tendons=[
+            Tendon(offset=1.2e-3, angle=0.3, friction_coefficient=friction),
+            Tendon(offset=1.2e-3, angle=2.2, anchor=0.045, friction_coefficient=friction),
+        ],
     )
 
 
-def _trials(rng, std=POSITION_STD, given_std=True, cases=CASES, torsion=False):
-    fine = _catheter().discretize(60, torsion=torsion)
+def _trials(rng, std=POSITION_STD, given_std=True, cases=CASES, torsion=False, friction=0.0):
+    fine = _catheter(friction=friction).discretize(60, torsion=torsion)
     trials = []
     for tensions, loads in cases:
         eq = fine.solve_statics(tensions, loads)
@@ -126,6 +129,63 @@ def test_torsional_stiffness_from_twisting_trials():
     # Noise-free, 30 vs 60 links: the discretization alone, far below 1 %.
     np.testing.assert_allclose(estimate.torsional_stiffness, truth, rtol=1e-2)
     np.testing.assert_allclose(estimate.bending_stiffness, [EI_SHAFT, EI_TIP], rtol=1e-2)
+
+
+#: Trials that bend the catheter with each tendon (about 0.4 and 0.8 rad at the tip), for the
+#: channel friction, next to the weights of CASES for the stiffness.
+PULLS = [
+    ([4.0, 0.0], []),
+    ([8.0, 0.0], []),
+    ([0.0, 4.0], []),
+    ([0.0, 8.0], [PointLoad(0.06, [0.0, 0.0, -0.05])]),
+]
+CHANNEL_FRICTION = 0.15  # [-]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_channel_friction_fitted_with_the_stiffness(seed):
+    rng = np.random.default_rng(seed)
+    trials = _trials(rng, cases=CASES + PULLS, friction=CHANNEL_FRICTION)
+    # From a 50 % too stiff catheter without friction.
+    estimate = fit_section_stiffness(_catheter(1.5), trials, n_links=30, fit_friction=True)
+    assert estimate.success, estimate.message
+    assert estimate.channel_friction is not None and estimate.channel_friction_std is not None
+    error = estimate.channel_friction - CHANNEL_FRICTION
+    assert abs(error) < 0.02, f"seed {seed}: friction {estimate.channel_friction}"
+    assert abs(error) < 3.0 * estimate.channel_friction_std + 0.005, (
+        f"seed {seed}: error {error} vs std {estimate.channel_friction_std}"
+    )
+    truth = np.array([EI_SHAFT, EI_TIP])
+    stiffness_error = estimate.bending_stiffness / truth - 1.0
+    assert np.all(np.abs(stiffness_error) < 0.02), stiffness_error
+    fitted = [t.friction_coefficient for t in estimate.catheter.tendons]
+    np.testing.assert_allclose(fitted, estimate.channel_friction)
+    assert estimate.covariance.shape == (3, 3)
+
+
+def test_channel_friction_ignored_is_a_biased_stiffness():
+    # The same data fitted without the friction: the tendon trials then read as a stiffer tip
+    # section (4 % here), and the misfit is far beyond what one parameter more explains
+    # by chance (the drop of the squared whitened residuals is chi^2 with 1 degree of
+    # freedom under a right model without friction: 25 is five standard deviations).
+    trials = _trials(np.random.default_rng(0), cases=CASES + PULLS, friction=CHANNEL_FRICTION)
+    without = fit_section_stiffness(_catheter(1.5), trials, n_links=30)
+    with_friction = fit_section_stiffness(_catheter(1.5), trials, n_links=30, fit_friction=True)
+    assert without.channel_friction is None and without.channel_friction_std is None
+    assert without.bending_stiffness[1] / EI_TIP - 1.0 > 0.02, without.bending_stiffness
+    n = sum(3 * len(trial.arc_lengths) for trial in trials)
+    drop = n * (without.residual_rms**2 - with_friction.residual_rms**2)
+    assert drop > 25.0, drop
+
+
+def test_channel_friction_needs_tendon_trials():
+    weights = [case for case in CASES if not any(case[0])]
+    trials = _trials(np.random.default_rng(0), cases=weights)
+    with pytest.raises(ParameterError, match="channel friction"):
+        fit_section_stiffness(_catheter(), trials, fit_friction=True)
+    passive = replace(_catheter(), tendons=())
+    with pytest.raises(ParameterError, match="no tendons"):
+        fit_section_stiffness(passive, trials, fit_friction=True)
 
 
 def test_stiffness_bad_inputs_name_the_field():

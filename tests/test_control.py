@@ -11,6 +11,7 @@ from observer.control.actuators import ActuatorLayout
 from observer.control.loop import (
     PlantDifferences,
     Reference,
+    calibrate_catheter,
     controller_catheter,
     patch_forces,
     plant_catheter,
@@ -231,6 +232,24 @@ def test_insertion_sensitivity_matches_a_longer_catheter(catheter):
     numeric = (plus - minus) / 2e-3
     # The simulator's chain has other joints (the exit cuts a link): 1 % of the column.
     assert np.allclose(lin.tip_jacobian[:, 4], numeric, atol=1e-2 * np.linalg.norm(numeric))
+
+
+def test_bench_calibration_finds_the_plants_stiffness_and_channel_friction():
+    # The loops' plant (20 % stiffer, channel friction 0.1 the controller is not told) on
+    # the bench: weights give the stiffness, tendon pulls the friction (200-link trials,
+    # 0.1 mm tracker noise, the fit on 30 links).
+    nominal = presets.back2016()
+    plant = plant_catheter(nominal, PlantDifferences())
+    told = controller_catheter(nominal)
+    for seed in range(2):
+        rng = np.random.default_rng(seed)
+        fitted = calibrate_catheter(plant, told, rng, friction=True)
+        ratio = fitted.sections[0].bending_stiffness / plant.sections[0].bending_stiffness
+        assert abs(ratio - 1.0) < 0.01, ratio
+        friction = [t.friction_coefficient for t in fitted.tendons]
+        assert np.allclose(friction, 0.1, atol=0.02), friction
+        stiffness_only = calibrate_catheter(plant, told, np.random.default_rng(seed))
+        assert all(t.friction_coefficient == 0.0 for t in stiffness_only.tendons)
 
 
 # ------------------------------------------------------------------------------ closed loop

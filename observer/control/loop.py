@@ -36,7 +36,7 @@ __all__ = [
     "PlantDifferences",
     "PlantFailure",
     "Reference",
-    "calibrate_stiffness",
+    "calibrate_catheter",
     "controller_catheter",
     "plant_catheter",
     "read_sensors",
@@ -87,20 +87,23 @@ def plant_catheter(catheter: Catheter, differences: PlantDifferences) -> Cathete
     return replace(catheter, sections=sections, tendons=tendons)
 
 
-def calibrate_stiffness(
+def calibrate_catheter(  # noqa: PLR0913
     plant: Catheter,
     told: Catheter,
     rng: np.random.Generator,
     *,
+    friction: bool = False,
     n_links: int = 200,
     position_std: float = 1e-4,
 ) -> Catheter:
-    """The catheter ``told`` with its bending stiffness fitted on bench trials of the plant.
+    """The catheter ``told`` with its bending stiffness (and channel friction) fitted on the bench.
 
     The trials are what a bench calibration does before a procedure: tip forces of known
-    weight in four directions, tendons slack (so the unknown channel friction plays no part),
-    tracked points with ``position_std`` noise, simulated on the plant's finer chain; the fit
-    is :func:`models.fit_section_stiffness` on the controller's chain.
+    weight in four directions with the tendons slack (the stiffness alone), and, with
+    ``friction``, each tendon pulled to bend the catheter by about 0.5 and 1 rad (the
+    capstan friction of its channel lowers the tension along the bend); tracked points with
+    ``position_std`` noise, simulated on the plant's finer chain. The fit is
+    :func:`models.fit_section_stiffness` on the controller's chain, with ``fit_friction``.
 
     Raises:
         models.ConvergenceError: If the fit fails.
@@ -109,18 +112,28 @@ def calibrate_stiffness(
     length = plant.length
     s = np.linspace(length / 16, length, 16)
     force = 0.3 * min(x.bending_stiffness for x in plant.sections) / length**2  # [N]: ~0.3 rad
-    trials = []
+    slack = np.zeros(plant.n_tendons)
+    cases: list[tuple[np.ndarray, list[PointLoad]]] = []
     for angle in np.arange(4) * np.pi / 2:
         load = PointLoad(length, force=force * np.array([np.cos(angle), np.sin(angle), 0.0]))
-        eq = chain.solve_statics(np.zeros(plant.n_tendons), [load])
+        cases.append((slack, [load]))
+    if friction:
+        # Tension for a bend of 1 rad by the told stiffness: T r integral(ds / EI) = 1.
+        compliance = sum(x.length / x.bending_stiffness for x in told.sections)  # [1/(N*m)]
+        for j, tendon in enumerate(told.tendons):
+            for bend in (0.5, 1.0):  # [rad]
+                tensions = slack.copy()
+                tensions[j] = bend / (tendon.offset * compliance)
+                cases.append((tensions, []))
+    trials = []
+    for tensions, loads in cases:
+        eq = chain.solve_statics(tensions, loads)
         measured = sensors.read_positions(eq, s, position_std, rng)
-        trials.append(
-            LoadDeflectionTrial(np.zeros(plant.n_tendons), [load], s, measured, position_std)
-        )
-    estimate = fit_section_stiffness(told, trials)
+        trials.append(LoadDeflectionTrial(tensions, loads, s, measured, position_std))
+    estimate = fit_section_stiffness(told, trials, fit_friction=friction)
     if not estimate.success:
         raise ConvergenceError(
-            f"stiffness calibration failed: {estimate.message}", residual=np.inf, iterations=0
+            f"catheter calibration failed: {estimate.message}", residual=np.inf, iterations=0
         )
     return estimate.catheter
 

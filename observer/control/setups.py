@@ -42,7 +42,7 @@ from .loop import (
     LoopResult,
     PlantDifferences,
     Reference,
-    calibrate_stiffness,
+    calibrate_catheter,
     controller_catheter,
     plant_catheter,
     run_closed_loop,
@@ -293,7 +293,7 @@ def force_regulation(
         approach_gap: Distance of the wall from the tip at the start [m] (0: touching): the
             step from free space to contact.
         calibrate: Give the controller and the observer the stiffness fitted on bench trials
-            of the plant (:func:`calibrate_stiffness`); ``False``: the nominal one.
+            of the plant (:func:`calibrate_catheter`); ``False``: the nominal one.
         differences: The plant's differences.
         n_links: Links of the controller's and the observer's chains.
         qp_solver: The MPC's backend.
@@ -325,7 +325,7 @@ def force_regulation(
     simulator = _plant(plant, Environment([wall]), n_links, differences, insertion)
     told = controller_catheter(nominal)
     if calibrate:
-        told = calibrate_stiffness(plant, told, np.random.default_rng(seed))
+        told = calibrate_catheter(plant, told, np.random.default_rng(seed))
     assumed = assumed_stiffness if assumed_stiffness is not None else wall_stiffness
     settings = dict(
         n_links=n_links,
@@ -416,7 +416,7 @@ def vessel_navigation(
     1.00), so a plant force at the limit is estimated 0.09 N under it; the rest is the
     estimates' scatter and the plant's force moving between frames (docs/control.md).
     ``calibrate``: give the controller and the observer the stiffness fitted on bench
-    trials of the plant (:func:`calibrate_stiffness`, trials' noise from ``seed``), as in
+    trials of the plant (:func:`calibrate_catheter`, trials' noise from ``seed``), as in
     :func:`force_regulation`; off by default (the tension gains absorb the stiffness in free
     space, and with it the peaks over 7 s were no lower).
     """
@@ -429,7 +429,7 @@ def vessel_navigation(
     simulator = _plant(plant, scenario.environment, n_links, differences, bounds)
     told = controller_catheter(nominal)
     if calibrate:
-        told = calibrate_stiffness(plant, told, np.random.default_rng(seed))
+        told = calibrate_catheter(plant, told, np.random.default_rng(seed))
     settings = dict(
         n_links=n_links,
         horizon=10,
