@@ -55,6 +55,8 @@ STRAIGHT_TIP = [0.0, 0.0, 0.05625]
         ({"force_limit": 0.0}, "force_limit"),
         ({"force_margin": -0.01}, "force_margin"),
         ({"force_margin": 0.4}, "below force_limit"),
+        ({"force_backoff": -1.0}, "force_backoff"),
+        ({"force_backoff": 2.0}, "contact_smoothing"),
         ({"qp_solver": "no_such_solver"}, "unknown backend"),
         ({"delay": -1}, "delay"),
     ],
@@ -600,6 +602,50 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
     assert 0.39 <= peaks[0.4, 0.0] <= 0.4 + 1e-6, peaks
     assert 0.29 <= peaks[0.4, 0.1] <= 0.3 + 1e-6, peaks  # the margin held in reserve
     assert peaks[np.inf, 0.0] > 0.45, f"the target must press the body beyond the limit: {peaks}"
+
+
+def test_the_backoff_keeps_a_scattering_body_force_further_below_the_limit(catheter):
+    """With ``force_backoff`` the bound of a body contact is lowered by its track's scatter."""
+    from observer import Contact
+    from observer.control import ContactSmoothing
+
+    def frame(k):
+        swing = 0.3 + (0.04 if k % 2 else -0.04)  # [N]: the body's force moves by +-40 mN
+        body = Contact(
+            0.03, np.array([0.0, 0.0, 0.03]), np.array([swing, 0.0, 0.0]), 1e-6 * np.eye(3), 1e-4
+        )
+        tip = Contact(
+            0.05, np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.05, 0.0]), 1e-6 * np.eye(3), 1e-4
+        )
+        return _estimate([body, tip])
+
+    target = TipTarget(position=[-15e-3, 0.0, 0.05])  # presses the body on its wall
+    peaks, scatters = {}, {}
+    for backoff in (0.0, 2.0):
+        mpc = SteeringMPC(
+            catheter,
+            n_links=20,
+            horizon=10,
+            qp_solver="daqp",
+            force_limit=0.4,
+            force_backoff=backoff,
+            contact_smoothing=ContactSmoothing(),
+        )
+        for k in range(60):  # the track reaches the force and measures its scatter
+            command = mpc.step(np.zeros(4), _shape(STRAIGHT_TIP), target=target, estimate=frame(k))
+        lin = mpc.last_linearization
+        assert lin.body is not None and len(lin.body.normals) == 1
+        tracked = float(lin.body.forces[0] @ lin.body.normals[0])
+        u_meas = mpc.layout.clip(np.zeros(4))
+        start = tracked + lin.body.gradient @ (lin.inputs - u_meas)
+        predicted = start + (command.inputs_trajectory - lin.inputs) @ lin.body.gradient.T
+        peaks[backoff] = float(predicted.max())
+        scatters[backoff] = float(mpc._body_scatter[0])  # noqa: SLF001
+    # The +-40 mN swing, measured (and what is left of the track's rise from zero).
+    assert 0.035 < scatters[2.0] < 0.06, scatters
+    assert 0.39 <= peaks[0.0] <= 0.4 + 1e-6, peaks
+    bound = 0.4 - 2.0 * scatters[2.0]
+    assert bound - 0.01 <= peaks[2.0] <= bound + 1e-6, (peaks, bound)
 
 
 def test_a_distal_contact_below_the_noise_floor_is_not_held(catheter):

@@ -138,6 +138,7 @@ def test_non_finite_estimates_are_ignored():
         {"gate": float("nan")},
         {"hold_time": 0.0},
         {"report_force": -0.1},
+        {"scatter_time": 0.0},
     ],
 )
 def test_bad_settings_are_refused(options):
@@ -187,3 +188,22 @@ def test_an_estimate_without_a_finite_misfit_is_held_like_a_rejected_frame():
     broken.residual = np.inf
     held = tracker.update(broken)
     assert np.allclose(held[0].force, before * np.exp(-DT / 0.2))
+
+
+def test_the_scatter_of_the_estimates_about_the_track_is_measured():
+    """Steady estimates scatter by their noise; a force that swings by +-50 mN by that."""
+    settings = ContactSmoothing(force_std=0.02, scatter_time=0.25)
+    rng = np.random.default_rng(5)
+    steady, swinging = ContactTracker(settings, DT), ContactTracker(settings, DT)
+    first = steady.update(_estimate([_contact(0.02, [0.3, 0.0, 0.0])]))[0]
+    assert first.force_scatter == pytest.approx(0.02)  # force_std until a second frame
+    for k in range(300):
+        noisy = [0.3 + rng.normal(0.0, 0.01), 0.0, 0.0]  # 10 mN of noise on the magnitude
+        calm = steady.update(_estimate([_contact(0.02, noisy)]))[0]
+        swing = [0.3 + (0.05 if k % 2 else -0.05), 0.0, 0.0]
+        moving = swinging.update(_estimate([_contact(0.02, swing)]))[0]
+    # The innovation of a low-passed track: the noise, and a little of the track's own error.
+    assert 0.008 < calm.force_scatter < 0.014, calm.force_scatter
+    assert 0.045 < moving.force_scatter < 0.06, moving.force_scatter
+    assert calm.force[0] == pytest.approx(0.3, abs=0.01)
+    assert moving.force[0] == pytest.approx(0.3, abs=0.02)  # the mean: the scatter is not in it

@@ -9,7 +9,7 @@ Example:
 
 from .actuators import ActuatorLayout
 from .command import ControlStatus, SteeringCommand
-from .contact_filter import ContactSmoothing, ContactTracker
+from .contact_filter import ContactSmoothing, ContactTracker, TrackedContact
 from .mpc import SteeringMPC, tip_measurement
 from .target import TipTarget
 from .tension_gains import TensionCalibration, TensionGains
@@ -24,5 +24,6 @@ __all__ = [
     "TensionCalibration",
     "TensionGains",
     "TipTarget",
+    "TrackedContact",
     "tip_measurement",
 ]

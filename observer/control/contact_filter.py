@@ -23,6 +23,13 @@ contacts of one frame closer than ``gate`` are one load, their forces summed). A
 that shows no contact near a track measures zero force there; through frames that are not
 used the tracks are held, their forces decaying with ``hold_time``. A new contact starts from
 zero force, so a ghost of one frame barely enters.
+
+Each track also keeps the scatter of its estimates about it: the running mean (over
+``scatter_time``) of the squared innovation of the force's magnitude, :math:`(|z| -
+|f^-|)^2`, reported as :attr:`TrackedContact.force_scatter`. The track's covariance says how
+well the filter knows the mean force; the scatter says how far a frame's force strays from
+it (the plant's own force moving between frames, and the estimates' noise), which is what a
+force limit on the plant must leave room for.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ import numpy as np
 from .._checks import number
 from ..estimate import Contact, ContactEstimate
 
-__all__ = ["ContactSmoothing", "ContactTracker"]
+__all__ = ["ContactSmoothing", "ContactTracker", "TrackedContact"]
 
 #: Tracks whose force falls below this are dropped [N].
 _DROP_FORCE = 1e-3
@@ -62,6 +69,7 @@ class ContactSmoothing:
             wall there would predict the catheter several times stiffer than it is (a ghost
             contact of a few millinewtons near the tip, held, cut the tip's predicted
             response to the bending tendon tenfold in the vessel benchmark).
+        scatter_time: Time over which a track's force scatter is averaged [s], > 0.
     """
 
     time_constant: float = 0.05
@@ -69,6 +77,7 @@ class ContactSmoothing:
     gate: float = 4e-3
     hold_time: float = 1.0
     report_force: float = 0.02
+    scatter_time: float = 0.25
 
     def __post_init__(self) -> None:
         number(self.time_constant, "time_constant", low=0.0, low_open=True, unit="[s]")
@@ -76,6 +85,20 @@ class ContactSmoothing:
         number(self.gate, "gate", low=0.0, low_open=True, unit="[m]")
         number(self.hold_time, "hold_time", low=0.0, low_open=True, unit="[s]")
         number(self.report_force, "report_force", low=0.0, unit="[N]")
+        number(self.scatter_time, "scatter_time", low=0.0, low_open=True, unit="[s]")
+
+
+@dataclass
+class TrackedContact(Contact):
+    """A filtered contact (:class:`ContactTracker`): an estimate's contact and its scatter.
+
+    Attributes:
+        force_scatter: RMS of the frames' force magnitudes about the track's, over the last
+            ``scatter_time`` [N] (module docstring); ``force_std`` until the track has seen
+            a second frame.
+    """
+
+    force_scatter: float = 0.0
 
 
 @dataclass
@@ -88,6 +111,8 @@ class _Track:
     force: np.ndarray
     covariance: np.ndarray
     surface: int | None = None
+    #: Running mean of the squared innovations of the force's magnitude [N^2].
+    scatter: float = 0.0
     matched: bool = field(default=False, repr=False)
     reported: bool = field(default=False, repr=False)
 
@@ -122,6 +147,7 @@ class ContactTracker:
         self._arc_floor = (1e-3) ** 2  # [m^2]
         self._arc_process = self._arc_floor * (dt / s.time_constant) ** 2  # [m^2]
         self._decay = float(np.exp(-dt / s.hold_time))
+        self._scatter_gain = min(1.0, dt / s.scatter_time)
         # The steady-state variance of a track measured every frame at the floor: the prior
         # of a new track (its force starts at zero with it).
         self._initial = self._steady_variance(s.force_std**2, self._process[0, 0])
@@ -137,7 +163,7 @@ class ContactTracker:
         """Forget every track."""
         self._tracks = []
 
-    def update(self, estimate: ContactEstimate | None) -> list[Contact]:
+    def update(self, estimate: ContactEstimate | None) -> list[TrackedContact]:
         """Fold one frame in; the filtered contacts above ``report_force``, most proximal first.
 
         Args:
@@ -158,13 +184,14 @@ class ContactTracker:
         ]
         self._tracks.sort(key=lambda t: t.arc_length)
         return [
-            Contact(
+            TrackedContact(
                 arc_length=t.arc_length,
                 position=t.position.copy(),
                 force=t.force.copy(),
                 force_covariance=t.covariance.copy(),
                 arc_length_std=float(np.sqrt(t.arc_variance)),
                 surface=t.surface,
+                force_scatter=float(np.sqrt(t.scatter)),
             )
             for t in self._tracks
             if self._reported(t)
@@ -239,13 +266,18 @@ class ContactTracker:
                     np.zeros(3),
                     (self._initial - self._process[0, 0]) * np.eye(3),
                     m.surface,
+                    scatter=self.settings.force_std**2,
                 )
-                self._correct(track, m)
+                self._correct(track, m, new=True)
                 self._tracks.append(track)
 
-    def _correct(self, track: _Track, m: _Measurement) -> None:
-        """Kalman update of a track's force and arc length by a matched measurement."""
-        gain = self._correct_force(track, m.force, m.covariance)
+    def _correct(self, track: _Track, m: _Measurement, new: bool = False) -> None:
+        """Kalman update of a track's force and arc length by a matched measurement.
+
+        ``new``: the track starts with this measurement (its zero force is no prediction, so
+        the jump to the first force is no scatter).
+        """
+        gain = self._correct_force(track, m.force, m.covariance, scatter=not new)
         prior = track.arc_variance + self._arc_process
         k = prior / (prior + m.arc_variance)
         track.arc_length += k * (m.arc_length - track.arc_length)
@@ -256,8 +288,16 @@ class ContactTracker:
         track.surface = m.surface
         track.matched = True
 
-    def _correct_force(self, track: _Track, z: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """Kalman update of a track's force by ``z`` [N] of covariance ``R``; the gain."""
+    def _correct_force(
+        self, track: _Track, z: np.ndarray, R: np.ndarray, scatter: bool = True
+    ) -> np.ndarray:
+        """Kalman update of a track's force by ``z`` [N] of covariance ``R``; the gain.
+
+        ``scatter``: also fold the innovation of the force's magnitude into the track's scatter.
+        """
+        if scatter:
+            innovation = float(np.linalg.norm(z)) - float(np.linalg.norm(track.force))
+            track.scatter += self._scatter_gain * (innovation * innovation - track.scatter)
         prior = track.covariance + self._process
         gain = np.linalg.solve((prior + R).T, prior.T).T  # prior (prior + R)^-1
         track.force = track.force + gain @ (z - track.force)

@@ -32,7 +32,7 @@ from ..exceptions import InputError
 from ..measurement import ShapeMeasurement
 from .actuators import ActuatorLayout, antagonistic_pairs
 from .command import ControlStatus, SteeringCommand
-from .contact_filter import ContactSmoothing, ContactTracker
+from .contact_filter import ContactSmoothing, ContactTracker, TrackedContact
 from .feedback import OutputDisturbance, WallMotion
 from .horizon_qp import HorizonQP, QPData
 from .nlp_mpc import NLPHorizon
@@ -54,6 +54,11 @@ _TIP_ZONE = 0.05
 _BODY_FORCE = 5e-3
 #: Slack of the force limit counted as a softened constraint [N].
 _SLACK_TOLERANCE = 1e-5
+
+
+def _scatter(contact: Contact) -> float:
+    """A contact's force scatter [N]: its track's, 0 for a frame's own contact (no track)."""
+    return contact.force_scatter if isinstance(contact, TrackedContact) else 0.0
 
 
 def tip_measurement(shape: ShapeMeasurement, free_length: float | None = None) -> np.ndarray:
@@ -108,6 +113,12 @@ class SteeringMPC:
             (force targets above that are held there), so that a plant force that scatters
             about its estimate (the estimate's error, the plant's response to its noise
             between steps) stays below the limit.
+        force_backoff: Standard deviations of each contact's force scatter held in reserve
+            as well [-], >= 0 (needs ``contact_smoothing``): the bound of a contact's force
+            is ``force_limit - force_margin - force_backoff * force_scatter``, with the
+            scatter measured online by its track (:class:`TrackedContact`), so the reserve
+            grows where the plant's force moves from frame to frame (a body pressed on a
+            wall near its stability limit) and stays small where it does not. 0: none.
         delay: Extra steps of latency between a command and the measurement that shows it.
         qp_solver: qpsolvers backend; ``None`` picks the first installed of
             :data:`observer.control.horizon_qp.DEFAULT_SOLVERS` (fastest first, as
@@ -191,6 +202,7 @@ class SteeringMPC:
         accept_poor_fit: bool = True,
         stick: bool = False,
         force_margin: float = 0.0,
+        force_backoff: float = 0.0,
         prediction: str = "linear",
         nlp_options: dict | None = None,
         contact_smoothing: ContactSmoothing | None = None,
@@ -223,8 +235,9 @@ class SteeringMPC:
                 f"force_margin: must lie below force_limit ({self.force_limit:g} N), "
                 f"got {self.force_margin!r}"
             )
-        # [N]: the bound of the plan's forces
+        # [N]: the bound of the plan's forces (less each contact's backoff)
         self.planned_force_limit = self.force_limit - self.force_margin
+        self.force_backoff = number(force_backoff, "force_backoff", low=0.0, unit="[-]")
         self.position_scale = number(
             position_scale, "position_scale", low=0.0, low_open=True, unit="[m]"
         )
@@ -268,6 +281,11 @@ class SteeringMPC:
         self.contact_tracker = (
             None if contact_smoothing is None else ContactTracker(contact_smoothing, self.dt)
         )
+        if self.force_backoff > 0.0 and self.contact_tracker is None:
+            raise InputError(
+                "force_backoff: the force scatter is measured by the contact filter; give "
+                "contact_smoothing=ContactSmoothing() or force_backoff=0"
+            )
         self.use_body_contacts = flag(body_contacts, "body_contacts")
         if tension_calibration is not None:
             if not isinstance(tension_calibration, TensionCalibration):
@@ -290,6 +308,9 @@ class SteeringMPC:
         self.last_linearization: Linearization | None = None
         self._last: np.ndarray | None = None
         self._contact_force = np.zeros(3)
+        # The force scatter of the regulated contact and of the body contacts [N].
+        self._contact_scatter = 0.0
+        self._body_scatter = np.zeros(0)
         # Times after the measurement at which each command of the horizon takes effect [s].
         self._times = self.dt * (np.arange(self.horizon) + 1 + self.delay)
 
@@ -307,6 +328,8 @@ class SteeringMPC:
         self._wall.reset()
         if self.tension_gains is not None:
             self.tension_gains.reset()
+        self._contact_scatter = 0.0
+        self._body_scatter = np.zeros(0)
 
     @property
     def last_command(self) -> np.ndarray | None:
@@ -427,8 +450,8 @@ class SteeringMPC:
         """
         used = estimate is not None and estimate.status in self.accepted_estimates
         if self.contact_tracker is not None:
-            contacts = self.contact_tracker.update(estimate if used else None)
-            return contacts or None
+            tracked: list[Contact] = list(self.contact_tracker.update(estimate if used else None))
+            return tracked or None
         if not used:
             return None
         assert estimate is not None  # used
@@ -453,6 +476,7 @@ class SteeringMPC:
         ]
         if not others:
             return None, None
+        self._body_scatter = np.array([_scatter(c) for c in others])
         return (
             np.array([c.arc_length for c in others]),
             np.array([c.force for c in others], dtype=float),
@@ -465,6 +489,7 @@ class SteeringMPC:
             return None, None, None
         contact: Contact = max(contacts, key=lambda c: c.arc_length)
         self._contact_force = np.array(contact.force, dtype=float)
+        self._contact_scatter = _scatter(contact)
         forces = target.forces(self.horizon)
         if forces is not None:
             direction = forces[0] / np.linalg.norm(forces[0])
@@ -584,10 +609,11 @@ class SteeringMPC:
                 force_targets = forces @ c.direction
                 if np.any(force_targets > limit):
                     status = ControlStatus.FORCE_LIMITED
+                    backoff = self.planned_force_limit - self.regulated_force_bound
                     message = (
-                        f"force target above the limit {self.planned_force_limit:g} N "
-                        f"(force_limit {self.force_limit:g} N less force_margin "
-                        f"{self.force_margin:g} N): held at the limit"
+                        f"force target above the limit {limit:.3g} N (force_limit "
+                        f"{self.force_limit:g} N less force_margin {self.force_margin:g} N "
+                        f"and the backoff {backoff:.3g} N): held at the limit"
                     )
                     force_targets = np.minimum(force_targets, limit)
                 # Approach the force target along a first-order path from the estimate: the
@@ -645,8 +671,24 @@ class SteeringMPC:
         return {
             "body_forces0": measured + body.gradient @ (lin.inputs - u_meas),
             "body_gradients": body.gradient,
-            "body_limits": np.full(len(measured), self.planned_force_limit),
+            "body_limits": self._backed_off(self._body_scatter),
         }
+
+    @property
+    def regulated_force_bound(self) -> float:
+        """The bound of the regulated (most distal) contact's force this step [N].
+
+        The planned limit less its backoff (``force_backoff`` times its track's scatter).
+        """
+        return float(self._backed_off(self._contact_scatter))
+
+    def _backed_off(self, scatter: np.ndarray | float) -> np.ndarray:
+        """The bound of contact forces with these scatters [N].
+
+        The planned limit less ``force_backoff`` scatters, not below zero.
+        """
+        backoff = self.force_backoff * np.asarray(scatter)
+        return np.maximum(self.planned_force_limit - backoff, 0.0)
 
     def _force_bound(self, direction: np.ndarray, along: float, force: np.ndarray) -> float:
         """The bound on the force along ``direction`` that keeps its norm below the limit.
@@ -655,7 +697,7 @@ class SteeringMPC:
         """
         tangential = float(np.linalg.norm(force - along * direction))
         share = tangential / along if along > 0 else 0.0
-        return self.planned_force_limit / float(np.sqrt(1.0 + share**2))
+        return self.regulated_force_bound / float(np.sqrt(1.0 + share**2))
 
     def _judge(self, solution, data: QPData) -> tuple[ControlStatus, str]:  # noqa: ANN001
         if solution.slack > _SLACK_TOLERANCE:

@@ -41,7 +41,7 @@ class ResolvedRateController:
     Args:
         catheter, n_links, horizon, dt, tension_bounds, tension_rate, insertion_bounds,
             insertion_rate, roll_rate, force_limit, delay, contact_smoothing, body_contacts,
-            tension_calibration, force_margin: As :class:`observer.SteeringMPC`
+            tension_calibration, force_margin, force_backoff: As :class:`observer.SteeringMPC`
             (``horizon`` only sets how many target rows are read).
         gain: Share of the position error corrected per step [-], in (0, 1].
         force_gain: Share of the force error corrected per step [-], in (0, 1].
@@ -71,6 +71,7 @@ class ResolvedRateController:
         body_contacts: bool = True,
         tension_calibration: TensionCalibration | None = None,
         force_margin: float = 0.0,
+        force_backoff: float = 0.0,
     ) -> None:
         # The input checks, the model and the contact selection are the MPC's.
         self._mpc = SteeringMPC(
@@ -93,6 +94,7 @@ class ResolvedRateController:
             body_contacts=body_contacts,
             tension_calibration=tension_calibration,
             force_margin=force_margin,
+            force_backoff=force_backoff,
         )
         self.horizon = integer(horizon, "horizon", 1)
         self.dt = self._mpc.dt
@@ -130,7 +132,7 @@ class ResolvedRateController:
         forces = target.forces(self.horizon)
         if lin.contact is not None and forces is not None and measured is not None:
             c = lin.contact
-            wanted = min(float(forces[0] @ c.direction), mpc.planned_force_limit)
+            wanted = min(float(forces[0] @ c.direction), mpc.regulated_force_bound)
             g = c.normal_gradient
             move = g * self.force_gain * (wanted - measured) / max(float(g @ g), 1e-18)
         else:
