@@ -74,7 +74,10 @@ def test_the_vessel_run_that_stalled_on_two_sticking_contacts_converges():
     """The plant's inputs of a closed-loop vessel run (seed 0, 828 steps): every step converges.
 
     Before the compliance, step 828 (8.27 s, tendon 0 at 3.97 N, two sticking contacts on the
-    inner wall of the arch two sample points apart) reached the iteration limit.
+    inner wall of the arch two sample points apart) reached the iteration limit. With the
+    compliance (and 100 iterations per call, which took some earlier steps along another
+    path than the recorded run's sub-steps) the replay reaches that step with the same pair
+    of neighbouring contacts, now sliding: the sticking pair itself is the unit test's above.
     """
     from observer.control import setups
 
@@ -85,4 +88,6 @@ def test_the_vessel_run_that_stalled_on_two_sticking_contacts_converges():
     ):
         state = simulator.solve(tensions, insertion=float(insertion), roll=float(roll))
         assert state.converged
-    assert any(not c.sliding for c in state.contacts)  # still held by friction on the wall
+    # The body's patch on the wall of the arch: two neighbouring sample points (0.28 mm).
+    places = sorted(c.arc_length for c in state.contacts)
+    assert len(places) == 2 and places[1] - places[0] < 1e-3, places
