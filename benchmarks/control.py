@@ -112,8 +112,9 @@ def vessel_table(
     print("common one at the end) and filter the observer's contacts (ContactSmoothing);")
     print("'no gains': linearized at the commanded inputs; 'unfiltered': each frame's contacts")
     print("as they are; 'distal only': the body contacts left out of the prediction; the plan")
-    print("keeps 0.12 N below the limit (force_margin); 'force max': the plant's largest patch")
-    print("(contacts within 1 mm summed: its 0.3 mm sample spacing splits one contact)")
+    print("keeps 0.10 N below the limit (force_margin) and each contact's force 2 scatters of")
+    print("its track below that (force_backoff; none unfiltered); 'force max': the plant's")
+    print("largest patch (contacts within 1 mm summed: its 0.3 mm samples split one contact)")
     header = (
         f"{'controller':>21} | {'seed':>4} | {'run [s]':>7} | {'RMSE [mm]':>9} {'max [mm]':>8} "
         f"{'to 5 s':>6} | {'force max [N]':>13} | {'body contacts':>13} | {'gain':>5} | "

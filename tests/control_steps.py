@@ -33,8 +33,9 @@ DATA = Path(__file__).parent / "data" / "control_steps.npz"
 #: Recorded runs: name -> (set-up builder, steps [-]). The vessel's body contacts enter the
 #: prediction from about 3.6 s. The vessel was recorded linearized at the commanded inputs
 #: (``tension_calibration=None``, the set-up's default when it was recorded), without a force
-#: margin and with the contact filter's forces decaying over 0.2 s through failed frames (the
-#: defaults then); the tension gains' own tests are in ``tests/test_control_gains.py``.
+#: margin or backoff and with the contact filter's forces decaying over 0.2 s through failed
+#: frames (the defaults then); the tension gains' own tests are in
+#: ``tests/test_control_gains.py``.
 RUNS = {
     "force": (lambda: setups.force_regulation(duration=0.6), 60),
     "vessel": (
@@ -42,6 +43,7 @@ RUNS = {
             duration=4.5,
             tension_calibration=None,
             force_margin=0.0,
+            force_backoff=0.0,
             contact_smoothing=ContactSmoothing(hold_time=0.2),
         ),
         450,

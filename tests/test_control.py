@@ -413,8 +413,8 @@ def test_vessel_navigation_meets_the_issue():
     The whole run (7 s: the straight part and 30 mm, 143 degrees, of the arc) against the
     finer plant, contacts from the observer, linearized about the measured shape; every
     constraint in every step, and no plant failure. The force is the plant's largest patch
-    (neighbouring samples summed), noise seed 0 (0.399 N: the limit holds by 1 mN,
-    docs/control.md).
+    (neighbouring samples summed), noise seed 0 (0.390 N: the limit holds by 10 mN, with
+    the set-up's margin and backoff, docs/control.md).
     """
     from observer.control import setups
 

@@ -394,8 +394,10 @@ def vessel_navigation(
     move_weight: float = 30.0,
     tension_calibration: TensionCalibration | None = TensionCalibration(),
     calibrate: bool = False,
+    calibrate_friction: bool = False,
     seed: int = 5,
-    force_margin: float = 0.12,
+    force_margin: float = 0.10,
+    force_backoff: float = 2.0,
 ) -> ClosedLoopSetup:
     """Navigation through the curved vessel: the tip follows its centreline, with body contacts.
 
@@ -410,15 +412,20 @@ def vessel_navigation(
     (the same for both controllers; ``None``: each frame's contacts as they are). Both
     controllers linearize about the measured shape with ``tension_calibration`` (effective
     tension gains, :mod:`observer.control.tension_gains`; ``None``: at the commanded inputs).
-    The plan keeps the contact forces ``force_margin`` [N] below the 0.4 N limit: in the
-    arch the observer's body force is 0.77 (0.76-0.79) of the plant's, its model softer
-    than the plant and without the channels' friction (given the plant's catheter it is
-    1.00), so a plant force at the limit is estimated 0.09 N under it; the rest is the
-    estimates' scatter and the plant's force moving between frames (docs/control.md).
+    The plan keeps the contact forces ``force_margin`` [N] below the 0.4 N limit, and
+    ``force_backoff`` times each contact's force scatter below that
+    (:class:`observer.control.SteeringMPC`). The margin covers the observer's bias: in the
+    arch its body force is 0.77 (0.76-0.79) of the plant's, its model softer than the plant
+    and without the channels' friction (given the plant's catheter it is 1.00), so a plant
+    force at the limit is estimated 0.09 N under it. The backoff covers the plant's force
+    moving between frames, measured online by the contact filter (none without
+    ``contact_smoothing``; docs/control.md).
     ``calibrate``: give the controller and the observer the stiffness fitted on bench
     trials of the plant (:func:`calibrate_catheter`, trials' noise from ``seed``), as in
-    :func:`force_regulation`; off by default (the tension gains absorb the stiffness in free
-    space, and with it the peaks over 7 s were no lower).
+    :func:`force_regulation`, and with ``calibrate_friction`` the channels' friction fitted
+    on tendon pulls as well; off by default (the tension gains absorb the stiffness in free
+    space; with the stiffness the peaks over 7 s were no lower, and with the friction too the
+    observer's bias is gone but the tracking was worse, docs/control.md).
     """
     differences = differences or PlantDifferences()
     nominal = presets.back2016()
@@ -429,7 +436,9 @@ def vessel_navigation(
     simulator = _plant(plant, scenario.environment, n_links, differences, bounds)
     told = controller_catheter(nominal)
     if calibrate:
-        told = calibrate_catheter(plant, told, np.random.default_rng(seed))
+        told = calibrate_catheter(
+            plant, told, np.random.default_rng(seed), friction=calibrate_friction
+        )
     settings = dict(
         n_links=n_links,
         horizon=10,
@@ -441,6 +450,8 @@ def vessel_navigation(
         delay=differences.delay,
         force_limit=0.4,
         force_margin=force_margin,
+        # The scatter is measured by the contact filter: without it, no backoff.
+        force_backoff=force_backoff if contact_smoothing is not None else 0.0,
         qp_solver=qp_solver,
         contact_smoothing=contact_smoothing,
         disturbance_gain=disturbance_gain,
