@@ -579,7 +579,7 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
         0.05, np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.02, 0.0]), 1e-6 * np.eye(3), 1e-4
     )
     target = TipTarget(position=[-15e-3, 0.0, 0.05])  # toward the wall: presses the body on it
-    peaks = {}
+    peaks, statuses = {}, {}
     for limit, margin in ((0.4, 0.0), (0.4, 0.1), (np.inf, 0.0)):
         mpc = SteeringMPC(
             catheter,
@@ -599,9 +599,14 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
         start = float(np.linalg.norm(body.force)) + lin.body.gradient @ (lin.inputs - u_meas)
         predicted = start + (command.inputs_trajectory - lin.inputs) @ lin.body.gradient.T
         peaks[limit, margin] = float(predicted.max())
+        statuses[limit, margin] = command.status
     assert 0.39 <= peaks[0.4, 0.0] <= 0.4 + 1e-6, peaks
     assert 0.29 <= peaks[0.4, 0.1] <= 0.3 + 1e-6, peaks  # the margin held in reserve
     assert peaks[np.inf, 0.0] > 0.45, f"the target must press the body beyond the limit: {peaks}"
+    # Held back by the body's bound, the tip falls short of the target, and says so.
+    assert statuses[0.4, 0.0] == ControlStatus.FORCE_LIMITED, statuses
+    assert statuses[0.4, 0.1] == ControlStatus.FORCE_LIMITED, statuses
+    assert statuses[np.inf, 0.0] == ControlStatus.OK, statuses
 
 
 def test_the_backoff_keeps_a_scattering_body_force_further_below_the_limit(catheter):

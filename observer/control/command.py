@@ -17,8 +17,10 @@ class ControlStatus(StrEnum):
     - ``out_of_reach``: the position target cannot be reached within the actuator bounds; the
       command is the closest safe one (least-squares tip error).
     - ``force_limited``: the force target exceeds ``force_limit``, or the predicted force
-      could only be kept below the limit by softening it (slack above tolerance); the command
-      is the closest safe one.
+      could only be kept below the limit by softening it (slack above tolerance), or the plan
+      holds a contact force (distal or body) at its bound while the tip ends the horizon more
+      than 0.2 mm from its position target (the limit holds the tip back); the command is
+      the closest safe one.
     - ``approaching``: a force target without an estimated contact: the tip advances toward the
       wall against the target's direction, at the approach speed.
     - ``model_failed``: the controller's statics did not converge at the current inputs; the

@@ -54,6 +54,8 @@ _TIP_ZONE = 0.05
 _BODY_FORCE = 5e-3
 #: Slack of the force limit counted as a softened constraint [N].
 _SLACK_TOLERANCE = 1e-5
+#: A predicted contact force this close to its bound counts as held there [N].
+_BOUND_TOLERANCE = 1e-4
 
 
 def _scatter(contact: Contact) -> float:
@@ -705,7 +707,8 @@ class SteeringMPC:
                 f"the force limit could only be kept softened by {solution.slack:.3g} N over "
                 "the horizon"
             )
-        if data.targets is not None and data.force0 is None:
+        error = 0.0
+        if data.targets is not None:
             error = float(
                 np.linalg.norm(
                     (solution.tips[-1] - data.targets[-1])
@@ -713,6 +716,12 @@ class SteeringMPC:
                     * self.position_scale
                 )
             )
+        if error > _REACH_TOLERANCE and self._force_bound_reached(solution, data):
+            return ControlStatus.FORCE_LIMITED, (
+                f"a contact force is at its bound and the tip ends the horizon "
+                f"{1e3 * error:.2f} mm from the target: the force limit holds it back"
+            )
+        if data.targets is not None and data.force0 is None:
             if error > _REACH_TOLERANCE:
                 at_bound = np.isclose(solution.inputs[-1], data.lower, atol=1e-6) | np.isclose(
                     solution.inputs[-1], data.upper, atol=1e-6
@@ -722,6 +731,20 @@ class SteeringMPC:
                         f"the target is {1e3 * error:.2f} mm beyond what the actuator bounds reach"
                     )
         return ControlStatus.OK, ""
+
+    @staticmethod
+    def _force_bound_reached(solution, data: QPData) -> bool:  # noqa: ANN001
+        """Whether a predicted contact force (distal or body) reaches its bound in the plan."""
+        if data.limits_distal and solution.forces is not None:
+            # The predicted normal forces (the wall's motion in them) against the limit.
+            if np.any(np.asarray(solution.forces) >= data.force_limit - _BOUND_TOLERANCE):
+                return True
+        if len(data.body_limits) and solution.inputs is not None:
+            moves = np.asarray(solution.inputs) - data.u_bar  # (N, n_u)
+            predicted = data.body_forces0[:, None] + data.body_gradients @ moves.T
+            if np.any(predicted >= data.body_limits[:, None] - _BOUND_TOLERANCE):
+                return True
+        return False
 
     def _saturated(self, solution, data: QPData) -> bool:  # noqa: ANN001
         """Whether the error remains at the end of the horizon because of the bounds (not rates)."""
