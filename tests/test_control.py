@@ -254,6 +254,16 @@ def test_bench_calibration_finds_the_plants_stiffness_and_channel_friction():
         assert all(t.friction_coefficient == 0.0 for t in stiffness_only.tendons)
 
 
+def test_the_vessel_set_up_refuses_friction_without_the_stiffness_fit():
+    from observer.control import setups
+
+    with pytest.raises(ValueError, match="calibrate=True"):
+        setups.vessel_navigation(duration=0.01, calibrate_friction=True)
+    setup = setups.vessel_navigation(duration=0.01, calibrate=True, calibrate_friction=True)
+    friction = [t.friction_coefficient for t in setup.observer.catheter.tendons]
+    assert np.allclose(friction, 0.1, atol=0.02), friction
+
+
 # ------------------------------------------------------------------------------ closed loop
 def _free_space_loop(catheter, reference, steps, **options):
     nominal = presets.back2016()

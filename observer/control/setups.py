@@ -435,6 +435,10 @@ def vessel_navigation(
     bounds = scenario.insertion_range  # [m]
     simulator = _plant(plant, scenario.environment, n_links, differences, bounds)
     told = controller_catheter(nominal)
+    if calibrate_friction and not calibrate:
+        raise ValueError(
+            "calibrate_friction: the friction is fitted with the stiffness; give calibrate=True"
+        )
     if calibrate:
         told = calibrate_catheter(
             plant, told, np.random.default_rng(seed), friction=calibrate_friction
