@@ -409,13 +409,17 @@ class Calibration:
     registration: TrackerRegistration | None = None
 
 
-def calibrate(trials: Trials, *, n_links: int = 30, fit_torsion: bool = False) -> Calibration:
+def calibrate(
+    trials: Trials, *, n_links: int = 30, fit_torsion: bool = False, fit_friction: bool = False
+) -> Calibration:
     """Run every calibration whose group the trials have (:mod:`models.calibration`).
 
     Args:
         trials: What :func:`read_trials` returned.
         n_links: Links of the chain of the stiffness fit.
         fit_torsion: Also fit the torsional stiffness of each section.
+        fit_friction: Also fit the tendon channels' friction coefficient with the stiffness,
+            from the load-deflection trials that pull tendons (the catheter gets it).
 
     Raises:
         ParameterError: If the data do not identify a parameter (from :mod:`models.calibration`).
@@ -428,6 +432,7 @@ def calibrate(trials: Trials, *, n_links: int = 30, fit_torsion: bool = False) -
             trials.load_deflection,
             n_links=n_links,
             fit_torsion=fit_torsion,
+            fit_friction=fit_friction,
             gravity=trials.gravity,
         )
         out = replace(out, catheter=stiffness.catheter, stiffness=stiffness)

@@ -11,8 +11,9 @@ Subcommands (each with ``--help``):
 - ``catheter plot OUT.h5 -o forces.png``: forces with 2-sigma bands, places, statuses.
 - ``catheter view REC.h5 --html out.html``: the fitted shapes and forces replayed in Meshcat.
 - ``catheter calibrate TRIALS.h5 -o my_catheter.yaml``: every calibration of a trials file; the
-  catheter with the fitted stiffnesses as YAML, the other estimates (K_m, friction,
-  registration) in a JSON report next to it (``my_catheter.calibration.json``).
+  catheter with the fitted stiffnesses (and channel friction, ``--channel-friction``) as
+  YAML, the other estimates (K_m, friction, registration) in a JSON report next to it
+  (``my_catheter.calibration.json``).
 - ``catheter urdf PRESET_OR_YAML out.urdf``: the URDF of a preset or a catheter YAML file.
 
 The recording format is described in ``docs/recording.md``, the trials format in
@@ -101,6 +102,11 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--links", type=int, default=30, help="links of the fit's chain")
     calibrate.add_argument(
         "--torsion", action="store_true", help="also fit the torsional stiffness"
+    )
+    calibrate.add_argument(
+        "--channel-friction",
+        action="store_true",
+        help="also fit the tendon channels' friction with the stiffness (needs tendon pulls)",
     )
 
     urdf = commands.add_parser("urdf", help="write the URDF of a catheter")
@@ -267,7 +273,9 @@ def _calibrate(args: argparse.Namespace) -> int:
     from models.trials import calibrate, read_trials
 
     trials = read_trials(args.trials)
-    result = calibrate(trials, n_links=args.links, fit_torsion=args.torsion)
+    result = calibrate(
+        trials, n_links=args.links, fit_torsion=args.torsion, fit_friction=args.channel_friction
+    )
     rows, report = _calibration_rows(result)
     header = f"{'parameter':<34} {'estimate':>12} {'std':>12}  unit"
     print(header)
@@ -300,6 +308,15 @@ def _calibration_rows(result: Any) -> tuple[list[tuple[str, float, float, str]],
                 zip(st.torsional_stiffness, st.torsional_stiffness_std, strict=True)
             ):
                 rows.append((f"sections[{k}].torsional_stiffness", gj, std, "N*m^2"))
+        if st.channel_friction is not None:
+            rows.append(
+                (
+                    "tendons[].friction_coefficient",
+                    st.channel_friction,
+                    st.channel_friction_std,
+                    "-",
+                )
+            )
         report["stiffness"] = {
             "bending_stiffness": st.bending_stiffness.tolist(),
             "bending_stiffness_std": st.bending_stiffness_std.tolist(),
@@ -307,6 +324,8 @@ def _calibration_rows(result: Any) -> tuple[list[tuple[str, float, float, str]],
             "torsional_stiffness_std": None
             if st.torsional_stiffness_std is None
             else st.torsional_stiffness_std.tolist(),
+            "channel_friction": st.channel_friction,
+            "channel_friction_std": st.channel_friction_std,
             "residual_rms": st.residual_rms,
             "success": st.success,
         }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import h5py
 import numpy as np
@@ -40,6 +41,43 @@ def test_calibrate_recovers_the_stiffnesses_within_2_percent(seed, tmp_path, cap
     # 10 %: the issue's bound for friction (the fit's std is about 3 %).
     assert abs(report["friction"]["friction_coefficient"] / 0.1 - 1.0) < 0.1
     assert np.allclose(report["registration"]["translation"], [0.1, -0.05, 0.02], atol=2e-3)
+
+
+def _nominal() -> Catheter:
+    """The truth's geometry, 30 % too stiff, without channel friction."""
+    catheter = _catheter()
+    sections = tuple(
+        replace(
+            s,
+            bending_stiffness=1.3 * s.bending_stiffness,
+            torsional_stiffness=1.3 * s.torsional_stiffness,
+        )
+        for s in catheter.sections
+    )
+    return replace(catheter, sections=sections)
+
+
+def test_calibrate_fits_the_channel_friction_from_the_tendon_pulls(tmp_path, capsys):
+    # The truth's channels have friction 0.1 in its load-deflection trials (and in the
+    # capstan trials of friction/); the nominal has none.
+    truth = _catheter()
+    truth = replace(
+        truth, tendons=tuple(replace(t, friction_coefficient=0.1) for t in truth.tendons)
+    )
+    trials = simulate_trials(
+        tmp_path / "bench.h5", truth, rng=np.random.default_rng(0), nominal=_nominal()
+    )
+    out = tmp_path / "my_catheter.yaml"
+    assert main(["calibrate", str(trials), "-o", str(out), "--channel-friction"]) == 0
+    assert "tendons[].friction_coefficient" in capsys.readouterr().out
+    fitted = Catheter.from_yaml(out)
+    friction = [t.friction_coefficient for t in fitted.tendons]
+    report = json.loads((tmp_path / "my_catheter.calibration.json").read_text())
+    std = report["stiffness"]["channel_friction_std"]
+    assert np.allclose(friction, report["stiffness"]["channel_friction"])
+    assert abs(friction[0] - 0.1) < max(3.0 * std, 0.01), (friction, std)
+    stiffness = np.array([s.bending_stiffness for s in fitted.sections])
+    assert np.all(np.abs(stiffness / EI - 1.0) < 0.02), stiffness / EI - 1.0
 
 
 def _hand_written(path, catheter_yaml=None, **changes):
