@@ -215,9 +215,9 @@ def fit_section_stiffness(  # noqa: PLR0913
     capstan law of :mod:`models.tendons` lowers a pulled tendon's tension along its bend, so
     a catheter bent by its tendons bends less near the tip than the same tensions without
     friction would; the tip loads with the tendons slack see the stiffness alone. Trials of
-    both kinds separate the two (a bend of about 0.5 and 1 rad per tendon, with the
-    stiffness fitted on weights, gives the coefficient to about 0.005 at 0.1 mm tracker
-    noise).
+    both kinds separate the two: four weights and each tendon pulled to about 0.4 and 0.8
+    rad of bend, 16 tracked points with 0.1 mm noise, give the coefficient of a 56 mm
+    four-tendon catheter with a standard deviation of 0.014.
 
     Args:
         catheter: The catheter, its stiffnesses the initial guess [N*m^2].

@@ -118,7 +118,8 @@ def calibrate_catheter(  # noqa: PLR0913
         load = PointLoad(length, force=force * np.array([np.cos(angle), np.sin(angle), 0.0]))
         cases.append((slack, [load]))
     if friction:
-        # Tension for a bend of 1 rad by the told stiffness: T r integral(ds / EI) = 1.
+        # Tension for a bend of 1 rad by the told stiffness, T r integral(ds / EI) = 1 over
+        # the whole length (a tendon anchored before the tip bends the catheter less).
         compliance = sum(x.length / x.bending_stiffness for x in told.sections)  # [1/(N*m)]
         for j, tendon in enumerate(told.tendons):
             for bend in (0.5, 1.0):  # [rad]
