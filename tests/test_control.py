@@ -613,10 +613,11 @@ def test_body_contact_forces_are_bounded_in_the_plan(catheter):
     assert 0.39 <= peaks[0.4, 0.0] <= 0.4 + 1e-6, peaks
     assert 0.29 <= peaks[0.4, 0.1] <= 0.3 + 1e-6, peaks  # the margin held in reserve
     assert peaks[np.inf, 0.0] > 0.45, f"the target must press the body beyond the limit: {peaks}"
-    # Held back by the body's bound, the tip falls short of the target, and says so.
+    # Held back by the body's bound, the tip falls short of the target, and says so. Without a
+    # limit the wall and the tendons' bounds hold it: only a pushing tendon would go on.
     assert statuses[0.4, 0.0] == ControlStatus.FORCE_LIMITED, statuses
     assert statuses[0.4, 0.1] == ControlStatus.FORCE_LIMITED, statuses
-    assert statuses[np.inf, 0.0] == ControlStatus.OK, statuses
+    assert statuses[np.inf, 0.0] == ControlStatus.OUT_OF_REACH, statuses
 
 
 def test_the_backoff_keeps_a_scattering_body_force_further_below_the_limit(catheter):

@@ -14,8 +14,10 @@ class ControlStatus(StrEnum):
     """Outcome of one controller step.
 
     - ``ok``: the QP solved and the prediction meets every hard constraint.
-    - ``out_of_reach``: the position target cannot be reached within the actuator bounds; the
-      command is the closest safe one (least-squares tip error).
+    - ``out_of_reach``: the position target cannot be reached within the actuator bounds (in
+      free space or in contact: only inputs at a bound, a tendon that would have to push or
+      one at its largest tension, could cut the tip's remaining error); the command is the
+      closest safe one (least-squares tip error).
     - ``force_limited``: the force target exceeds ``force_limit``, or the predicted force
       could only be kept below the limit by softening it (slack above tolerance), or the plan
       holds a contact force (distal or body) at its bound while the tip ends the horizon more

@@ -54,6 +54,9 @@ _TIP_ZONE = 0.05
 _BODY_FORCE = 5e-3
 #: Slack of the force limit counted as a softened constraint [N].
 _SLACK_TOLERANCE = 1e-5
+#: Out of reach: no input within its bounds cuts the tip's error by this share of what an
+#: input at a bound would [-].
+_FREE_SHARE = 0.1
 #: A predicted contact force this close to its bound counts as held there [N].
 _BOUND_TOLERANCE = 1e-4
 
@@ -721,16 +724,36 @@ class SteeringMPC:
                 f"a contact force is at its bound and the tip ends the horizon "
                 f"{1e3 * error:.2f} mm from the target: the force limit holds it back"
             )
-        if data.targets is not None and data.force0 is None:
-            if error > _REACH_TOLERANCE:
-                at_bound = np.isclose(solution.inputs[-1], data.lower, atol=1e-6) | np.isclose(
-                    solution.inputs[-1], data.upper, atol=1e-6
+        reach = data.targets is not None and data.force_targets is None
+        if reach and error > _REACH_TOLERANCE and self._saturated(solution, data):
+            if self._bounds_block(solution, data):
+                return ControlStatus.OUT_OF_REACH, (
+                    f"the target is {1e3 * error:.2f} mm beyond what the actuator bounds reach"
                 )
-                if np.any(at_bound[self.layout.tensions].any()) and self._saturated(solution, data):
-                    return ControlStatus.OUT_OF_REACH, (
-                        f"the target is {1e3 * error:.2f} mm beyond what the actuator bounds reach"
-                    )
         return ControlStatus.OK, ""
+
+    @staticmethod
+    def _bounds_block(solution, data: QPData) -> bool:  # noqa: ANN001
+        r"""Whether the tip's remaining error is the bounds': only inputs at a bound could cut it.
+
+        The tip cost's gradient per full-rate move of each input at the end of the horizon,
+        :math:`\sigma J^T W e`: the error is the bounds' when some input at a bound would cut
+        it by moving past the bound (a tendon that would have to push, one at its largest
+        tension) and no input within its bounds would cut it by a tenth as much (a slack
+        antagonist at 0 N with its agonist free is not out of reach).
+        """
+        assert solution.inputs is not None and data.targets is not None
+        u = solution.inputs[-1]
+        e = (solution.tips[-1] - data.targets[-1]) * data.position_weight
+        gradient = data.scale * (data.tip_jacobian.T @ e)  # [cost per full-rate move]
+        at_low = np.isclose(u, data.lower, atol=1e-6)
+        at_high = np.isclose(u, data.upper, atol=1e-6)
+        outward = (at_low & (gradient > 0.0)) | (at_high & (gradient < 0.0))
+        if not outward.any():
+            return False
+        free = ~(at_low | at_high)
+        largest_free = float(np.max(np.abs(gradient[free]), initial=0.0))
+        return largest_free < _FREE_SHARE * float(np.max(np.abs(gradient[outward])))
 
     @staticmethod
     def _force_bound_reached(solution, data: QPData) -> bool:  # noqa: ANN001
